@@ -1,0 +1,57 @@
+"""What the clustering baselines share (paper §6.1): cluster observations by Euclidean distance, count
+cluster transitions on the training pairs, plan by Dijkstra over the cluster graph, and decode a plan as the
+sequence of cluster centroids between the real start and goal.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+
+import numpy as np
+
+from cigan.abstraction import Abstraction
+from cigan.data import Dataset
+from cigan.domains import PlanarDomain
+from cigan.planning import TransitionGraph
+
+
+class ClusterAbstraction(Abstraction):
+    """Base class: subclasses implement `_cluster`, which sets `centroids_` and returns the pair labels."""
+
+    def __init__(self, domain: PlanarDomain, *, n_clusters: int = 64, epsilon: float = 0.05, seed: int = 0,
+                 max_fit_points: int = 20000, count_self: bool = False) -> None:
+        self.domain = domain
+        self.n_clusters = n_clusters
+        self.epsilon = epsilon
+        self.seed = seed
+        self.max_fit_points = max_fit_points
+        """Clusters are fitted on a random subset of this many observations (all pairs are still counted)."""
+        self.count_self = count_self
+        """Count pairs that stay in one cluster as transitions (see `TransitionGraph.from_labels`)."""
+
+    @abstractmethod
+    def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Fit the clustering; set `centroids_`; return the labels of (o, o_next) of every training pair."""
+
+    def fit(self, data: Dataset) -> "ClusterAbstraction":
+        rng = np.random.default_rng(self.seed)
+        labels, labels_next = self._cluster(data, rng)
+        self.graph_ = TransitionGraph.from_labels(labels, labels_next, len(self.centroids_), self.epsilon,
+                                                 count_self=self.count_self)
+        return self
+
+    def encode(self, obs: np.ndarray) -> np.ndarray:
+        """Nearest centroid (Euclidean)."""
+        obs = np.asarray(obs, dtype=np.float64)
+        d = ((obs[:, None, :] - self.centroids_[None, :, :]) ** 2).sum(-1)
+        return d.argmin(axis=1)
+
+    def plan(self, s_start: np.ndarray, s_goal: np.ndarray) -> list[list[int] | None]:
+        return self.graph_.shortest_paths(s_start, s_goal)
+
+    def decode(self, paths, starts, goals):
+        return [None if p is None else np.concatenate([starts[i:i + 1], self.centroids_[p], goals[i:i + 1]])
+                for i, p in enumerate(paths)]
+
+    def _subsample(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return x if len(x) <= self.max_fit_points else x[rng.choice(len(x), self.max_fit_points, replace=False)]

@@ -1,0 +1,17 @@
+"""K-means abstraction: clusters of observations by Euclidean distance (scikit-learn's KMeans, k-means++)."""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.cluster import KMeans
+
+from cigan.baselines.base import ClusterAbstraction
+from cigan.data import Dataset
+
+
+class KMeansAbstraction(ClusterAbstraction):
+    def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        km = KMeans(n_clusters=self.n_clusters, n_init=1, random_state=self.seed)
+        km.fit(self._subsample(data.observations, rng))
+        self.centroids_ = km.cluster_centers_.astype(np.float64)
+        return self.encode(data.o), self.encode(data.o_next)

@@ -1,0 +1,133 @@
+"""The `cigan` command line: `cigan evaluate`, `cigan plan` (more subcommands join as the project grows).
+
+Each subcommand is a dataclass whose field docstrings are its --help. User mistakes raise `CiganError` and are
+printed as one line, `error: ...`, with exit status 2 — never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Union
+
+import numpy as np
+import tyro
+
+from cigan.errors import CiganError
+
+
+def parse_point(text: str, what: str) -> np.ndarray:
+    """'X,Y' or 'X,Y,KEY' → array; a clear error for anything else."""
+    try:
+        return np.array([float(v) for v in text.split(",")], dtype=np.float64)
+    except ValueError:
+        raise CiganError(f"{what} {text!r} is not a comma-separated list of numbers, expected X,Y or X,Y,KEY") from None
+
+
+@dataclass
+class Evaluate:
+    """Score a method on a domain's fixed test pairs: hyper-parameters chosen on dev, every seed reported."""
+
+    domain: str
+    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    method: str
+    """kmeans, temporal-kmeans, spectral, or a reference: no-plan, straight, reachable-straight."""
+    seeds: int = 3
+    """Number of training seeds (0 .. seeds-1); each seed has its own training data."""
+    out: Path | None = None
+    """Write the results as JSON here."""
+    save_plans: bool = False
+    """Also write, per test pair, the start, goal, planned waypoints (or null) and the oracle's verdict."""
+
+    def run(self) -> None:
+        from cigan.domains import make_domain
+        from cigan.evaluation import evaluate, format_table, method_spec
+
+        domain = make_domain(self.domain)
+        method_spec(self.method)
+        if self.seeds < 1:
+            raise CiganError(f"--seeds must be at least 1, got {self.seeds}")
+        result = evaluate(domain, self.method, self.seeds, save_plans=self.save_plans)
+        print(format_table(result))
+        if self.out is not None:
+            from cigan.io import write_json
+
+            write_json(self.out, result)
+            print(f"wrote {self.out}")
+
+
+@dataclass
+class Plan:
+    """Plan from a start to a goal with one method and print the plan and the oracle's verdict."""
+
+    domain: str
+    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    method: str
+    """kmeans, temporal-kmeans, spectral, or a reference (no-plan, straight, reachable-straight)."""
+    start: str
+    """X,Y (or X,Y,KEY on door-key domains; KEY is 0 or the key scale)."""
+    goal: str
+    """X,Y (or X,Y,KEY)."""
+    seed: int = 0
+    """Training seed (data and model)."""
+    n_clusters: int | None = None
+    """Clusters for the clustering baselines; by default the value chosen on dev for this seed."""
+    json: bool = False
+    """Print JSON: {"plan": [[x, y(, key)], ...] | null, "feasible": bool, "reason": str}."""
+
+    def run(self) -> None:
+        from cigan.data import Dataset
+        from cigan.domains import make_domain
+        from cigan.evaluation import evaluation_set, method_spec
+        from cigan.evaluation.metrics import score
+
+        domain = make_domain(self.domain)
+        spec = method_spec(self.method)
+        start = domain.check_observation(parse_point(self.start, "--start"), "start")
+        goal = domain.check_observation(parse_point(self.goal, "--goal"), "goal")
+        data = Dataset.generate(domain, self.seed)
+        candidates = spec.grid
+        if self.n_clusters is not None:
+            if self.n_clusters < 1:
+                raise CiganError(f"--n-clusters must be at least 1, got {self.n_clusters}")
+            candidates = [{"n_clusters": self.n_clusters}] if "n_clusters" in spec.grid[0] else spec.grid
+        models = [spec.make(domain, seed=self.seed, **p).fit(data) for p in candidates]
+        if len(models) > 1:
+            dev = evaluation_set(domain, "dev")
+            scores = [score(domain, dev, m.plan_observations(dev.starts, dev.goals))[0]["feasibility"] for m in models]
+            model, params = models[int(np.argmax(scores))], candidates[int(np.argmax(scores))]
+        else:
+            model, params = models[0], candidates[0]
+        plan = model.plan_observations(start[None], goal[None])[0]
+        verdict = domain.check_plans(start[None], goal[None], [plan])[0]
+        out = {"plan": None if plan is None else plan.tolist(), "feasible": bool(verdict.feasible),
+               "reason": verdict.reason, "length": None if plan is None else verdict.length, "params": params}
+        if self.json:
+            print(json.dumps(out))
+        else:
+            print(f"{self.method} ({params or 'no hyper-parameters'}) from {start.tolist()} to {goal.tolist()}:")
+            print("  no plan" if plan is None else "  " + " → ".join(
+                "(" + ", ".join(f"{v:.3f}" for v in w) + ")" for w in plan))
+            print(f"  oracle: {verdict.reason}")
+
+
+Command = Union[
+    Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
+    Annotated[Plan, tyro.conf.subcommand("plan")],
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    cmd = tyro.cli(Command, args=argv, prog="cigan", description="Causal InfoGAN: plannable representations.")
+    try:
+        cmd.run()
+    except CiganError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Training data for a 2D domain: random-walk trajectories and the pairs (o_t, o_{t+k}) they yield."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cigan.domains import PlanarDomain
+
+
+@dataclass
+class Dataset:
+    """Everything a method may learn from. Generated from one seed; identical for the same seed."""
+
+    trajectories: np.ndarray
+    """(N, T, obs_dim) random walks."""
+    o: np.ndarray
+    """(P, obs_dim) first observation of each training pair."""
+    o_next: np.ndarray
+    """(P, obs_dim) the observation k steps later."""
+    index: np.ndarray
+    """(P, 3) (trajectory, t, t + k) of each pair."""
+    seed: int
+
+    @classmethod
+    def generate(cls, domain: PlanarDomain, seed: int) -> "Dataset":
+        traj = domain.sample_trajectories(seed=seed)
+        # The pair seed is derived from, but distinct from, the walk seed so that the two streams never align.
+        o, o_next, index = domain.training_pairs(traj, seed=seed + 7919)
+        return cls(traj, o, o_next, index, seed)
+
+    @property
+    def observations(self) -> np.ndarray:
+        """All observations, (N·T, obs_dim)."""
+        return self.trajectories.reshape(-1, self.trajectories.shape[-1])

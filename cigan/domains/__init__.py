@@ -1,0 +1,32 @@
+"""The paper's 2D domains and user mazes, behind one interface (`PlanarDomain`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cigan.domains.base import KeyRegion, PlanarDomain, Verdict, Wall
+from cigan.domains.doorkey import door_key
+from cigan.domains.maze import load_maze
+from cigan.domains.tunnels import tunnels
+from cigan.errors import CiganError
+
+PAPER_DOMAINS = ("tunnels", "door-key", "rescaled-door-key")
+ASSETS = Path(__file__).resolve().parents[2] / "assets"
+
+
+def make_domain(name: str) -> PlanarDomain:
+    """'tunnels', 'door-key', 'rescaled-door-key', or 'maze:PATH' (a shipped maze also by its bare name)."""
+    if name == "tunnels":
+        return tunnels()
+    if name == "door-key":
+        return door_key(1.0)
+    if name == "rescaled-door-key":
+        return door_key(0.1)
+    if name.startswith("maze:"):
+        path = Path(name[5:])
+        shipped = ASSETS / "mazes" / f"{name[5:]}.txt"
+        return load_maze(shipped if not path.exists() and shipped.exists() else path, name)
+    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)} or maze:PATH")
+
+
+__all__ = ["PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]

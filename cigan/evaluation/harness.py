@@ -1,0 +1,87 @@
+"""The evaluation harness: fit per seed, choose hyper-parameters on dev, report every seed on test."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from cigan.data import Dataset
+from cigan.domains import PlanarDomain
+from cigan.evaluation.methods import method_spec
+from cigan.evaluation.metrics import score
+from cigan.evaluation.pairs import evaluation_set
+
+
+def _mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
+    v = [x for x in values if x is not None]
+    return (float(np.mean(v)), float(np.std(v))) if v else (None, None)
+
+
+def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: bool = False,
+             progress: bool = True) -> dict:
+    """Fit `method` once per (seed, candidate), pick the candidate with the best mean dev feasibility, and
+    score every seed's model of that candidate on the test pairs. Returns a JSON-ready dict."""
+    spec = method_spec(method)
+    dev, test = evaluation_set(domain, "dev"), evaluation_set(domain, "test")
+    seed_list = list(range(seeds)) if spec.seeded else [0]
+    models, fit_time, dev_scores = {}, {}, {}
+    bar = tqdm(total=len(seed_list) * len(spec.grid), desc=f"{method} on {domain.name}", disable=not progress,
+               leave=False)
+    for seed in seed_list:
+        data = Dataset.generate(domain, seed)
+        for c, params in enumerate(spec.grid):
+            t0 = time.perf_counter()
+            model = spec.make(domain, seed=seed, **params).fit(data)
+            fit_time[seed, c] = time.perf_counter() - t0
+            models[seed, c] = model
+            dev_scores[seed, c] = score(domain, dev, model.plan_observations(dev.starts, dev.goals))[0]["feasibility"]
+            bar.update()
+    bar.close()
+    dev_sweep = [{"params": p, "dev_feasibility_mean": float(np.mean([dev_scores[s, c] for s in seed_list])),
+                  "dev_feasibility_std": float(np.std([dev_scores[s, c] for s in seed_list]))}
+                 for c, p in enumerate(spec.grid)]
+    best = int(np.argmax([d["dev_feasibility_mean"] for d in dev_sweep]))  # ties: the first (smallest) wins
+    per_seed = []
+    for seed in seed_list:
+        model = models[seed, best]
+        t0 = time.perf_counter()
+        plans = model.plan_observations(test.starts, test.goals)
+        plan_time = time.perf_counter() - t0
+        metrics, verdicts = score(domain, test, plans)
+        entry = {"seed": seed, **metrics, "dev_feasibility": dev_scores[seed, best],
+                 "fit_time_s": fit_time[seed, best], "plan_time_s": plan_time}
+        if save_plans:
+            entry["plans"] = [{"start": s.tolist(), "goal": g.tolist(), "plan": None if p is None else p.tolist(),
+                               "feasible": v.feasible, "reason": v.reason}
+                              for s, g, p, v in zip(test.starts, test.goals, plans, verdicts)]
+        per_seed.append(entry)
+    result = {"domain": domain.name, "method": method, "split": "test", "selected": spec.grid[best],
+              "selected_on": "dev", "n_seeds": len(seed_list), "dev_sweep": dev_sweep}
+    for key in ("feasibility", "reach_rate", "no_plan_correct", "unreachable_detected", "path_length_ratio"):
+        result[f"{key}_mean"], result[f"{key}_std"] = _mean_std([e[key] for e in per_seed])
+    result["seeds"] = per_seed
+    return result
+
+
+def format_table(result: dict) -> str:
+    """The table `cigan evaluate` prints: every seed, then mean ± std, then the dev sweep."""
+
+    def pct(x):
+        return "   -  " if x is None else f"{100 * x:5.1f}%"
+
+    lines = [f"{result['method']} on {result['domain']} — test split, {result['n_seeds']} seed(s), "
+             f"selected on dev: {result['selected'] or 'no hyper-parameters'}",
+             f"{'seed':>6} {'feasible':>9} {'reach':>7} {'no-plan ok':>11} {'unreach→∅':>10} {'len ratio':>10}"]
+    for e in result["seeds"]:
+        ratio = "-" if e["path_length_ratio"] is None else f"{e['path_length_ratio']:.3f}"
+        lines.append(f"{e['seed']:>6} {pct(e['feasibility']):>9} {pct(e['reach_rate']):>7} "
+                     f"{pct(e['no_plan_correct']):>11} {pct(e['unreachable_detected']):>10} {ratio:>10}")
+    m, s = result["feasibility_mean"], result["feasibility_std"]
+    lines.append(f"{'mean':>6} {100 * m:5.1f}% ± {100 * s:.1f}")
+    if len(result["dev_sweep"]) > 1:
+        lines.append("dev sweep: " + ", ".join(
+            f"{','.join(f'{k}={v}' for k, v in d['params'].items())}: {100 * d['dev_feasibility_mean']:.1f}%"
+            for d in result["dev_sweep"]))
+    return "\n".join(lines)

@@ -1,0 +1,31 @@
+"""Small file helpers: atomic writes, so that a failed or interrupted write never leaves a broken file."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from cigan.errors import CiganError
+
+
+def write_atomic(path: str | Path, data: bytes) -> None:
+    """Write to a temporary file beside `path`, then rename it into place (atomic on POSIX)."""
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        raise CiganError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: str | Path, obj: object) -> None:
+    write_atomic(path, (json.dumps(obj, indent=1, allow_nan=False) + "\n").encode())
