@@ -49,6 +49,8 @@ class Evaluate:
         method_spec(self.method)
         if self.seeds < 1:
             raise CiganError(f"--seeds must be at least 1, got {self.seeds}")
+        if self.out is not None and not self.out.parent.is_dir():
+            raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
         result = evaluate(domain, self.method, self.seeds, save_plans=self.save_plans)
         print(format_table(result))
         if self.out is not None:

@@ -141,19 +141,22 @@ class PlanarDomain:
 
     def sample_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform free positions (key not held), with a share `start_region_fraction` inside the start regions."""
-        out = np.zeros((0, 2))
-        n_choke = int(round(self.start_region_fraction * n)) if self.start_regions else 0
-        if n_choke:
-            rects = np.array([w.rect for w in self.start_regions])
-            idx = rng.integers(len(rects), size=n_choke)
-            r = rects[idx]
-            out = np.stack([rng.uniform(r[:, 0], r[:, 1]), rng.uniform(r[:, 2], r[:, 3])], axis=1)
-        while len(out) < n:  # rejection sampling over the free area, in batches
-            cand = rng.uniform(-1, 1, size=(2 * (n - len(out)) + 16, 2))
-            if self.key is not None:
-                cand = np.concatenate([cand, np.zeros((len(cand), 1))], axis=1)
-            cand = cand[self.is_free(cand)][:, :2]
-            out = np.concatenate([out, cand[: n - len(out)]], axis=0)
+        def free_uniform(lo: np.ndarray, hi: np.ndarray, count: int) -> np.ndarray:
+            """Rejection sampling of free positions (without the key) in boxes lo..hi, in batches."""
+            got = np.zeros((0, 2))
+            while len(got) < count:
+                idx = rng.integers(len(lo), size=2 * (count - len(got)) + 16)
+                cand = rng.uniform(lo[idx], hi[idx])
+                if self.key is not None:
+                    cand = np.concatenate([cand, np.zeros((len(cand), 1))], axis=1)
+                got = np.concatenate([got, cand[self.is_free(cand)][:, :2][: count - len(got)]], axis=0)
+            return got
+
+        n_region = int(round(self.start_region_fraction * n)) if self.start_regions else 0
+        rects = np.array([w.rect for w in self.start_regions]).reshape(-1, 4)
+        in_regions = free_uniform(rects[:, [0, 2]], rects[:, [1, 3]], n_region) if n_region else np.zeros((0, 2))
+        anywhere = free_uniform(np.array([[-1.0, -1.0]]), np.array([[1.0, 1.0]]), n - n_region)
+        out = np.concatenate([in_regions, anywhere], axis=0)
         return out
 
     def sample_trajectories(self, n: int | None = None, length: int | None = None, *, seed: int) -> np.ndarray:
@@ -302,8 +305,13 @@ class PlanarDomain:
     def _check_segments(self, plan_of: np.ndarray, index: np.ndarray, a: np.ndarray, b: np.ndarray,
                         plans: list, verdicts: list) -> None:
         problems: list[tuple[np.ndarray, callable]] = []
-        off = ~in_box(b) | ~in_box(a)
-        problems.append((off, lambda s: f"waypoint {index[s] + 1} ({b[s, 0]:.3f}, {b[s, 1]:.3f}) is off the map"))
+        off_a, off_b = ~in_box(a), ~in_box(b)
+
+        def off_map(s: int) -> str:
+            w, p = (index[s], a[s]) if off_a[s] else (index[s] + 1, b[s])
+            return f"waypoint {w} ({p[0]:.3f}, {p[1]:.3f}) is off the map"
+
+        problems.append((off_a | off_b, off_map))
         hits = segments_hit_rects(a, b, self.wall_rects) if len(self.walls) else np.zeros((len(a), 0), bool)
         problems.append((hits.any(axis=1), lambda s: f"segment {index[s]} ({a[s, 0]:.3f}, {a[s, 1]:.3f}) → "
                          f"({b[s, 0]:.3f}, {b[s, 1]:.3f}) crosses wall '{self.walls[int(np.argmax(hits[s]))].name}'"))

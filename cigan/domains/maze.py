@@ -28,6 +28,9 @@ def parse_grid(text: str, source: str = "<grid>") -> np.ndarray:
         raise CiganError(f"{source}: the grid is empty, expected rows of '1'/'#' (wall) and '0'/'.' (free)")
     width = len(lines[0])
     for r, line in enumerate(lines):
+        if not line:
+            raise CiganError(f"{source}: line {r + 1} is empty, expected a row of cells (blank lines are allowed "
+                             "only at the end)")
         if len(line) != width:
             raise CiganError(f"{source}: line {r + 1} has {len(line)} cells, expected {width} like line 1 "
                              "(the grid must be rectangular)")

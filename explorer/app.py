@@ -1,0 +1,124 @@
+"""The explorer: a viser server showing what each abstraction learned, side by side, and planning where you click.
+
+Open it on tunnels with Causal InfoGAN (when a checkpoint is found) beside K-means:
+
+    python -m explorer --domain tunnels            # then open http://127.0.0.1:8080
+
+Features: the domain map with walls, door and key layers; each method's cluster map; the transition graph over
+the map and in a 3D PCA latent view with clickable state nodes; click a start and a goal and both methods plan
+at once, each walkthrough judged by the exact oracle; per-tab state; ε, colour-by, layers, camera presets,
+JSON/PNG export.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import viser
+
+from cigan.errors import CiganError
+from explorer import fitcache, pointer
+from explorer.derived import ViewCache
+from explorer.layout import MapLayout
+from explorer.registry import ModelRegistry
+from explorer.session import SessionStore, TabState
+from explorer.view import ClientView
+
+
+class Explorer:
+    """The server and what all tabs share (models, derived views); one `ClientView` per tab."""
+
+    def __init__(self, domain: str = "tunnels", *, host: str = "127.0.0.1", port: int = 8080,
+                 runs: Path | None = None, left: str | None = None, right: str | None = None,
+                 n_clusters: int | None = None, cache_dir: Path | None = fitcache.DEFAULT_DIR) -> None:
+        self.t_launch = time.perf_counter()
+        if runs is not None and not Path(runs).is_dir():
+            raise CiganError(f"--runs {str(runs)!r} is not a folder")
+        self.registry = ModelRegistry(runs=None if runs is None else Path(runs), n_clusters=n_clusters,
+                                      cache_dir=cache_dir, extra_domains=[domain])
+        d = self.registry.domain(domain)  # a bad name or maze file fails here, before the server starts
+        methods = self.registry.methods(domain)
+        default = self.registry.default_pair(domain)
+        self.methods = [left or default[0], right or default[1]]
+        for m in self.methods:
+            if m not in methods:
+                raise CiganError(f"method {m!r} is not available for {domain!r}; expected one of {', '.join(methods)}")
+        self.domain_name = domain
+        self._ready_futures = [self.registry.warm(domain)] + [self.registry.request(domain, m) for m in self.methods]
+        self.views = ViewCache()
+        self.sessions = SessionStore()
+        self.tabs: dict[int, ClientView] = {}
+        self._lock = threading.Lock()
+        self.server = viser.ViserServer(host=host, port=port, label="cigan explorer", verbose=False)
+        cam = MapLayout(d).top_camera()
+        self.server.initial_camera.position = cam.position
+        self.server.initial_camera.look_at = cam.look_at
+        self.server.initial_camera.up = cam.up
+        pointer.on_scene_click(self.server, self._on_ray)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.port}"
+
+    def wait_ready(self, timeout: float | None = None) -> float:
+        """Block until the default models are loaded and the oracle is warm; returns seconds since launch."""
+        deadline = None if timeout is None else time.perf_counter() + timeout
+        for f in self._ready_futures:
+            f.result(None if deadline is None else max(deadline - time.perf_counter(), 0.0))
+        d, data = self.registry.domain(self.domain_name), self.registry.dataset(self.domain_name).observations
+        for m in self.methods:  # cluster maps and the latent view, shared by every tab
+            self.views.get(d, m, self.registry.get(self.domain_name, m), data)
+        return time.perf_counter() - self.t_launch
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        state = self.sessions.get(client.client_id, lambda: TabState(self.domain_name, list(self.methods)))
+        view = ClientView(self, client, state)
+        with self._lock:
+            self.tabs[client.client_id] = view
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self.tabs.pop(client.client_id, None)
+        self.sessions.drop(client.client_id)
+
+    def _on_ray(self, ray: pointer.Ray) -> None:
+        with self._lock:
+            view = self.tabs.get(ray.client_id)
+        if view is not None:
+            view.on_ray(ray)
+
+    def stop(self) -> None:
+        self.server.stop()
+        self.registry.close()
+
+
+def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, runs: Path | None = None,
+         left: str | None = None, right: str | None = None, n_clusters: int | None = None) -> None:
+    """Open the explorer and serve until Ctrl-C.
+
+    Args:
+        domain: tunnels, door-key, rescaled-door-key, or maze:PATH (shipped: maze:serpentine, maze:four-rooms,
+            maze:spiral).
+        host: interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network.
+        port: port to serve on (the next free one is taken if busy).
+        runs: a folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors).
+        left: method on the left map (default: Causal InfoGAN if a checkpoint exists, else kmeans).
+        right: method on the right map (default: kmeans, or temporal-kmeans beside kmeans).
+        n_clusters: clusters of the baselines (default: the value chosen on dev in benchmarks/results, else 64).
+    """
+    app = Explorer(domain, host=host, port=port, runs=runs, left=left, right=right, n_clusters=n_clusters)
+    print(f"cigan explorer on {app.url()} — loading {', '.join(app.methods)} on {domain} …", flush=True)
+    print(f"ready in {app.wait_ready():.1f} s: click a start, then a goal", flush=True)
+    try:
+        app.server.sleep_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()

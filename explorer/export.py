@@ -1,0 +1,51 @@
+"""Export of the current plan: a JSON document a script can read back, and PNG encoding of a rendered view."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from explorer.session import TabState
+
+
+def _num(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def plan_document(state: TabState) -> dict:
+    """The selected start and goal and every method's plan and verdict (JSON-ready; inf/nan become null)."""
+    return {
+        "domain": state.domain_name,
+        "start": None if state.start is None else state.start.tolist(),
+        "goal": None if state.goal is None else state.goal.tolist(),
+        "epsilon": state.epsilon,
+        "methods": [{
+            "method": p.method,
+            "label": p.label,
+            "verdict": p.headline,
+            "feasible": bool(p.verdict.feasible),
+            "reason": p.verdict.reason,
+            "text": p.text(),
+            "length": _num(p.verdict.length),
+            "shortest": _num(p.shortest),
+            "abstract_path": None if p.states is None else [s if np.ndim(s) == 0 else list(s) for s in p.states],
+            "waypoints": None if p.waypoints is None else p.waypoints.tolist(),
+        } for p in state.plans],
+    }
+
+
+def plan_json(state: TabState) -> bytes:
+    return (json.dumps(plan_document(state), indent=1, allow_nan=False) + "\n").encode()
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """PNG of an (H, W, 3|4) uint8 image."""
+    import cv2
+
+    img = np.asarray(image, dtype=np.uint8)
+    bgr = cv2.cvtColor(img, cv2.COLOR_RGBA2BGRA if img.shape[2] == 4 else cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", bgr)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()

@@ -1,0 +1,84 @@
+"""The latent view's data: a 3D PCA projection of an embedding of encoded data points, and one node per
+abstract state (the mean projection of the points it encodes).
+
+Embedding, by what the model exposes:
+  * Causal InfoGAN: the posterior Q's parameters for each observation (bit logits, state logits or the code mean);
+  * centroid baselines: soft assignments exp(-d²/2σ²) to every centroid (σ = median nearest-centroid distance),
+    so points of neighbouring clusters sit near each other;
+  * anything else: the one-hot abstract state next to the observation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.decomposition import PCA
+
+from cigan.abstraction import Abstraction
+from explorer.graph import n_states
+
+
+def embed(model: Abstraction, obs: np.ndarray) -> np.ndarray:
+    obs = np.asarray(obs, dtype=np.float64)
+    inner = getattr(model, "model_", None)
+    if inner is not None and hasattr(inner, "posterior_params"):
+        return np.asarray(inner.posterior_params(obs), dtype=np.float64)
+    centroids = getattr(model, "centroids_", None)
+    if centroids is not None:
+        d2 = ((obs[:, None, :] - np.asarray(centroids)[None, :, :obs.shape[1]]) ** 2).sum(-1)
+        sigma2 = max(float(np.median(d2.min(axis=1))), 1e-6)
+        w = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * sigma2))
+        return w / w.sum(axis=1, keepdims=True)
+    states = np.asarray(model.encode(obs))
+    if states.ndim == 2:
+        return states.astype(np.float64)
+    return np.concatenate([np.eye(max(n_states(model), int(states.max()) + 1))[states], obs], axis=1)
+
+
+@dataclass
+class LatentView:
+    obs: np.ndarray
+    """(n, obs_dim) the data points shown."""
+    states: np.ndarray
+    """(n,) abstract state of each point ((n, dim) codes for continuous models)."""
+    points: np.ndarray
+    """(n, 3) their projection, inside [-1, 1]³."""
+    nodes: np.ndarray
+    """(K, 3) one per abstract state (NaN where no shown point encodes to it); (0, 3) for continuous models."""
+    pca: PCA
+    centre: np.ndarray
+    scale: float
+    model: Abstraction
+
+    def project(self, obs: np.ndarray) -> np.ndarray:
+        """(m, 3) projection of new observations (e.g. the clicked start and goal)."""
+        z = self.pca.transform(embed(self.model, np.atleast_2d(obs)))
+        return _pad3(z - self.centre) / self.scale
+
+
+def _pad3(z: np.ndarray) -> np.ndarray:
+    return z if z.shape[1] >= 3 else np.concatenate([z, np.zeros((len(z), 3 - z.shape[1]))], axis=1)
+
+
+def latent_view(model: Abstraction, obs: np.ndarray, max_points: int = 3000, seed: int = 0) -> LatentView:
+    """Project up to `max_points` of `obs` (a fixed random subset)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if len(obs) > max_points:
+        obs = obs[np.random.default_rng(seed).choice(len(obs), max_points, replace=False)]
+    emb = embed(model, obs)
+    pca = PCA(n_components=min(3, emb.shape[1], len(emb)), random_state=seed).fit(emb)
+    z = pca.transform(emb)
+    centre = z.mean(axis=0)
+    z = _pad3(z - centre)
+    scale = float(np.abs(z).max()) or 1.0
+    points = z / scale
+    states = np.asarray(model.encode(obs))
+    k = n_states(model)
+    nodes = np.zeros((0, 3))
+    if states.ndim == 1 and k:
+        sums = np.zeros((k, 3))
+        np.add.at(sums, states.astype(int), points)
+        counts = np.bincount(states.astype(int), minlength=k)[:, None]
+        nodes = np.divide(sums, counts, out=np.full_like(sums, np.nan), where=counts > 0)
+    return LatentView(obs, states, points, nodes, pca, centre, scale, model)

@@ -1,0 +1,83 @@
+"""One tab's control panel (`client.gui`): typed handles, built in one place. `explorer.view` wires callbacks.
+
+Markdown builders for the status and the verdicts live here too (plain strings, testable).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import viser
+
+from explorer.colouring import COLOUR_BY
+from explorer.scores import Score
+from explorer.session import MethodPlan
+
+SIDES = ("Left map", "Right map")
+
+
+@dataclass
+class Panel:
+    status: viser.GuiMarkdownHandle
+    results: viser.GuiMarkdownHandle
+    domain: viser.GuiDropdownHandle
+    methods: list[viser.GuiDropdownHandle]
+    epsilon: viser.GuiSliderHandle
+    colour_by: viser.GuiDropdownHandle
+    legend: viser.GuiMarkdownHandle
+    show_cluster_map: viser.GuiCheckboxHandle
+    show_graph: viser.GuiCheckboxHandle
+    show_data: viser.GuiCheckboxHandle
+    show_key_layer: viser.GuiCheckboxHandle
+    camera_top: viser.GuiButtonHandle
+    camera_oblique: viser.GuiButtonHandle
+    camera_latent: viser.GuiButtonHandle
+    clear: viser.GuiButtonHandle
+    export_json: viser.GuiButtonHandle
+    export_png: viser.GuiButtonHandle
+
+
+def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], labels: dict[str, str],
+                chosen: list[str], epsilon: float) -> Panel:
+    """Create every control. `labels` maps method ids to what the dropdowns show."""
+    status = gui.add_markdown("**Click a start on either map**, then a goal: both methods plan at once.")
+    results = gui.add_markdown("")
+    with gui.add_folder("Domain and methods"):
+        dom = gui.add_dropdown("Domain", options=domains, initial_value=domain)
+        pickers = [gui.add_dropdown(side, options=methods, initial_value=m, hint=", ".join(
+            f"{k}: {v}" for k, v in labels.items())) for side, m in zip(SIDES, chosen)]
+        eps = gui.add_slider("ε (edge P >)", min=0.0, max=0.5, step=0.005, initial_value=epsilon,
+                             hint="Transition-graph edges need T(s'|s) > ε; planning uses the same graph.")
+    with gui.add_folder("View"):
+        colour_by = gui.add_dropdown("Colour by", options=COLOUR_BY, initial_value=COLOUR_BY[0])
+        legend = gui.add_markdown("")
+        show_clusters = gui.add_checkbox("Cluster map", initial_value=True)
+        show_graph = gui.add_checkbox("Transition graph", initial_value=True)
+        show_data = gui.add_checkbox("Training data", initial_value=False)
+        show_key = gui.add_checkbox("'Has key' layer", initial_value=True,
+                                    hint="Door-key domains: hide the upper layer to click the lower one.")
+    with gui.add_folder("Camera"):
+        cam_top = gui.add_button("Map from above", icon=viser.Icon.MAP)
+        cam_obl = gui.add_button("Layers, oblique", icon=viser.Icon.STACK_2)
+        cam_lat = gui.add_button("Latent orbit", icon=viser.Icon.CHART_DOTS_3)
+    with gui.add_folder("Plan"):
+        clear = gui.add_button("Clear start and goal", icon=viser.Icon.ERASER)
+        export_json = gui.add_button("Export plan (JSON)", icon=viser.Icon.FILE_DOWNLOAD)
+        export_png = gui.add_button("Export view (PNG)", icon=viser.Icon.PHOTO)
+    return Panel(status, results, dom, pickers, eps, colour_by, legend, show_clusters, show_graph, show_data,
+                 show_key, cam_top, cam_obl, cam_lat, clear, export_json, export_png)
+
+
+def method_block(label: str, score: Score | None, state: str, plan: MethodPlan | None) -> str:
+    """Markdown for one map: the method, its benchmark score, and the verdict of the current plan."""
+    lines = [f"**{label}**"]
+    lines.append(f"benchmark: {score.text()}" if score else "benchmark: no results file")
+    if state:
+        lines.append(f"_{state}_")
+    if plan is not None:
+        lines.append(f"**{plan.headline}** — {plan.text()}")
+    return "  \n".join(lines)
+
+
+def results_markdown(blocks: list[str]) -> str:
+    return "\n\n".join(f"{side}: {b}" for side, b in zip(("⬅ Left", "➡ Right"), blocks))

@@ -1,0 +1,48 @@
+"""The one module that touches viser's pointer API (it has changed between versions; see shared/notes/viser.md).
+
+It turns viser click events into two plain dataclasses, `Ray` (a click anywhere in the scene) and `NodeClick`
+(a click on a clickable node, with the batched instance index), and hands them to plain callbacks. Nothing else
+in the explorer imports viser's event types.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import viser
+
+
+@dataclass(frozen=True)
+class Ray:
+    client_id: int
+    origin: np.ndarray
+    direction: np.ndarray
+    """Unit direction of the click ray, world coordinates."""
+
+
+@dataclass(frozen=True)
+class NodeClick:
+    client_id: int
+    name: str
+    instance: int | None
+    """Index of the clicked instance of a batched mesh (None for a single mesh)."""
+
+
+def on_scene_click(server: viser.ViserServer, callback: Callable[[Ray], None]) -> None:
+    """Call `callback` for every click in the 3D scene of any tab (a press without drag: orbiting still works)."""
+
+    @server.scene.on_click()  # viser 1.1.1: the parentheses are required
+    def _(event: viser.SceneClickEvent) -> None:  # sync: runs on viser's thread pool
+        d = np.asarray(event.ray_direction, dtype=np.float64)
+        callback(Ray(int(event.client_id), np.asarray(event.ray_origin, dtype=np.float64), d / np.linalg.norm(d)))
+
+
+def on_node_click(handle, callback: Callable[[NodeClick], None]) -> None:
+    """Call `callback` when the node (a mesh or batched mesh handle) is clicked."""
+    name = handle.name
+
+    @handle.on_click
+    def _(event) -> None:
+        callback(NodeClick(int(event.client_id), name, event.instance_index))

@@ -1,0 +1,201 @@
+"""Which methods the explorer can show for a domain, and the fitted models behind them, loaded lazily.
+
+Method ids:
+  * "kmeans", "temporal-kmeans", "spectral": the clustering baselines, fitted on the domain's seed-0 data with
+    the number of clusters chosen on dev (from `benchmarks/results`, else 64), cached on disk (see
+    `explorer.fitcache`) so that a second launch is instant;
+  * "cigan:PATH": a Causal InfoGAN checkpoint folder (any folder holding `config.json` + `model.safetensors`)
+    found under `assets/` or the user's `--runs` folder, loaded with `CausalInfoGAN.load`
+    (`cigan.model.checkpoint`).
+Models are shared by every browser tab; per-tab ε gives a shallow copy with its own planning graph, so no tab
+changes another's model.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cigan.abstraction import Abstraction
+from cigan.data import Dataset
+from cigan.domains import PAPER_DOMAINS, PlanarDomain, make_domain
+from cigan.errors import CiganError
+from cigan.planning import TransitionGraph
+from explorer import fitcache
+from explorer.scores import REPO, Score, load_scores
+
+ASSETS = REPO / "assets"
+BASELINES = ("kmeans", "temporal-kmeans", "spectral")
+BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral"}
+DEFAULT_CLUSTERS = 64
+CIGAN_PREFIX = "cigan:"
+
+
+def shipped_domains() -> list[str]:
+    """The paper's domains and every maze shipped in assets/mazes."""
+    mazes = sorted(p.stem for p in (ASSETS / "mazes").glob("*.txt"))
+    return [*PAPER_DOMAINS, *(f"maze:{m}" for m in mazes)]
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    path: Path
+    domain: str
+    """The domain named in its config.json."""
+    label: str
+
+
+def discover_checkpoints(roots: list[Path]) -> list[Checkpoint]:
+    """Every folder under `roots` holding config.json + model.safetensors (unreadable configs are skipped)."""
+    found: dict[Path, Checkpoint] = {}
+    for root in roots:
+        if not root.is_dir():
+            continue
+        for cfg in sorted(root.rglob("config.json")):
+            folder = cfg.parent.resolve()
+            if folder in found or not (folder / "model.safetensors").is_file():
+                continue
+            try:
+                domain = str(json.loads(cfg.read_text())["domain"])
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+            try:
+                label = str(folder.relative_to(REPO))
+            except ValueError:
+                label = str(folder)
+            found[folder] = Checkpoint(folder, domain, label)
+    return list(found.values())
+
+
+class ModelRegistry:
+    """Domains, data and fitted models, built once and shared by all tabs (thread-safe)."""
+
+    def __init__(self, *, runs: Path | None = None, n_clusters: int | None = None, seed: int = 0,
+                 cache_dir: Path | None = fitcache.DEFAULT_DIR, extra_domains: list[str] | None = None) -> None:
+        self.runs = runs
+        self.n_clusters = n_clusters
+        self.seed = seed
+        self.cache_dir = cache_dir
+        self.scores: dict[tuple[str, str], Score] = load_scores()
+        self.checkpoints = discover_checkpoints([ASSETS] + ([runs] if runs is not None else []))
+        self.domain_names = shipped_domains() + [d for d in (extra_domains or []) if d not in shipped_domains()]
+        self._lock = threading.Lock()
+        self._domains: dict[str, PlanarDomain] = {}
+        self._data: dict[str, Dataset] = {}
+        self._data_locks: dict[str, threading.Lock] = {}
+        self._models: dict[tuple[str, str], Future] = {}
+        self._eps: dict[tuple[str, str, float], Abstraction] = {}
+        self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="explorer-fit")
+
+    # ------------------------------------------------------------------ domains and methods
+    def domain(self, name: str) -> PlanarDomain:
+        with self._lock:
+            if name not in self._domains:
+                self._domains[name] = make_domain(name)
+            return self._domains[name]
+
+    def warm(self, domain_name: str) -> Future:
+        """Build the domain's oracle caches (horizon R, visibility graphs) in the background, so that the first
+        goal click is as fast as the others."""
+        def run() -> None:
+            d = self.domain(domain_name)
+            _ = d.horizon
+            p = d.sample_starts(2, np.random.default_rng(0))
+            if d.key is not None:
+                p = np.concatenate([p, [[0.0], [d.key_scale]]], axis=1)
+            d.shortest_length(p[:1], p[1:])
+        return self._pool.submit(run)
+
+    def methods(self, domain_name: str) -> list[str]:
+        """Causal InfoGAN checkpoints of this domain first, then the baselines."""
+        return [CIGAN_PREFIX + c.label for c in self.checkpoints if c.domain == domain_name] + list(BASELINES)
+
+    def default_pair(self, domain_name: str) -> tuple[str, str]:
+        """(left, right): Causal InfoGAN beside K-means when a checkpoint exists, else K-means beside temporal K-means."""
+        m = self.methods(domain_name)
+        return (m[0], "kmeans") if m[0].startswith(CIGAN_PREFIX) else ("kmeans", "temporal-kmeans")
+
+    def label(self, method: str, domain_name: str | None = None) -> str:
+        if method.startswith(CIGAN_PREFIX):
+            return f"Causal InfoGAN ({method[len(CIGAN_PREFIX):]})"
+        k = self.clusters(domain_name, method) if domain_name else None
+        return BASELINE_LABELS.get(method, method) + ("" if k is None else f" (k={k})")
+
+    def clusters(self, domain_name: str, method: str) -> int:
+        if self.n_clusters is not None:
+            return self.n_clusters
+        s = self.scores.get((domain_name, method))
+        return int(s.selected.get("n_clusters", DEFAULT_CLUSTERS)) if s else DEFAULT_CLUSTERS
+
+    def score(self, domain_name: str, method: str) -> Score | None:
+        return self.scores.get((domain_name, "cigan" if method.startswith(CIGAN_PREFIX) else method))
+
+    # ------------------------------------------------------------------ data and models
+    def dataset(self, domain_name: str) -> Dataset:
+        """The domain's seed data (the baselines' training data; the latent cloud is drawn from it), made once."""
+        with self._lock:
+            lock = self._data_locks.setdefault(domain_name, threading.Lock())
+        with lock:
+            if domain_name not in self._data:
+                self._data[domain_name] = Dataset.generate(self.domain(domain_name), self.seed)
+            return self._data[domain_name]
+
+    def request(self, domain_name: str, method: str) -> Future:
+        """Future of the fitted model; the first request starts loading or fitting it in the background."""
+        key = (domain_name, method)
+        with self._lock:
+            if key not in self._models:
+                self._models[key] = self._pool.submit(self._build, domain_name, method)
+            return self._models[key]
+
+    def get(self, domain_name: str, method: str, timeout: float | None = None) -> Abstraction:
+        return self.request(domain_name, method).result(timeout)
+
+    def with_epsilon(self, model: Abstraction, domain_name: str, method: str, epsilon: float) -> Abstraction:
+        """The model planning with edges P > epsilon: a shallow copy with its own graph (the shared one untouched)."""
+        graph = getattr(model, "graph_", None)
+        if not isinstance(graph, TransitionGraph) or abs(graph.epsilon - epsilon) < 1e-12:
+            return model
+        key = (domain_name, method, round(float(epsilon), 6))
+        with self._lock:
+            if key not in self._eps:
+                clone = copy.copy(model)
+                clone.graph_ = TransitionGraph(graph.transition, float(epsilon))
+                clone.epsilon = float(epsilon)
+                self._eps[key] = clone
+            return self._eps[key]
+
+    def _build(self, domain_name: str, method: str) -> Abstraction:
+        domain = self.domain(domain_name)
+        if method.startswith(CIGAN_PREFIX):
+            return self._load_checkpoint(domain, method[len(CIGAN_PREFIX):])
+        if method not in BASELINES:
+            raise CiganError(f"unknown method {method!r}, expected one of {', '.join(self.methods(domain_name))}")
+        k = self.clusters(domain_name, method)
+        cached = fitcache.load(self.cache_dir, domain, method, k, self.seed)
+        if cached is not None:
+            return cached
+        model = fitcache.make(domain, method, k, self.seed).fit(self.dataset(domain_name))
+        fitcache.save(self.cache_dir, domain, method, k, self.seed, model)
+        return model
+
+    def _load_checkpoint(self, domain: PlanarDomain, label: str) -> Abstraction:
+        match = [c for c in self.checkpoints if c.label == label]
+        if not match:
+            raise CiganError(f"no Causal InfoGAN checkpoint {label!r} (found: "
+                             f"{', '.join(c.label for c in self.checkpoints) or 'none'})")
+        try:
+            from cigan.causal_infogan import CausalInfoGAN  # needs cigan.model.checkpoint
+        except ImportError as e:
+            raise CiganError(f"cannot load checkpoint {label!r}: this cigan has no Causal InfoGAN loader "
+                             f"(cigan.causal_infogan / cigan.model.checkpoint: {e})") from None
+        return CausalInfoGAN.load(match[0].path, domain)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)

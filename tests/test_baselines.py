@@ -1,0 +1,153 @@
+"""Discrete planning (TransitionGraph) and the clustering baselines on small tunnels data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cigan.baselines import KMeansAbstraction, SpectralAbstraction, TemporalKMeansAbstraction
+from cigan.data import Dataset
+from cigan.planning import TransitionGraph
+
+
+# ============================================================================ TransitionGraph
+def test_dijkstra_returns_none_on_a_disconnected_graph():
+    P = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [1.0, 0.0, 0.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [0.0, 0.0, 1.0, 0.0]])
+    g = TransitionGraph(P)
+    assert g.shortest_paths(np.array([0, 0, 2]), np.array([2, 1, 3])) == [None, [0, 1], [2, 3]]
+
+
+def test_dijkstra_takes_the_maximum_probability_path_not_the_fewest_hops():
+    # 0 → 3 directly with p = 0.1, or 0 → 1 → 2 → 3 with p = 0.9 each (0.729 in all)
+    P = np.array([[0.0, 0.9, 0.0, 0.1],
+                  [0.05, 0.0, 0.9, 0.05],
+                  [0.0, 0.05, 0.0, 0.95],
+                  [0.0, 0.0, 0.0, 1.0]])
+    g = TransitionGraph(P, epsilon=0.01)
+    assert g.shortest_paths(np.array([0]), np.array([3])) == [[0, 1, 2, 3]]
+    # and it follows the edges' direction: nothing leaves state 3
+    assert g.shortest_paths(np.array([3]), np.array([0])) == [None]
+
+
+def test_probability_one_edges_are_usable():
+    """-log 1 = 0 would read as "no edge" to scipy; the weights are clipped above 0 instead."""
+    P = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    assert TransitionGraph(P).shortest_paths(np.array([0]), np.array([2])) == [[0, 1, 2]]
+
+
+def test_epsilon_drops_edges_with_probability_at_most_epsilon():
+    P = np.array([[0.0, 0.95, 0.05], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    g = TransitionGraph(P, epsilon=0.05)
+    assert not g.edges[0, 2] and g.edges[0, 1]
+    assert g.shortest_paths(np.array([0]), np.array([2])) == [None]  # P = ε is dropped
+    g = TransitionGraph(P, epsilon=0.04)
+    assert g.edges[0, 2]
+    assert g.shortest_paths(np.array([0]), np.array([2])) == [[0, 2]]
+
+
+def test_self_loops_are_never_edges_and_start_equal_goal_is_one_state():
+    P = np.array([[1.0, 0.0], [0.0, 1.0]])
+    g = TransitionGraph(P)
+    assert not g.edges.any()
+    assert g.shortest_paths(np.array([0, 1]), np.array([0, 1])) == [[0], [1]]
+    assert g.shortest_paths(np.array([0]), np.array([1])) == [None]
+
+
+def test_many_pairs_with_repeated_sources_in_one_call():
+    P = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0.5, 0.5, 0.0]])
+    g = TransitionGraph(P)
+    paths = g.shortest_paths(np.array([2, 0, 2, 0]), np.array([0, 1, 1, 0]))
+    assert paths == [[2, 0], [0, 1], [2, 1], [0]]
+    assert g.shortest_paths(np.array([], dtype=int), np.array([], dtype=int)) == []
+    assert g.n_states == 3
+
+
+def test_transition_matrix_must_be_square():
+    with pytest.raises(ValueError, match="square"):
+        TransitionGraph(np.zeros((2, 3)))
+
+
+def test_from_labels_without_and_with_self_counts():
+    labels = np.array([0, 0, 0, 0, 1, 1])
+    labels_next = np.array([0, 1, 1, 2, 1, 0])
+    g = TransitionGraph.from_labels(labels, labels_next, 4, count_self=False)
+    np.testing.assert_allclose(g.transition, [[0, 2 / 3, 1 / 3, 0], [1, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    g = TransitionGraph.from_labels(labels, labels_next, 4, count_self=True)
+    np.testing.assert_allclose(g.transition, [[1 / 4, 2 / 4, 1 / 4, 0], [1 / 2, 1 / 2, 0, 0], [0, 0, 0, 0],
+                                              [0, 0, 0, 0]])
+    assert g.epsilon == 0.05
+    # rows without data stay 0; states with no data are unreachable
+    assert g.shortest_paths(np.array([0]), np.array([3])) == [None]
+
+
+# ============================================================================ clustering baselines
+N_CLUSTERS = 16
+BASELINES = [KMeansAbstraction, TemporalKMeansAbstraction, SpectralAbstraction]
+
+
+@pytest.fixture(scope="module")
+def data(tunnels):
+    return Dataset.generate(tunnels, 0)
+
+
+@pytest.fixture(scope="module")
+def pairs(tunnels):
+    rng = np.random.default_rng(5)
+    starts, goals = tunnels.sample_starts(60, rng), tunnels.sample_starts(60, rng)
+    goals[:5] = starts[:5]  # start and goal in one cell too
+    return starts, goals
+
+
+@pytest.fixture(scope="module")
+def fitted(tunnels, data):
+    return {cls: cls(tunnels, n_clusters=N_CLUSTERS, seed=0).fit(data) for cls in BASELINES}
+
+
+@pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.__name__)
+def test_baseline_fit_and_encode(fitted, data, cls):
+    model = fitted[cls]
+    k = len(model.centroids_)
+    assert 1 <= k <= N_CLUSTERS and model.centroids_.shape == (k, 2)
+    assert model.graph_.n_states == k
+    labels = model.encode(data.o[:500])
+    assert labels.shape == (500,) and np.issubdtype(labels.dtype, np.integer)
+    assert labels.min() >= 0 and labels.max() < k
+
+
+@pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.__name__)
+def test_baseline_plans_start_at_start_end_at_goal_with_centroids_between(fitted, pairs, cls):
+    model = fitted[cls]
+    starts, goals = pairs
+    plans = model.plan_observations(starts, goals)
+    assert len(plans) == len(starts)
+    assert any(p is not None for p in plans)
+    for s, g, p in zip(starts, goals, plans):
+        if p is None:
+            continue
+        assert p.ndim == 2 and p.shape[1] == 2 and len(p) >= 3
+        assert np.array_equal(p[0], s) and np.array_equal(p[-1], g)
+        middle = p[1:-1]
+        assert all(np.any(np.all(model.centroids_ == w, axis=1)) for w in middle)
+        # the waypoints follow the abstract plan from the start's cell to the goal's cell
+        assert np.array_equal(middle[0], model.centroids_[model.encode(s[None])[0]])
+        assert np.array_equal(middle[-1], model.centroids_[model.encode(g[None])[0]])
+
+
+@pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.__name__)
+def test_baseline_same_seed_gives_identical_plans(tunnels, data, fitted, pairs, cls):
+    again = cls(tunnels, n_clusters=N_CLUSTERS, seed=0).fit(data)
+    a, b = fitted[cls].plan_observations(*pairs), again.plan_observations(*pairs)
+    assert np.array_equal(fitted[cls].centroids_, again.centroids_)
+    assert all((x is None and y is None) or (x is not None and y is not None and np.array_equal(x, y))
+               for x, y in zip(a, b))
+
+
+def test_baseline_plans_are_judged_by_the_oracle(tunnels, fitted, pairs):
+    starts, goals = pairs
+    plans = fitted[KMeansAbstraction].plan_observations(starts, goals)
+    verdicts = tunnels.check_plans(starts, goals, plans)
+    assert len(verdicts) == len(plans)
+    assert all(isinstance(v.feasible, (bool, np.bool_)) and v.reason for v in verdicts)
