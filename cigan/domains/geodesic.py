@@ -40,7 +40,7 @@ class VisibilityGraph:
         dist = np.linalg.norm(self.nodes[ii] - self.nodes[jj], axis=1)
         weights[ii[vis], jj[vis]] = dist[vis]
         weights[jj[vis], ii[vis]] = dist[vis]
-        # csgraph reads inf as "no edge" for dense input given null_value=inf.
+        # Dense csgraph input reads 0 as "no edge"; distances between distinct nodes are > 0.
         self.node_dist = shortest_path(np.where(np.isinf(weights), 0, weights), method="D", directed=False) \
             if n else np.zeros((0, 0))
 

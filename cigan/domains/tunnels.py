@@ -16,8 +16,10 @@ The tunnels are narrow (0.06) on purpose: with 0.13-wide tunnels the dense band 
 K-means into two rows whose boundary falls exactly on the meridian, and K-means then keeps the rooms apart by
 coincidence at large k (measured: 86% feasible at k = 256 on tunnels 0.13 wide; see the README).
 
-Data: 1000 walks × 100 steps, steps N(0, 0.05²), half of the walks start inside the tunnels (the chokes), pairs
-(o_t, o_{t+k}) with k ~ U{5..9}.
+Data: 1000 walks × 100 steps, steps N(0, 0.05²), pairs (o_t, o_{t+k}) with k ~ U{5..9}. Starts are biased toward
+the chokes: 10% of the walks start inside the tunnels (1.2% of the free area), the rest uniformly. With half of
+the walks starting there the tunnels became dense enough for K-means to give them rows of their own, aligned with
+the meridian, and its dev score at k = 256 swung between 41% and 85% across seeds; with 10% it stayed at 28–57%.
 """
 
 from cigan.domains.base import PlanarDomain, Wall
@@ -38,6 +40,6 @@ def tunnels() -> PlanarDomain:
         n_trajectories=1000,
         trajectory_length=100,
         start_regions=[Wall("top tunnel", -0.2, 0.2, -0.085, -0.035), Wall("bottom tunnel", -0.2, 0.2, -0.165, -0.115)],
-        start_region_fraction=0.5,
+        start_region_fraction=0.1,
         description="two unconnected rooms, each with a tunnel under a T-shaped thin obstacle",
     )
