@@ -9,6 +9,7 @@ writes one JSON per run to results/, and writes results/baselines.md with the pa
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,8 @@ class Args:
     """Folder for the JSON results and baselines.md."""
     mazes: bool = True
     """Also run the shipped mazes."""
+    table_only: bool = False
+    """Rebuild baselines.md from the JSON files already in --out, without running anything."""
 
 
 def cell(r: dict) -> str:
@@ -50,15 +53,14 @@ def main(args: Args) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     domains = list(PAPER_DOMAINS) + (list(MAZES) if args.mazes else [])
     results: dict[tuple[str, str], dict] = {}
-    baseline_time = 0.0
     for name in domains:
-        domain = make_domain(name)
-        for method in REFERENCES + BASELINES:
+        for method in REFERENCES + BASELINES if args.table_only else ():
+            results[name, method] = json.loads((args.out / f"{name.replace(':', '-')}_{method}.json").read_text())
+        domain = None if args.table_only else make_domain(name)
+        for method in () if args.table_only else REFERENCES + BASELINES:
             t0 = time.perf_counter()
             r = evaluate(domain, method, args.seeds)
             dt = time.perf_counter() - t0
-            if method in BASELINES and name in PAPER_DOMAINS:
-                baseline_time += dt
             r["wall_time_s"] = dt
             results[name, method] = r
             write_json(args.out / f"{name.replace(':', '-')}_{method}.json", r)
@@ -69,11 +71,15 @@ def main(args: Args) -> None:
              "| method | " + " | ".join(domains) + " |", "|---" * (len(domains) + 1) + "|"]
     for method in REFERENCES + BASELINES:
         lines.append(f"| {method} | " + " | ".join(cell(results[d, method]) for d in domains) + " |")
+    lines.append("| share of unreachable test pairs | " + " | ".join(
+        f"{100 * results[d, 'no-plan']['seeds'][0]['n_unreachable'] / results[d, 'no-plan']['seeds'][0]['n_pairs']:.1f}%"
+        for d in domains) + " |")
     lines += ["", "The paper (Table 1; its door-key baseline columns are dev-set numbers) and the test-set values "
               "from its source:", "", "| method | tunnels | door-key | rescaled door-key |", "|---|---|---|---|"]
     for m in BASELINES:
         lines.append(f"| {m} (Table 1) | " + " | ".join(PAPER_TABLE[m]) + " |")
         lines.append(f"| {m} (test, from the source) | " + " | ".join(PAPER_TEST[m]) + " |")
+    baseline_time = sum(results[d, m]["wall_time_s"] for d in PAPER_DOMAINS for m in BASELINES)
     lines += ["", f"Wall time of the three baselines on the three paper domains ({args.seeds} seeds, "
               f"6 values of k each, fit + dev + test): {baseline_time:.0f} s."]
     write_atomic(args.out / "baselines.md", ("\n".join(lines) + "\n").encode())

@@ -22,7 +22,16 @@ class MethodSpec:
     """False for deterministic references: one run stands for every seed."""
 
 
+def _causal_infogan(domain, seed: int = 0, **params):
+    """Causal InfoGAN with its defaults (binary latent, T's graph, edge decoder); no training progress bar
+    inside the harness's own."""
+    from cigan.causal_infogan import CausalInfoGAN  # imported here: torch costs seconds at start-up
+
+    return CausalInfoGAN(domain, seed=seed, progress=False, **params)
+
+
 METHODS: dict[str, MethodSpec] = {
+    "cigan": MethodSpec(_causal_infogan),
     "kmeans": MethodSpec(KMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
     "temporal-kmeans": MethodSpec(TemporalKMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
     "spectral": MethodSpec(SpectralAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),

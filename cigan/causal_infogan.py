@@ -1,0 +1,279 @@
+"""Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
+
+Planning graph (discrete latents):
+  * graph="model" (default; paper-faithful, §4.3): T's transition matrix, edges where T(s'|s) > ε.
+  * graph="data": P(s'|s) from counts of hard Q labels on the real training pairs (pairs that stay in one state
+    not counted), edges where P > ε. The throwaway tunnels experiment found this best (97% vs 52–65%), but on
+    this project's tunnels (thin dividers, 0.06-wide tunnels) it measured worse at ε = 0.05: a Q state that
+    straddles a wall by even 1–2% of its points puts a cross-wall edge into the counts, and T smooths such
+    rare pairs away. Dev feasibility over seeds 0–2 (15k iterations, fixed τ 0.5): model/ε 0.05 65.1%, data/ε 0.2 60.6%,
+    data/ε 0.05 22.6% (see the report that introduced this module).
+Decoders:
+  * decoder="edges" (default): for each planned edge s→s', the means of the real o and o' of the training pairs
+    whose Q labels are (s, s') — the "exit" and "entry" points of the edge. Waypoints: start, exit₁, entry₁, …,
+    goal. (97.25% in the experiment; one mean per state cuts corners, 82.8%.)
+  * decoder="generator": with one z per plan, each edge decoded as the generated pair G(z, s, s') (G1 then G2);
+    the best of `n_samples` z by the mean discriminator logit (the paper's best-of-K by D).
+  * decoder="sequential": the paper's chain o₁ = G1(z, s₁, s₂), o_{t+1} = G2(z, o_t, s_t, s_{t+1}), best of K by D.
+Continuous latents: the plan is a linear interpolation between the Q means of start and goal (`n_interp` steps),
+decoded by the generator ("edges" means "generator" there). Plans always begin at the real start and end at the
+real goal.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from cigan.abstraction import Abstraction
+from cigan.data import Dataset
+from cigan.domains import PlanarDomain
+from cigan.errors import CiganError
+from cigan.model import checkpoint
+from cigan.model.config import TrainConfig
+from cigan.model.train import CausalInfoGANModel, train
+from cigan.planning import TransitionGraph
+
+GRAPHS = ("data", "model")
+DECODERS = ("edges", "generator", "sequential")
+
+__all__ = ["CausalInfoGAN", "straddling_share", "GRAPHS", "DECODERS"]
+
+
+def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:
+    """Share of points whose abstract state lies mostly in another region (e.g. room) than the point itself.
+
+    labels: (n,) state ids; regions: (n,) region ids (for tunnels: y > -0.1). 0 means no state straddles."""
+    labels, regions = np.asarray(labels), np.asarray(regions).astype(np.int64)
+    if len(labels) == 0:
+        return 0.0
+    wrong = 0
+    for s in np.unique(labels):
+        r = regions[labels == s]
+        wrong += len(r) - np.bincount(r).max()
+    return float(wrong / len(labels))
+
+
+class CausalInfoGAN(Abstraction):
+    """Causal InfoGAN: Q's hard labels are the abstract states; Dijkstra plans over them; see the module doc.
+
+    Args:
+        domain: the planar domain.
+        seed: training seed (TrainConfig.seed).
+        graph: "model" (default) or "data" (see the module docstring).
+        decoder: "edges", "generator" or "sequential".
+        epsilon: edge threshold ε on P(s'|s) (data graph) or T(s'|s) (model graph); e⁻³ ≈ 0.05 as the authors.
+        count_self: data graph — count pairs that stay in one state (see TransitionGraph.from_labels).
+        n_samples: generator decoders — best of this many noise samples z, scored by D.
+        n_interp: continuous latent — interpolation steps between start and goal codes.
+        progress: show a tqdm bar while training.
+        log_dir: TensorBoard log folder for training (None: no logs).
+        **config: any TrainConfig field (latent, iterations, lr_g, ...).
+    """
+
+    def __init__(self, domain: PlanarDomain, *, seed: int = 0, graph: str = "model", decoder: str = "edges",
+                 epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32, n_interp: int = 10,
+                 progress: bool = True, log_dir: str | Path | None = None, **config) -> None:
+        self.domain = domain
+        self.seed = seed
+        self.graph = graph
+        self.decoder = decoder
+        self.epsilon = epsilon
+        self.count_self = count_self
+        self.n_samples = n_samples
+        self.n_interp = n_interp
+        self.progress = progress
+        self.log_dir = log_dir
+        self.config = config
+        if graph not in GRAPHS:
+            raise CiganError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+        if decoder not in DECODERS:
+            raise CiganError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
+        if "seed" in config:
+            raise CiganError("give the seed as CausalInfoGAN(seed=...), not inside the training config")
+        self.train_config = TrainConfig(seed=seed, **config).validate()
+        if graph == "model" and self.train_config.variant != "causal":
+            raise CiganError(f"graph='model' needs a transition model; variant {self.train_config.variant!r} "
+                             "has none (use graph='data')")
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, data: Dataset) -> "CausalInfoGAN":
+        model = train(self.domain, data, self.train_config, log_dir=self.log_dir, progress=self.progress)
+        return self._attach(model, self._tables(model, data))
+
+    @classmethod
+    def from_model(cls, domain: PlanarDomain, model: CausalInfoGANModel, data: Dataset, **options) -> "CausalInfoGAN":
+        """Wrap an already trained model; `data` gives the planning tables (labels of the training pairs)."""
+        self = cls(domain, seed=model.config.seed, **options, **_config_kwargs(model.config))
+        return self._attach(model, self._tables(model, data))
+
+    def with_options(self, **options) -> "CausalInfoGAN":
+        """The same trained model with other planning options (graph, decoder, epsilon, ...), without retraining."""
+        model = self._check_fitted()
+        planning = {"graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon,
+                    "count_self": self.count_self, "n_samples": self.n_samples, "n_interp": self.n_interp,
+                    "progress": self.progress, "log_dir": self.log_dir}
+        planning.update(options)
+        new = type(self)(self.domain, seed=self.seed, **planning, **self.config)
+        return new._attach(model, self.tables_)
+
+    @staticmethod
+    def _tables(model: CausalInfoGANModel, data: Dataset) -> dict[str, np.ndarray]:
+        """Planning tables from the real data: transition counts, edge exit/entry means, state means."""
+        if not model.latent.discrete:
+            return {}
+        n_states, obs_dim = model.latent.num_states, model.obs_dim
+        lab, lab_next = model.encode_index(data.o), model.encode_index(data.o_next)
+        moved = lab != lab_next
+        counts_all = np.zeros((n_states, n_states))
+        np.add.at(counts_all, (lab, lab_next), 1.0)
+        exit_sum = np.zeros((n_states, n_states, obs_dim))
+        entry_sum = np.zeros((n_states, n_states, obs_dim))
+        np.add.at(exit_sum, (lab[moved], lab_next[moved]), data.o[moved])
+        np.add.at(entry_sum, (lab[moved], lab_next[moved]), data.o_next[moved])
+        c = counts_all[..., None]
+        exits = np.divide(exit_sum, c, out=np.full_like(exit_sum, np.nan), where=c > 0)
+        entries = np.divide(entry_sum, c, out=np.full_like(entry_sum, np.nan), where=c > 0)
+        obs = data.observations
+        lab_obs = model.encode_index(obs)
+        state_counts = np.bincount(lab_obs, minlength=n_states).astype(np.float64)
+        state_sum = np.zeros((n_states, obs_dim))
+        np.add.at(state_sum, lab_obs, obs)
+        sc = state_counts[:, None]
+        state_means = np.divide(state_sum, sc, out=np.full_like(state_sum, np.nan), where=sc > 0)
+        return {"pair_counts": counts_all, "exits": exits, "entries": entries, "state_means": state_means,
+                "state_counts": state_counts}
+
+    def _attach(self, model: CausalInfoGANModel, tables: dict[str, np.ndarray]) -> "CausalInfoGAN":
+        self.model_ = model
+        self.tables_ = tables
+        self.graph_ = None
+        if model.latent.discrete:
+            if self.graph == "data":
+                counts = tables["pair_counts"].copy()
+                if not self.count_self:
+                    np.fill_diagonal(counts, 0.0)
+                rows = counts.sum(axis=1, keepdims=True)
+                p = np.divide(counts, rows, out=np.zeros_like(counts), where=rows > 0)
+                self.graph_ = TransitionGraph(p, self.epsilon)
+            else:
+                if model.config.variant != "causal":
+                    raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} "
+                                     "has none (use graph='data')")
+                with torch.no_grad():
+                    t = model.latent.transition_matrix().double().numpy()
+                self.graph_ = TransitionGraph(t, self.epsilon)
+        return self
+
+    def _check_fitted(self) -> CausalInfoGANModel:
+        if not hasattr(self, "model_"):
+            raise CiganError("this CausalInfoGAN is not trained yet: call fit(data) or CausalInfoGAN.load(...)")
+        return self.model_
+
+    # ------------------------------------------------------------------ save / load
+    def save(self, directory: str | Path) -> Path:
+        """Checkpoint the model and its planning tables (see cigan.model.checkpoint)."""
+        model = self._check_fitted()
+        extras = {k: torch.as_tensor(v) for k, v in self.tables_.items()}
+        return checkpoint.save(model, directory, extras=extras, meta={"planning": {
+            "graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon, "count_self": self.count_self,
+            "n_samples": self.n_samples, "n_interp": self.n_interp}})
+
+    @classmethod
+    def load(cls, directory: str | Path, domain: PlanarDomain, *, latent: str | None = None, **options
+             ) -> "CausalInfoGAN":
+        """Load a checkpoint saved by `save`; planning options default to the saved ones, `options` override."""
+        model = checkpoint.load(directory, domain, latent=latent)
+        planning = dict(model.meta.get("planning", {}))
+        planning.update(options)
+        self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
+        tables = {k: v.double().numpy() for k, v in model.extras.items()}
+        if model.latent.discrete and "pair_counts" not in tables:
+            raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
+        return self._attach(model, tables)
+
+    # ------------------------------------------------------------------ encode / plan / decode
+    def encode(self, obs: np.ndarray) -> np.ndarray:
+        """Hard Q labels: state indices (n,) for discrete latents, Q means (n, dim) for the continuous one."""
+        model = self._check_fitted()
+        obs = np.asarray(obs, dtype=np.float64).reshape(-1, model.obs_dim)
+        if model.latent.discrete:
+            return model.encode_index(obs)
+        return model.encode_codes(obs).double().numpy()
+
+    def plan(self, s_start: np.ndarray, s_goal: np.ndarray) -> list[Sequence | None]:
+        model = self._check_fitted()
+        if model.latent.discrete:
+            return self.graph_.shortest_paths(s_start, s_goal)
+        s_start, s_goal = np.atleast_2d(s_start), np.atleast_2d(s_goal)
+        w = np.linspace(0.0, 1.0, self.n_interp + 1)[:, None]
+        return [(1 - w) * a[None] + w * b[None] for a, b in zip(s_start, s_goal)]
+
+    def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
+        model = self._check_fitted()
+        starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
+        gen = torch.Generator().manual_seed(self.seed + 2)  # decoding is deterministic for a given model
+        out: list[np.ndarray | None] = []
+        for i, p in enumerate(paths):
+            if p is None:
+                out.append(None)
+                continue
+            if model.latent.discrete and len(p) == 1:
+                mid = np.zeros((0, model.obs_dim))
+            elif model.latent.discrete and self.decoder == "edges":
+                mid = self._edge_waypoints(list(p))
+            else:
+                codes = (model.latent.state_codes()[list(p)] if model.latent.discrete
+                         else torch.as_tensor(np.asarray(p), dtype=torch.float32))
+                mid = self._generate(codes, gen)
+            out.append(np.concatenate([starts[i:i + 1], mid, goals[i:i + 1]]))
+        return out
+
+    def _edge_waypoints(self, path: list[int]) -> np.ndarray:
+        """Exit and entry points of every edge; state means (then the generator) where an edge has no data."""
+        t = self.tables_
+        pts = []
+        for s, s_next in zip(path[:-1], path[1:]):
+            for table, state in ((t["exits"], s), (t["entries"], s_next)):
+                q = table[s, s_next]
+                if np.isnan(q).any():
+                    q = t["state_means"][state]
+                if np.isnan(q).any():
+                    q = self._generate(self.model_.latent.state_codes()[[state, state]],
+                                       torch.Generator().manual_seed(self.seed + 3))[0]
+                pts.append(q)
+        return np.asarray(pts, dtype=np.float64)
+
+    @torch.no_grad()
+    def _generate(self, codes: torch.Tensor, gen: torch.Generator) -> np.ndarray:
+        """Waypoints for a code sequence (m, dim), m ≥ 2: best of n_samples z by the mean D logit."""
+        model = self.model_
+        G, D = model.generator, model.discriminator
+        k, m = self.n_samples, codes.shape[0]
+        z = model.noise(k, gen)  # one z per candidate plan, fixed along it
+        c = codes.to(z.dtype)
+        if self.decoder == "sequential":
+            obs = [G.first(z, c[0].expand(k, -1), c[1].expand(k, -1))]
+            for j in range(m - 1):
+                obs.append(G.step(z, obs[-1], c[j].expand(k, -1), c[j + 1].expand(k, -1)))
+            seq = torch.stack(obs, 1)  # (k, m, obs_dim)
+            score = torch.stack([D(seq[:, j], seq[:, j + 1]) for j in range(m - 1)], 1).mean(1)
+        else:  # each edge as a generated pair G(z, s, s') = (exit, entry)
+            pairs = [G(z, c[j].expand(k, -1), c[j + 1].expand(k, -1)) for j in range(m - 1)]
+            seq = torch.stack([x for pair in pairs for x in pair], 1)  # (k, 2(m-1), obs_dim)
+            score = torch.stack([D(a, b) for a, b in pairs], 1).mean(1)
+        return seq[int(score.argmax())].double().numpy()
+
+    # ------------------------------------------------------------------ diagnostics
+    def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
+        """`straddling_share` of the Q labels of `obs` against their region ids (discrete latents)."""
+        return straddling_share(self.encode(obs), regions)
+
+
+def _config_kwargs(config: TrainConfig) -> dict:
+    d = config.to_dict()
+    d.pop("seed")
+    return d

@@ -1,0 +1,127 @@
+"""Training configuration of Causal InfoGAN on the 2D domains (paper Appendix B.1, plus what it leaves open).
+
+Every field says where its default comes from: the paper, the released rope code, or our tunnels experiment
+(shared/notes/tunnels-experiment.md). `TrainConfig.validate()` raises `CiganError` for impossible values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from cigan.errors import CiganError
+
+LATENTS = ("binary", "onehot", "continuous")
+VARIANTS = ("causal", "infogan", "gan")
+
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS"]
+
+
+@dataclass
+class TrainConfig:
+    """Hyper-parameters of one training run (`cigan.model.train.train`)."""
+
+    latent: str = "binary"
+    """Latent planning system: "binary" (s ∈ {0,1}^n_bits with actions, §4.3.2; the paper's 2D choice),
+    "onehot" (n_states one-hot states, §4.3.1) or "continuous" (s ∈ R^code_dim, §4.3.3)."""
+    n_bits: int = 4
+    """Binary latent: number of state bits N (2^N abstract states). Appendix B.1: 4 (3–5 similar)."""
+    n_action_bits: int = 3
+    """Binary latent: number of action bits M of the transition model. Appendix B.1: 3."""
+    n_states: int = 16
+    """One-hot latent: number of abstract states (16 matches 4 binary bits)."""
+    code_dim: int = 2
+    """Continuous latent: dimension of s (ours: 2 for planar observations; the rope model used 7)."""
+    noise_dim: int = 4
+    """Size of the generator's noise z. Appendix B.1: 4."""
+    hidden: int = 100
+    """Width of the two hidden layers of G1, G2, D and Q. Appendix B.1: 100."""
+    transition_hidden: int = 10
+    """Width of the two hidden layers of the transition MLP. Appendix B.1: 10 (the continuous T uses it too)."""
+    batch: int = 128
+    """Minibatch size, for real and for generated pairs (the paper gives none; the experiment used 128)."""
+    iterations: int = 15000
+    """Number of (D step, G+Q+T step) iterations. The experiment found a good tunnels model at 12.5–15k."""
+    lr_g: float = 3e-4
+    """Adam learning rate of G, Q and T together. The paper says 1e-4, but in the tunnels experiment that had
+    not converged after 20k iterations (17% feasible); 3× (3e-4) is the measured-better default."""
+    lr_d: float = 1e-3
+    """Adam learning rate of D. The paper says 5e-4; 3× (1e-3) is the measured-better default (see lr_g)."""
+    beta1: float = 0.5
+    """Adam β1 for both optimisers (0.5 as in the released rope code and DCGAN)."""
+    mi_weight: float = 1.0
+    """Weight of the mutual-information loss -E[log Q(s|o) + log Q(s'|o')]. Appendix B.1 weights the
+    generator, posterior and transition-consistency losses equally: 1. Ignored (0) for variant "gan"."""
+    self_consistency_weight: float = 1.0
+    """Weight of -log T(s*(o')|s*(o)) on real pairs with s* = hard Q labels (Appendix A; needed for stable
+    binary models in 2D). Only the causal variant has a T to train."""
+    soft_self_consistency: bool = False
+    """Ours, experimental (discrete latents): compute the self-consistency loss with Q's soft posteriors,
+    -Σ_ij Q(i|o) Q(j|o') log T(j|i), so that it also trains Q to label real pairs consistently with T (the hard
+    version trains T only). Off by default: measured harmful — on tunnels seed 0 it made Q degenerate (43% of the
+    points in a state lying mostly in the other room; test feasibility 20% vs 66% without it)."""
+    cont_weight: float = 0.1
+    """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
+    temperature: float = 1.0
+    """Relaxation temperature τ of the Gumbel-softmax / binary-concrete samples of s' at the start of training
+    (not in the paper; the throwaway experiment used a fixed 0.5)."""
+    temperature_final: float | None = 0.2
+    """If set, τ is annealed geometrically from `temperature` to this value over the run (None: fixed τ).
+    Measured on tunnels, seeds 0–2, 15k iterations, T's graph: τ 1.0 → 0.2 gave dev 72.0/73.5/74.3% and test
+    66.5/69.8/70.3% vs fixed τ 0.5 dev 67.8/59.0/68.5%, test 65.8/52.3/65.8%, hence the default."""
+    key_noise_std: float = 0.1
+    """Door-key domains: std of Gaussian noise added to the key dimension of real observations during
+    training, as a fraction of the domain's key_scale. The paper: ≤ 0.2·key scale (more is more stable but
+    blurs boundaries). No effect on domains without a key."""
+    residual: bool = True
+    """G2 predicts o' = o + 0.5·tanh(·) (ours; in the experiment it helped with lr ×3: 17% → 52–65% on T's
+    graph). False is the paper's plain G2."""
+    variant: str = "causal"
+    """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
+    independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
+    seed: int = 0
+    """Seeds torch (network initialisation) and the training torch.Generator (batches, noise)."""
+    num_threads: int = 1
+    """torch CPU threads during training. The experiment measured two threads no faster than one at batch 128."""
+    log_every: int = 100
+    """Record the losses (history, TensorBoard) every this many iterations."""
+
+    def validate(self) -> "TrainConfig":
+        if self.latent not in LATENTS:
+            raise CiganError(f"latent must be one of {', '.join(LATENTS)}, got {self.latent!r}")
+        if self.variant not in VARIANTS:
+            raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
+        for name in ("n_bits", "n_action_bits", "n_states", "code_dim", "noise_dim", "hidden",
+                     "transition_hidden", "batch", "iterations", "num_threads", "log_every"):
+            if int(getattr(self, name)) < 1:
+                raise CiganError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        if self.latent == "onehot" and self.n_states < 2:
+            raise CiganError(f"n_states must be ≥ 2, got {self.n_states}")
+        for name in ("lr_g", "lr_d", "temperature"):
+            if not getattr(self, name) > 0:
+                raise CiganError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.temperature_final is not None and not self.temperature_final > 0:
+            raise CiganError(f"temperature_final must be > 0, got {self.temperature_final}")
+        for name in ("mi_weight", "self_consistency_weight", "cont_weight", "key_noise_std"):
+            if getattr(self, name) < 0:
+                raise CiganError(f"{name} must be ≥ 0, got {getattr(self, name)}")
+        if not 0 <= self.beta1 < 1:
+            raise CiganError(f"beta1 must be in [0, 1), got {self.beta1}")
+        return self
+
+    def temperature_at(self, iteration: int) -> float:
+        """τ at `iteration` (geometric annealing when `temperature_final` is set)."""
+        if self.temperature_final is None or self.iterations <= 1:
+            return self.temperature
+        frac = min(max(iteration / (self.iterations - 1), 0.0), 1.0)
+        return self.temperature * (self.temperature_final / self.temperature) ** frac
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise CiganError(f"unknown training config field(s): {', '.join(unknown)}")
+        return cls(**d).validate()

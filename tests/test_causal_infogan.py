@@ -1,0 +1,138 @@
+"""Causal InfoGAN end to end on a small tunnels run: training raises the information bound, checkpoints round-trip
+and refuse bad files (cigan.model.train, cigan.model.checkpoint, cigan.causal_infogan)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cigan.causal_infogan import CausalInfoGAN, straddling_share
+from cigan.data import Dataset
+from cigan.domains import make_domain
+from cigan.errors import CiganError
+from cigan.evaluation.methods import METHODS
+from cigan.model import checkpoint
+from cigan.model.config import TrainConfig
+
+ITERATIONS = 400
+
+
+@pytest.fixture(scope="module")
+def domain():
+    return make_domain("tunnels")
+
+
+@pytest.fixture(scope="module")
+def data(domain):
+    return Dataset.generate(domain, 0)
+
+
+@pytest.fixture(scope="module")
+def fitted(domain, data):
+    return CausalInfoGAN(domain, seed=0, iterations=ITERATIONS, log_every=50, progress=False).fit(data)
+
+
+@pytest.fixture(scope="module")
+def queries(data):
+    rng = np.random.default_rng(0)
+    obs = data.observations
+    return obs[rng.choice(len(obs), 16)], obs[rng.choice(len(obs), 16)]
+
+
+def test_training_raises_the_information_bound(fitted):
+    mi = fitted.model_.history["loss_mi"]
+    assert len(mi) == ITERATIONS // 50
+    # the MI loss is minus the variational lower bound (up to the constant entropy): it must fall
+    assert mi[-1] < mi[0] - 0.5, mi
+
+
+def test_plans_begin_at_start_and_end_at_goal(fitted, queries):
+    starts, goals = queries
+    for graph in ("data", "model"):
+        for decoder in ("edges", "generator", "sequential") if graph == "data" else ("edges",):
+            a = fitted.with_options(graph=graph, decoder=decoder, n_samples=8)
+            for s, g, p in zip(starts, goals, a.plan_observations(starts, goals)):
+                if p is not None:
+                    assert p.shape[1] == 2 and np.allclose(p[0], s) and np.allclose(p[-1], g)
+
+
+def test_save_load_gives_identical_plans(fitted, data, queries, tmp_path, domain):
+    rebuilt = CausalInfoGAN.from_model(domain, fitted.model_, data)  # the tables are a function of model + data
+    for k, v in fitted.tables_.items():
+        np.testing.assert_array_equal(rebuilt.tables_[k], v)
+    fitted.save(tmp_path)
+    assert (tmp_path / "model.safetensors").is_file() and (tmp_path / "config.json").is_file()
+    loaded = CausalInfoGAN.load(tmp_path, domain)
+    starts, goals = queries
+    np.testing.assert_array_equal(loaded.encode(starts), fitted.encode(starts))
+    for a, b in zip(fitted.plan_observations(starts, goals), loaded.plan_observations(starts, goals)):
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_array_equal(a, b)
+    gen_a = CausalInfoGAN.load(tmp_path, domain, decoder="generator").plan_observations(starts, goals)
+    gen_b = CausalInfoGAN.load(tmp_path, domain, decoder="generator").plan_observations(starts, goals)
+    for a, b in zip(gen_a, gen_b):
+        assert (a is None) == (b is None) and (a is None or np.array_equal(a, b))
+
+
+def test_truncated_or_corrupted_checkpoint_raises(fitted, tmp_path, domain):
+    fitted.save(tmp_path)
+    weights = tmp_path / "model.safetensors"
+    raw = weights.read_bytes()
+    weights.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(CiganError, match="corrupted or truncated"):
+        checkpoint.load(tmp_path, domain)
+    weights.write_bytes(b"\xff" * 64)
+    with pytest.raises(CiganError, match="corrupted or truncated"):
+        checkpoint.load(tmp_path, domain)
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(CiganError, match="not a valid checkpoint config"):
+        checkpoint.load(tmp_path, domain)
+    (tmp_path / "config.json").unlink()
+    with pytest.raises(CiganError, match="not found"):
+        checkpoint.load(tmp_path, domain)
+
+
+def test_wrong_latent_domain_or_dimension_raises(fitted, tmp_path, domain):
+    fitted.save(tmp_path)
+    with pytest.raises(CiganError, match="latent"):
+        checkpoint.load(tmp_path, domain, latent="onehot")
+    with pytest.raises(CiganError, match="domain"):
+        checkpoint.load(tmp_path, make_domain("door-key"))
+    info = json.loads((tmp_path / "config.json").read_text())
+    info["config"]["hidden"] = 50  # the weights no longer fit the architecture the config describes
+    (tmp_path / "config.json").write_text(json.dumps(info))
+    with pytest.raises(CiganError, match="dimension mismatch"):
+        checkpoint.load(tmp_path, domain)
+
+
+def test_config_is_validated():
+    with pytest.raises(CiganError):
+        TrainConfig(latent="ternary").validate()
+    with pytest.raises(CiganError):
+        TrainConfig(lr_g=0).validate()
+    with pytest.raises(CiganError):
+        TrainConfig.from_dict({"no_such_field": 1})
+    cfg = TrainConfig(temperature=1.0, temperature_final=0.25, iterations=3)
+    assert cfg.temperature_at(0) == 1.0 and abs(cfg.temperature_at(2) - 0.25) < 1e-12
+
+
+def test_onehot_and_continuous_variants_run(domain, data, queries):
+    starts, goals = queries
+    for kwargs in ({"latent": "onehot", "n_states": 8}, {"latent": "continuous", "code_dim": 2},
+                   {"variant": "infogan", "graph": "data"}, {"variant": "gan", "graph": "data"}):
+        a = CausalInfoGAN(domain, seed=1, iterations=20, progress=False, n_samples=4, **kwargs).fit(data)
+        plans = a.plan_observations(starts[:5], goals[:5])
+        assert len(plans) == 5
+
+
+def test_model_graph_needs_a_transition_model(domain):
+    with pytest.raises(CiganError, match="transition model"):
+        CausalInfoGAN(domain, variant="infogan", graph="model")
+
+
+def test_straddling_share_and_registry():
+    assert straddling_share(np.array([0, 0, 0, 1, 1]), np.array([1, 1, 0, 0, 0])) == pytest.approx(0.2)
+    assert "cigan" in METHODS
