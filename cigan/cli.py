@@ -1,4 +1,4 @@
-"""The `cigan` command line: `cigan evaluate`, `cigan plan` (more subcommands join as the project grows).
+"""The `cigan` command line: `cigan evaluate`, `cigan plan`, `cigan explore`.
 
 Each subcommand is a dataclass whose field docstrings are its --help. User mistakes raise `CiganError` and are
 printed as one line, `error: ...`, with exit status 2 — never a traceback.
@@ -115,9 +115,37 @@ class Plan:
             print(f"  oracle: {verdict.reason}")
 
 
+@dataclass
+class Explore:
+    """Open the 3D explorer in the browser: cluster maps, latent view, transition graph, click to plan."""
+
+    domain: str = "tunnels"
+    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    host: str = "127.0.0.1"
+    """Interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network."""
+    port: int = 8080
+    """Port to serve on (the next free one is taken if busy)."""
+    runs: Path | None = None
+    """A folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors)."""
+    left: str | None = None
+    """Method on the left map (default: Causal InfoGAN if a checkpoint exists, else kmeans)."""
+    right: str | None = None
+    """Method on the right map (default: kmeans, or temporal-kmeans beside kmeans)."""
+    n_clusters: int | None = None
+    """Clusters of the baselines (default: the value chosen on dev in benchmarks/results, else 64)."""
+
+    def run(self) -> None:
+        # The explorer is the only part that imports viser; the library never does.
+        from explorer.app import main as explore
+
+        explore(self.domain, host=self.host, port=self.port, runs=self.runs, left=self.left, right=self.right,
+                n_clusters=self.n_clusters)
+
+
 Command = Union[
     Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
     Annotated[Plan, tyro.conf.subcommand("plan")],
+    Annotated[Explore, tyro.conf.subcommand("explore")],
 ]
 
 
