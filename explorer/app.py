@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import viser
@@ -46,13 +47,14 @@ class Explorer:
             if m not in methods:
                 raise CiganError(f"method {m!r} is not available for {domain!r}; expected one of {', '.join(methods)}")
         self.domain_name = domain
-        self._ready_futures = [self.registry.warm(domain)] + [self.registry.request(domain, m) for m in self.methods]
         self.views = ViewCache()
+        self._prep = ThreadPoolExecutor(max_workers=2, thread_name_prefix="explorer-prepare")
+        self._ready_futures = [self.registry.warm(domain)] + [self._prep.submit(self._prepare, m) for m in self.methods]
         self.sessions = SessionStore()
         self.tabs: dict[int, ClientView] = {}
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label="cigan explorer", verbose=False)
-        cam = MapLayout(d).top_camera()
+        cam = MapLayout(d).default_camera()
         self.server.initial_camera.position = cam.position
         self.server.initial_camera.look_at = cam.look_at
         self.server.initial_camera.up = cam.up
@@ -72,10 +74,13 @@ class Explorer:
         deadline = None if timeout is None else time.perf_counter() + timeout
         for f in self._ready_futures:
             f.result(None if deadline is None else max(deadline - time.perf_counter(), 0.0))
-        d, data = self.registry.domain(self.domain_name), self.registry.dataset(self.domain_name).observations
-        for m in self.methods:  # cluster maps and the latent view, shared by every tab
-            self.views.get(d, m, self.registry.get(self.domain_name, m), data)
         return time.perf_counter() - self.t_launch
+
+    def _prepare(self, method: str) -> None:
+        """Load or fit a default model and compute its cluster maps and latent view (shared by every tab)."""
+        model = self.registry.get(self.domain_name, method)
+        self.views.get(self.registry.domain(self.domain_name), method, model,
+                       self.registry.dataset(self.domain_name).observations)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         state = self.sessions.get(client.client_id, lambda: TabState(self.domain_name, list(self.methods)))
@@ -85,7 +90,9 @@ class Explorer:
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
-            self.tabs.pop(client.client_id, None)
+            view = self.tabs.pop(client.client_id, None)
+        if view is not None:
+            view.closed = True
         self.sessions.drop(client.client_id)
 
     def _on_ray(self, ray: pointer.Ray) -> None:
@@ -95,7 +102,11 @@ class Explorer:
             view.on_ray(ray)
 
     def stop(self) -> None:
+        with self._lock:
+            for view in self.tabs.values():
+                view.closed = True  # late model-ready callbacks draw nothing
         self.server.stop()
+        self._prep.shutdown(wait=False, cancel_futures=True)
         self.registry.close()
 
 

@@ -3,6 +3,7 @@ the cluster map of each key layer, the latent view, the state centres and a samp
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from dataclasses import dataclass
 
@@ -15,8 +16,8 @@ from explorer.graph import n_states, state_centres
 from explorer.latent import LatentView, latent_view
 from explorer.layout import MapLayout
 
-RASTER = 160
-"""Cluster-map resolution (cells per side); 160² encodes in ~50 ms for k = 256."""
+RASTER = 128
+"""Cluster-map resolution (cells per side); 128² encodes in ~0.2 s for k = 256 on two cores."""
 DATA_POINTS = 3000
 """Training observations shown in the data cloud and the latent view."""
 
@@ -38,7 +39,22 @@ def sample_data(observations: np.ndarray, n: int = DATA_POINTS, seed: int = 0) -
     return observations[np.random.default_rng(seed).choice(len(observations), n, replace=False)]
 
 
+def _one_blas_thread():
+    """BLAS limited to one thread: on a busy machine multi-threaded OpenBLAS spins and a 1000×256 SVD took
+    5.4 s instead of 0.05 s (measured on two shared cores)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # threadpoolctl comes with scikit-learn; without it, run as is
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray) -> ModelViews:
+    with _one_blas_thread():
+        return _model_views(domain, model, data_obs)
+
+
+def _model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray) -> ModelViews:
     layout = MapLayout(domain)
     k = n_states(model)
     images = [cluster_raster(domain, model, layer.key, RASTER, k or None) for layer in layout.layers]

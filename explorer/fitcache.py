@@ -17,19 +17,25 @@ from pathlib import Path
 import numpy as np
 
 from cigan.abstraction import Abstraction
-from cigan.baselines import KMeansAbstraction, SpectralAbstraction, TemporalKMeansAbstraction
 from cigan.domains import PlanarDomain
 from cigan.io import write_atomic
 from cigan.planning import TransitionGraph
 
 VERSION = 1
 DEFAULT_DIR = Path(os.environ.get("CIGAN_CACHE", Path.home() / ".cache" / "cigan")) / "explorer"
-CLASSES = {"kmeans": KMeansAbstraction, "temporal-kmeans": TemporalKMeansAbstraction, "spectral": SpectralAbstraction}
+SHIPPED = Path(__file__).resolve().parents[1] / "assets" / "baselines"
+"""Read-only fits shipped with the repository (written by `python -m explorer.fitcache`), tried after the cache."""
 CACHEABLE = ("kmeans", "temporal-kmeans")
 
 
 def make(domain: PlanarDomain, method: str, n_clusters: int, seed: int) -> Abstraction:
-    return CLASSES[method](domain, n_clusters=n_clusters, seed=seed)
+    """An unfitted baseline. cigan.baselines is imported here, not at import time: it pulls in scikit-learn
+    (~1.7 s on two cores), which the explorer should not pay before its server is up."""
+    from cigan.baselines import KMeansAbstraction, SpectralAbstraction, TemporalKMeansAbstraction
+
+    classes = {"kmeans": KMeansAbstraction, "temporal-kmeans": TemporalKMeansAbstraction,
+               "spectral": SpectralAbstraction}
+    return classes[method](domain, n_clusters=n_clusters, seed=seed)
 
 
 def fingerprint(domain: PlanarDomain) -> str:
@@ -68,8 +74,31 @@ def save(cache_dir: Path | None, domain: PlanarDomain, method: str, k: int, seed
     try:
         cache_dir.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
-        np.savez(buf, centroids=model.centroids_, transition=model.graph_.transition,
-                 epsilon=np.float64(model.graph_.epsilon))
+        np.savez_compressed(buf, centroids=model.centroids_, transition=model.graph_.transition,
+                            epsilon=np.float64(model.graph_.epsilon))  # mostly-zero transitions: ~20× smaller
         write_atomic(_path(cache_dir, domain, method, k, seed), buf.getvalue())
     except OSError:
         pass
+
+
+def main(out: Path = SHIPPED, domains: list[str] | None = None, methods: tuple[str, ...] = CACHEABLE) -> None:
+    """Write the explorer's default baseline fits (k chosen on dev, seed 0) for every shipped domain into `out`,
+    so that a fresh clone opens without fitting. Reuses the user cache where it holds a fit."""
+    from explorer.registry import ModelRegistry
+
+    registry = ModelRegistry()
+    for name in domains or registry.domain_names:
+        domain = registry.domain(name)
+        for method in methods:
+            k = registry.clusters(name, method)
+            model = registry.get(name, method)
+            save(out, domain, method, k, registry.seed, model)
+            path = _path(out, domain, method, k, registry.seed)
+            print(f"{name} {method} k={k}: {path} ({path.stat().st_size // 1024} KB)", flush=True)
+    registry.close()
+
+
+if __name__ == "__main__":
+    import tyro
+
+    tyro.cli(main)

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.decomposition import PCA
 
 from cigan.abstraction import Abstraction
 from explorer.graph import n_states
@@ -46,15 +45,29 @@ class LatentView:
     """(n, 3) their projection, inside [-1, 1]³."""
     nodes: np.ndarray
     """(K, 3) one per abstract state (NaN where no shown point encodes to it); (0, 3) for continuous models."""
-    pca: PCA
+    mean: np.ndarray
+    """PCA: the embedding's mean and (3, D) principal axes."""
+    axes: np.ndarray
     centre: np.ndarray
     scale: float
     model: Abstraction
 
     def project(self, obs: np.ndarray) -> np.ndarray:
         """(m, 3) projection of new observations (e.g. the clicked start and goal)."""
-        z = self.pca.transform(embed(self.model, np.atleast_2d(obs)))
+        z = (embed(self.model, np.atleast_2d(obs)) - self.mean) @ self.axes.T
         return _pad3(z - self.centre) / self.scale
+
+
+def pca_axes(emb: np.ndarray, n: int = 3, max_fit: int = 1000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and top-n principal axes (n', D), n' = min(n, D), from an SVD of at most `max_fit` points; each
+    axis's sign is fixed (largest loading positive) so the view does not flip between runs."""
+    fit_on = emb if len(emb) <= max_fit else emb[np.random.default_rng(seed + 1).choice(len(emb), max_fit,
+                                                                                        replace=False)]
+    mean = fit_on.mean(axis=0)
+    _, _, vt = np.linalg.svd(fit_on - mean, full_matrices=False)
+    axes = vt[:min(n, vt.shape[0])]
+    signs = np.sign(axes[np.arange(len(axes)), np.abs(axes).argmax(axis=1)])
+    return mean, axes * np.where(signs == 0, 1.0, signs)[:, None]
 
 
 def _pad3(z: np.ndarray) -> np.ndarray:
@@ -67,8 +80,8 @@ def latent_view(model: Abstraction, obs: np.ndarray, max_points: int = 3000, see
     if len(obs) > max_points:
         obs = obs[np.random.default_rng(seed).choice(len(obs), max_points, replace=False)]
     emb = embed(model, obs)
-    pca = PCA(n_components=min(3, emb.shape[1], len(emb)), random_state=seed).fit(emb)
-    z = pca.transform(emb)
+    mean, axes = pca_axes(emb, seed=seed)
+    z = (emb - mean) @ axes.T
     centre = z.mean(axis=0)
     z = _pad3(z - centre)
     scale = float(np.abs(z).max()) or 1.0
@@ -81,4 +94,4 @@ def latent_view(model: Abstraction, obs: np.ndarray, max_points: int = 3000, see
         np.add.at(sums, states.astype(int), points)
         counts = np.bincount(states.astype(int), minlength=k)[:, None]
         nodes = np.divide(sums, counts, out=np.full_like(sums, np.nan), where=counts > 0)
-    return LatentView(obs, states, points, nodes, pca, centre, scale, model)
+    return LatentView(obs, states, points, nodes, mean, axes, centre, scale, model)

@@ -109,7 +109,7 @@ class MapLayout:
         return near
 
     # ------------------------------------------------------------------ cameras
-    def top_camera(self, aspect: float = 16 / 9, fov: float = DEFAULT_FOV, fill: float = 0.72,
+    def top_camera(self, aspect: float = 16 / 9, fov: float = DEFAULT_FOV, fill: float = 0.66,
                    left: float = 0.03) -> CameraPreset:
         """Straight down on the map copies (+y up on screen), filling `fill` of the width from `left`, which
         leaves the right of the canvas to the GUI panel."""
@@ -122,15 +122,34 @@ class MapLayout:
         cx = float(np.mean(self.centres_x) + shift)
         return CameraPreset((cx, 0.0, top + float(h)), (cx, 0.0, top), (0.0, 1.0, 0.0))
 
+    def default_camera(self) -> CameraPreset:
+        """From above for flat domains; oblique where two key layers are stacked."""
+        return self.top_camera() if len(self.layers) == 1 else self.oblique_camera()
+
     def oblique_camera(self) -> CameraPreset:
         """From the front and above: both key layers visible."""
-        return CameraPreset((0.6, -4.6, 3.6), (0.6, 0.0, float(self.layers[-1].z) / 2), (0.0, 0.0, 1.0))
+        z = float(self.layers[-1].z) / 2
+        return CameraPreset((0.55, -3.2, 2.4 + z), (0.55, 0.15, z), (0.0, 0.0, 1.0))
 
     def latent_camera(self) -> CameraPreset:
         """Looking at the latent views from the front, a good start to orbit them."""
         c = np.mean([self.latent_origin(i) for i in range(self.n_maps)], axis=0)
-        return CameraPreset((float(c[0]) + 0.6, float(c[1]) - 4.2, float(c[2]) + 2.2), tuple(float(v) for v in c),
-                            (0.0, 0.0, 1.0))
+        look = (float(c[0]) + 0.5, float(c[1]), float(c[2]))  # a little right of centre: the panel is on the right
+        return CameraPreset((look[0], look[1] - 3.3, look[2] + 1.7), look, (0.0, 0.0, 1.0))
+
+
+CLICK_LAYERS = ("top visible layer", "no key", "has key")
+
+
+def pickable_layers(n_layers: int, show_key_layer: bool, choice: str = CLICK_LAYERS[0]) -> list[int]:
+    """Which layers a click may land on: the chosen one, or every visible one (the top one wins)."""
+    if n_layers == 1:
+        return [0]
+    if choice == "no key":
+        return [0]
+    if choice == "has key":
+        return [1]
+    return [0, 1] if show_key_layer else [0]
 
 
 def world_to_pixel(x: float, y: float, z: float, camera_position, fov: float, aspect: float, width: int,

@@ -8,10 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import viser
+from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
 from explorer.colouring import COLOUR_BY
+from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
 from explorer.session import MethodPlan
+from explorer.training import LATENTS
 
 SIDES = ("Left map", "Right map")
 
@@ -29,12 +32,18 @@ class Panel:
     show_graph: viser.GuiCheckboxHandle
     show_data: viser.GuiCheckboxHandle
     show_key_layer: viser.GuiCheckboxHandle
+    click_layer: viser.GuiDropdownHandle
     camera_top: viser.GuiButtonHandle
     camera_oblique: viser.GuiButtonHandle
     camera_latent: viser.GuiButtonHandle
     clear: viser.GuiButtonHandle
     export_json: viser.GuiButtonHandle
     export_png: viser.GuiButtonHandle
+    train_latent: viser.GuiDropdownHandle
+    train_iterations: viser.GuiNumberHandle
+    train_start: viser.GuiButtonHandle
+    train_progress: GuiProgressBarHandle
+    train_status: viser.GuiMarkdownHandle
 
 
 def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], labels: dict[str, str],
@@ -55,7 +64,9 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
         show_graph = gui.add_checkbox("Transition graph", initial_value=True)
         show_data = gui.add_checkbox("Training data", initial_value=False)
         show_key = gui.add_checkbox("'Has key' layer", initial_value=True,
-                                    hint="Door-key domains: hide the upper layer to click the lower one.")
+                                    hint="Door-key domains: hide the upper layer to see the lower one.")
+        click_layer = gui.add_dropdown("Clicks land on", options=CLICK_LAYERS, initial_value=CLICK_LAYERS[0],
+                                       hint="Door-key domains: the key layer that map clicks select.")
     with gui.add_folder("Camera"):
         cam_top = gui.add_button("Map from above", icon=viser.Icon.MAP)
         cam_obl = gui.add_button("Layers, oblique", icon=viser.Icon.STACK_2)
@@ -64,8 +75,17 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
         clear = gui.add_button("Clear start and goal", icon=viser.Icon.ERASER)
         export_json = gui.add_button("Export plan (JSON)", icon=viser.Icon.FILE_DOWNLOAD)
         export_png = gui.add_button("Export view (PNG)", icon=viser.Icon.PHOTO)
+    with gui.add_folder("Train Causal InfoGAN", expand_by_default=False):
+        train_latent = gui.add_dropdown("Latent", options=LATENTS, initial_value=LATENTS[0])
+        train_iterations = gui.add_number("Iterations", initial_value=3000, min=1, max=100000, step=100,
+                                          hint="The shipped models use 15000 (paper Appendix B.1 and our tunnels "
+                                               "experiment); 3000 takes about a minute on one core.")
+        train_start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
+        train_progress = gui.add_progress_bar(100.0, animated=True, visible=False)  # running, not a count
+        train_status = gui.add_markdown("")
     return Panel(status, results, dom, pickers, eps, colour_by, legend, show_clusters, show_graph, show_data,
-                 show_key, cam_top, cam_obl, cam_lat, clear, export_json, export_png)
+                 show_key, click_layer, cam_top, cam_obl, cam_lat, clear, export_json, export_png, train_latent,
+                 train_iterations, train_start, train_progress, train_status)
 
 
 def method_block(label: str, score: Score | None, state: str, plan: MethodPlan | None) -> str:

@@ -3,7 +3,7 @@
 Method ids:
   * "kmeans", "temporal-kmeans", "spectral": the clustering baselines, fitted on the domain's seed-0 data with
     the number of clusters chosen on dev (from `benchmarks/results`, else 64), cached on disk (see
-    `explorer.fitcache`) so that a second launch is instant;
+    `explorer.fitcache`) so that a second launch is instant — or read from `assets/baselines` when shipped;
   * "cigan:PATH": a Causal InfoGAN checkpoint folder (any folder holding `config.json` + `model.safetensors`)
     found under `assets/` or the user's `--runs` folder, loaded with `CausalInfoGAN.load`
     (`cigan.model.checkpoint`).
@@ -112,18 +112,31 @@ class ModelRegistry:
             d.shortest_length(p[:1], p[1:])
         return self._pool.submit(run)
 
+    def add_checkpoint(self, folder: Path, domain_name: str) -> str:
+        """Register a checkpoint saved while the explorer runs (panel training); returns its method id."""
+        folder = Path(folder).resolve()
+        try:
+            label = str(folder.relative_to(REPO))
+        except ValueError:
+            label = str(folder)
+        with self._lock:
+            if all(c.path != folder for c in self.checkpoints):
+                self.checkpoints.append(Checkpoint(folder, domain_name, label))
+        return CIGAN_PREFIX + label
+
     def methods(self, domain_name: str) -> list[str]:
         """Causal InfoGAN checkpoints of this domain first, then the baselines."""
         return [CIGAN_PREFIX + c.label for c in self.checkpoints if c.domain == domain_name] + list(BASELINES)
 
     def default_pair(self, domain_name: str) -> tuple[str, str]:
-        """(left, right): Causal InfoGAN beside K-means when a checkpoint exists, else K-means beside temporal K-means."""
+        """(left, right): Causal InfoGAN beside K-means when a checkpoint exists, else K-means beside temporal
+        K-means."""
         m = self.methods(domain_name)
         return (m[0], "kmeans") if m[0].startswith(CIGAN_PREFIX) else ("kmeans", "temporal-kmeans")
 
     def label(self, method: str, domain_name: str | None = None) -> str:
         if method.startswith(CIGAN_PREFIX):
-            return f"Causal InfoGAN ({method[len(CIGAN_PREFIX):]})"
+            return f"Causal InfoGAN ({Path(method[len(CIGAN_PREFIX):]).name})"
         k = self.clusters(domain_name, method) if domain_name else None
         return BASELINE_LABELS.get(method, method) + ("" if k is None else f" (k={k})")
 
@@ -178,7 +191,8 @@ class ModelRegistry:
         if method not in BASELINES:
             raise CiganError(f"unknown method {method!r}, expected one of {', '.join(self.methods(domain_name))}")
         k = self.clusters(domain_name, method)
-        cached = fitcache.load(self.cache_dir, domain, method, k, self.seed)
+        cached = fitcache.load(self.cache_dir, domain, method, k, self.seed) or \
+            fitcache.load(fitcache.SHIPPED, domain, method, k, self.seed)
         if cached is not None:
             return cached
         model = fitcache.make(domain, method, k, self.seed).fit(self.dataset(domain_name))

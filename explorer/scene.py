@@ -14,7 +14,7 @@ from explorer.graph import Edges, edge_colours, segments, strength_class
 from explorer.layout import LATENT_HALF, MapLayout
 
 FLOOR = (236, 236, 232)
-WALL_HEIGHT = 0.06
+WALL_HEIGHT = 0.02
 FEASIBLE, INFEASIBLE = (20, 160, 60), (215, 40, 40)
 START, GOAL = (30, 110, 230), (235, 120, 20)
 THICKNESS = (1.5, 3.0, 5.0)  # screen px per edge-strength class
@@ -89,6 +89,13 @@ def draw_domain(scene, layout: MapLayout, i: int) -> None:
                             font_screen_scale=0.8, anchor="top-left")
 
 
+def draw_title(scene, layout: MapLayout, i: int, text: str):
+    """The method's name and verdict above map copy i."""
+    return scene.add_label(f"{names.map(i)}/title", text, position=(layout.centres_x[i] - 1.0, 1.04,
+                                                                    float(layout.layers[-1].z)),
+                           font_screen_scale=1.1, anchor="bottom-left")
+
+
 def draw_cluster_map(scene, layout: MapLayout, i: int, li: int, image: np.ndarray, visible: bool = True):
     cx, z = layout.centres_x[i], layout.layers[li].z
     return scene.add_image(f"{names.layer(i, li)}/clusters", image=image, render_width=2.0, render_height=2.0,
@@ -156,7 +163,7 @@ def draw_plan(scene, layout: MapLayout, i: int, start, goal, waypoints: np.ndarr
 
 
 def draw_latent(scene, layout: MapLayout, i: int, points: np.ndarray, colours: np.ndarray, nodes: np.ndarray,
-                node_colours: np.ndarray, edges: Edges | None, show_graph: bool):
+                node_colours: np.ndarray, edges: Edges | None, show_graph: bool, title: str = ""):
     """The latent cloud, a wire cube around it, graph edges and clickable nodes; returns (nodes handle or None,
     the abstract state of each node instance)."""
     base = names.latent(i)
@@ -165,6 +172,8 @@ def draw_latent(scene, layout: MapLayout, i: int, points: np.ndarray, colours: n
     h = LATENT_HALF
     scene.add_box(f"{base}/frame", color=(150, 150, 160), dimensions=(2 * h, 2 * h, 2 * h), wireframe=True,
                   position=tuple(o))
+    scene.add_label(f"{base}/title", title, position=(o[0] - h, o[1] - h, o[2] + h), font_screen_scale=1.0,
+                    anchor="bottom-left")
     scene.add_point_cloud(f"{base}/points", points=(o + h * points).astype(np.float32), colors=colours,
                           point_size=0.02, point_shape="circle", precision="float32")
     ok = np.isfinite(nodes).all(axis=1) if len(nodes) else np.zeros(0, bool)
@@ -175,7 +184,7 @@ def draw_latent(scene, layout: MapLayout, i: int, points: np.ndarray, colours: n
     v, f = icosahedron()
     pos = (o + h * nodes[ok]).astype(np.float32)
     handle = scene.add_batched_meshes_simple(
-        f"{base}/nodes", vertices=(0.035 * v).astype(np.float32), faces=f,
+        f"{base}/nodes", vertices=(0.05 * v).astype(np.float32), faces=f,
         batched_wxyzs=np.tile(np.array([1.0, 0, 0, 0], np.float32), (len(pos), 1)), batched_positions=pos,
         batched_colors=node_colours[ok])
     return handle, np.flatnonzero(ok)  # instance index → abstract state
@@ -189,7 +198,8 @@ def draw_latent_path(scene, layout: MapLayout, i: int, nodes: np.ndarray, states
     o, h = layout.latent_origin(i), LATENT_HALF
     if ends is not None:
         for name, p, c in (("start", ends[0], START), ("goal", ends[1], GOAL)):
-            draw_marker(scene, f"{base}/{name}", o + h * p, c, radius=0.03)
+            if np.isfinite(p).all():  # no goal yet: NaN
+                draw_marker(scene, f"{base}/{name}", o + h * p, c, radius=0.03)
     if states is None or len(nodes) == 0:
         return
     idx = [int(s) for s in states if isinstance(s, (int, np.integer)) or np.ndim(s) == 0]

@@ -99,6 +99,8 @@ class TabState:
     show_graph: bool = True
     show_cluster_map: bool = True
     show_key_layer: bool = True
+    click_layer: str = "top visible layer"
+    """Door-key domains: which key layer a map click lands on (see explorer.layout.CLICK_LAYERS)."""
     start: np.ndarray | None = None
     goal: np.ndarray | None = None
     plans: list[MethodPlan] = field(default_factory=list)

@@ -15,13 +15,14 @@ import numpy as np
 import viser
 
 from cigan.errors import CiganError
-from explorer import export, pointer, scene
+from explorer import controls, export, pointer, scene
 from explorer.colouring import colour_points, legend, palette
 from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
-from explorer.layout import LATENT_HALF, CameraPreset, MapLayout
+from explorer.layout import LATENT_HALF, CameraPreset, MapLayout, pickable_layers
 from explorer.panel import build_panel, method_block, results_markdown
 from explorer.session import TabState, plan_all
+from explorer.training import TrainJob, start_training
 
 if TYPE_CHECKING:
     from explorer.app import Explorer
@@ -37,17 +38,22 @@ class ClientView:
         """Per map: "loading …" or an error while its model is not drawn."""
         self.node_states: list[np.ndarray] = [np.zeros(0, int), np.zeros(0, int)]
         self.layer_frames: list = []
+        self.titles: list = []
+        """The label above each map: method name and verdict."""
         self.last_goal_ms: float | None = None
         """Server time of the last goal click: pick, plan with both methods, judge, draw (milliseconds)."""
         self.last_png: np.ndarray | None = None
         self.plans_drawn = threading.Event()
+        self.train_job: TrainJob | None = None
         self._gen = 0
         self._muted = False
+        self.closed = False
+        """Set when the tab disconnects: late model-ready callbacks then draw nothing."""
         s = state
         self.panel = build_panel(client.gui, domains=self.registry.domain_names, domain=s.domain_name,
                                  methods=self.registry.methods(s.domain_name), labels=self._labels(),
                                  chosen=s.methods, epsilon=0.05 if s.epsilon is None else s.epsilon)
-        self._wire()
+        controls.wire(self)
         self.load_domain()
 
     # ------------------------------------------------------------------ helpers
@@ -56,7 +62,8 @@ class ClientView:
         return self.registry.domain(self.state.domain_name)
 
     def _labels(self) -> dict[str, str]:
-        return {m: self.registry.label(m, self.state.domain_name) for m in self.registry.methods(self.state.domain_name)}
+        d = self.state.domain_name
+        return {m: self.registry.label(m, d) for m in self.registry.methods(d)}
 
     def _model(self, i: int):
         v = self.views[i]
@@ -79,6 +86,7 @@ class ClientView:
     def load_domain(self) -> None:
         with self.state.lock:
             self._gen += 1
+            self.views = [None, None]
             d = self.domain
             self.layout = MapLayout(d)
             sc = self.client.scene
@@ -89,36 +97,43 @@ class ClientView:
                                   for li in range(len(self.layout.layers))] for i in range(2)]
             for i in range(2):
                 scene.draw_domain(sc, self.layout, i)
+            self.titles = [scene.draw_title(sc, self.layout, i, "") for i in range(2)]
             self.state.clear()
-            self.views = [None, None]
+            keyed = len(self.layout.layers) > 1
+            self.panel.show_key_layer.visible = keyed
+            self.panel.click_layer.visible = keyed
             for i in range(2):
                 self._request(i)
             self._update_panel()
 
     def _request(self, i: int) -> None:
-        method, gen = self.state.methods[i], self._gen
-        self.notes[i] = f"loading {self.registry.label(method, self.state.domain_name)} …"
-        fut = self.registry.request(self.state.domain_name, method)
+        method, domain_name, gen = self.state.methods[i], self.state.domain_name, self._gen
+        self.notes[i] = f"loading {self.registry.label(method, domain_name)} …"
+        try:
+            fut = self.registry.request(domain_name, method)
+        except RuntimeError:  # the server is shutting down
+            return
+        args = (i, method, domain_name, gen, fut)
         if fut.done():
-            self._ready(i, method, gen, fut)
+            self._ready(*args)
         else:
-            fut.add_done_callback(lambda f: threading.Thread(target=self._ready, args=(i, method, gen, f),
-                                                             daemon=True).start())
+            fut.add_done_callback(lambda _f: threading.Thread(target=self._ready, args=args, daemon=True).start())
 
-    def _ready(self, i: int, method: str, gen: int, fut) -> None:
+    def _ready(self, i: int, method: str, domain_name: str, gen: int, fut) -> None:
         try:
             model = fut.result()
-            views = self.app.views.get(self.domain, method, model, self.registry.dataset(self.state.domain_name)
-                                       .observations)
-        except (CiganError, ValueError, OSError) as e:
+            views = self.app.views.get(self.registry.domain(domain_name), method, model,
+                                       self.registry.dataset(domain_name).observations)
+        except Exception as e:  # noqa: BLE001 -- any failure to load is shown on the map, never a dead tab
+            why = str(e) if isinstance(e, CiganError) else f"{type(e).__name__}: {e}"
             with self.state.lock:
                 if gen == self._gen and self.state.methods[i] == method:
-                    self.notes[i] = f"could not load: {e}"
+                    self.notes[i] = f"could not load: {why}"
                     self._update_panel()
             return
         with self.state.lock:
-            if gen != self._gen or self.state.methods[i] != method:
-                return  # the tab moved on while this model loaded
+            if self.closed or gen != self._gen or self.state.methods[i] != method:
+                return  # the tab closed or moved on while this model loaded
             self.views[i], self.notes[i] = views, ""
             if self.state.goal is not None:
                 self._plan()
@@ -128,7 +143,7 @@ class ClientView:
     # ------------------------------------------------------------------ drawing
     def _draw_model(self, i: int) -> None:
         v, s, sc, lay = self.views[i], self.state, self.client.scene, self.layout
-        if v is None:
+        if v is None or self.closed:
             return
         with self.client.atomic():
             for li in range(len(lay.layers)):
@@ -140,7 +155,9 @@ class ClientView:
             g = transition_graph(self._model(i))
             edges = None if g is None else extract_edges(g.transition, g.epsilon)
             handle, self.node_states[i] = scene.draw_latent(sc, lay, i, lv.points, colours, lv.nodes,
-                                                            palette(max(v.n_states, 1)), edges, s.show_graph)
+                                                            palette(max(v.n_states, 1)), edges, s.show_graph,
+                                                            f"{self.registry.label(s.methods[i], s.domain_name)}: "
+                                                            "latent view (PCA)")
             if handle is not None:
                 pointer.on_node_click(handle, lambda click, i=i: self.on_node(i, click))
             self._draw_plan(i)
@@ -174,6 +191,12 @@ class ClientView:
         blocks = [method_block(reg.label(m, s.domain_name), reg.score(s.domain_name, m), self.notes[i],
                                self.plan_for(i)) for i, m in enumerate(s.methods)]
         with self.client.atomic():
+            for i, m in enumerate(s.methods):  # titles above the maps: update the text, never re-create
+                plan = self.plan_for(i)
+                state = self.notes[i] or ("" if plan is None else plan.headline)
+                text = reg.label(m, s.domain_name) + (f": {state}" if state else "")
+                if i < len(self.titles) and self.titles[i].text != text:
+                    self.titles[i].text = text
             self.panel.status.content = s.message
             self.panel.results.content = results_markdown(blocks)
             k = [v.n_states for v in self.views if v is not None]
@@ -205,7 +228,7 @@ class ClientView:
         with self.state.lock:
             if self.layout is None:
                 return
-            layers = [0] + ([1] if len(self.layout.layers) > 1 and self.state.show_key_layer else [])
+            layers = pickable_layers(len(self.layout.layers), self.state.show_key_layer, self.state.click_layer)
             outcome = self.state.click(self.domain, self.layout.pick(ray.origin, ray.direction, layers))
             if outcome.kind == "ignored":
                 return
@@ -230,82 +253,62 @@ class ClientView:
             obs = pts[np.argmin(((pts - centre) ** 2).sum(axis=1))]
             self._after_click(self.state.select(self.domain, obs, i))
 
-    # ------------------------------------------------------------------ panel callbacks
-    def _wire(self) -> None:
-        p, s = self.panel, self.state
+    # ------------------------------------------------------------------ actions of the panel
+    def set_method(self, i: int, method: str) -> None:
+        """Show `method` on map copy i: drop what the old one drew, then load (or reuse) the new one."""
+        s = self.state
+        with s.lock:
+            s.methods[i] = method
+            self.views[i] = None
+            self.client.scene.remove_by_name(scene.names.latent(i))
+            for name in (scene.names.graph(i), scene.names.data(i)):
+                self.client.scene.remove_by_name(name)
+            for li in range(len(self.layout.layers)):
+                self.client.scene.remove_by_name(f"{scene.names.layer(i, li)}/clusters")
+            s.plans = [q for q in s.plans if q.method in s.methods]
+            self._draw_plan(i)
+            self._request(i)
+            self._update_panel()
 
-        def muted(fn):
-            def run(_event) -> None:
-                if not self._muted:
-                    fn()
-            return run
+    def start_training(self) -> TrainJob | None:
+        """The panel's "Start training": a background Causal InfoGAN run; when it ends, its model joins the method
+        pickers and takes the left map (if the tab is still on that domain)."""
+        p = self.panel
+        try:
+            job = start_training(self.registry, self.state.domain_name, p.train_latent.value,
+                                 int(p.train_iterations.value), on_done=self._trained)
+        except CiganError as e:
+            p.train_status.content = f"Cannot train: {e}"
+            return None
+        p.train_start.disabled = True
+        p.train_progress.visible = True
+        self.train_job = job
 
-        @muted
-        def domain_changed() -> None:
-            with s.lock:
-                s.domain_name = p.domain.value
-                s.methods = list(self.registry.default_pair(s.domain_name))
-                self._muted = True
-                try:
-                    for dd, m in zip(p.methods, s.methods):
-                        dd.options = self.registry.methods(s.domain_name)
-                        dd.value = m
-                finally:
-                    self._muted = False
-                self.load_domain()
-                self.set_camera(self.layout.top_camera())
+        def tick() -> None:  # elapsed time while the job runs; the panel stays responsive meanwhile
+            while not job.done.wait(1.0) and not self.closed:
+                p.train_status.content = job.describe()
+        threading.Thread(target=tick, daemon=True).start()
+        p.train_status.content = job.describe()
+        return job
 
-        def method_changed(i: int):
-            @muted
-            def run() -> None:
-                with s.lock:
-                    s.methods[i] = p.methods[i].value
-                    self.views[i] = None
-                    self.client.scene.remove_by_name(scene.names.latent(i))
-                    for name in (scene.names.graph(i), scene.names.data(i)):
-                        self.client.scene.remove_by_name(name)
-                    for li in range(len(self.layout.layers)):
-                        self.client.scene.remove_by_name(f"{scene.names.layer(i, li)}/clusters")
-                    s.plans = [q for q in s.plans if q.method in s.methods]
-                    self._draw_plan(i)
-                    self._request(i)
-                    self._update_panel()
-            return run
-
-        @muted
-        def redraw() -> None:
-            with s.lock:
-                s.epsilon = float(p.epsilon.value)
-                s.colour_by = p.colour_by.value
-                s.show_cluster_map, s.show_graph = p.show_cluster_map.value, p.show_graph.value
-                s.show_data, s.show_key_layer = p.show_data.value, p.show_key_layer.value
-                for frames in self.layer_frames:
-                    for li, f in enumerate(frames):
-                        f.visible = li == 0 or s.show_key_layer
-                if s.goal is not None:
-                    self._plan()
-                for i in range(2):
-                    self._draw_model(i)
-                self._update_panel()
-
-        def clear(_event) -> None:
-            with s.lock:
-                s.clear()
-                for i in range(2):
-                    self._draw_plan(i)
-                self._update_panel()
-
-        p.domain.on_update(domain_changed)
-        for i, dd in enumerate(p.methods):
-            dd.on_update(method_changed(i))
-        for h in (p.epsilon, p.colour_by, p.show_cluster_map, p.show_graph, p.show_data, p.show_key_layer):
-            h.on_update(redraw)
-        p.camera_top.on_click(lambda _e: self.set_camera(self.layout.top_camera()))
-        p.camera_oblique.on_click(lambda _e: self.set_camera(self.layout.oblique_camera()))
-        p.camera_latent.on_click(lambda _e: self.set_camera(self.layout.latent_camera()))
-        p.clear.on_click(clear)
-        p.export_json.on_click(lambda _e: self.client.send_file_download("cigan-plan.json", export.plan_json(s)))
-        p.export_png.on_click(lambda _e: self.export_png())
+    def _trained(self, job: TrainJob) -> None:
+        if self.closed:
+            return
+        p = self.panel
+        p.train_start.disabled = False
+        p.train_progress.visible = False
+        p.train_status.content = job.describe()
+        if job.status != "done" or job.domain_name != self.state.domain_name:
+            return
+        options = self.registry.methods(job.domain_name)
+        self._muted = True
+        try:
+            for dd in p.methods:
+                dd.options = options
+            p.methods[0].value = job.method
+        finally:
+            self._muted = False
+        self.set_method(0, job.method)
 
     def export_png(self) -> None:
         """Render this tab's view in its browser and download it (sync callback: get_render must not run async)."""
@@ -317,4 +320,4 @@ class ClientView:
             self.client.add_notification("PNG export failed", str(e), color="red", auto_close_seconds=5.0)
             return
         self.last_png = img
-        self.client.send_file_download("cigan-view.png", export.png_bytes(img))
+        self.client.send_file_download("cigan-view.png", export.png_bytes(img), save_immediately=True)

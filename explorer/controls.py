@@ -1,0 +1,96 @@
+"""The panel's callbacks for one tab: domain and method pickers, ε, view toggles, cameras, clear, export, train.
+
+Kept apart from `explorer.view` (drawing and click handling) so each file has one job; every callback takes the
+tab's lock, because viser runs sync callbacks on a thread pool.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from explorer import export
+
+if TYPE_CHECKING:
+    from explorer.view import ClientView
+
+
+def wire(view: "ClientView") -> None:
+    """Attach the panel's callbacks to one tab's view."""
+    p, s = view.panel, view.state
+
+    def muted(fn):
+        def run(_event) -> None:
+            if not view._muted:
+                fn()
+        return run
+
+    @muted
+    def domain_changed() -> None:
+        with s.lock:
+            s.domain_name = p.domain.value
+            s.methods = list(view.registry.default_pair(s.domain_name))
+            view._muted = True
+            try:
+                for dd, m in zip(p.methods, s.methods):
+                    dd.options = view.registry.methods(s.domain_name)
+                    dd.value = m
+            finally:
+                view._muted = False
+            view.load_domain()
+            view.set_camera(view.layout.default_camera())
+
+    def method_changed(i: int):
+        @muted
+        def run() -> None:
+            view.set_method(i, p.methods[i].value)
+        return run
+
+    @muted
+    def epsilon_changed() -> None:  # only the graphs and the plans depend on ε
+        with s.lock:
+            s.epsilon = float(p.epsilon.value)
+            if s.goal is not None:
+                view._plan()
+            with view.client.atomic():
+                for i in range(2):
+                    view._draw_graph(i)
+                    view._draw_plan(i)
+            view._update_panel()
+
+    @muted
+    def redraw() -> None:
+        with s.lock:
+            s.colour_by = p.colour_by.value
+            s.show_cluster_map, s.show_graph = p.show_cluster_map.value, p.show_graph.value
+            s.show_data, s.show_key_layer = p.show_data.value, p.show_key_layer.value
+            s.click_layer = p.click_layer.value
+            for frames in view.layer_frames:
+                for li, f in enumerate(frames):
+                    f.visible = li == 0 or s.show_key_layer
+            if s.goal is not None:
+                view._plan()
+            for i in range(2):
+                view._draw_model(i)
+            view._update_panel()
+
+    def clear(_event) -> None:
+        with s.lock:
+            s.clear()
+            for i in range(2):
+                view._draw_plan(i)
+            view._update_panel()
+
+    p.domain.on_update(domain_changed)
+    for i, dd in enumerate(p.methods):
+        dd.on_update(method_changed(i))
+    p.epsilon.on_update(epsilon_changed)
+    for h in (p.colour_by, p.show_cluster_map, p.show_graph, p.show_data, p.show_key_layer, p.click_layer):
+        h.on_update(redraw)
+    p.camera_top.on_click(lambda _e: view.set_camera(view.layout.top_camera()))
+    p.camera_oblique.on_click(lambda _e: view.set_camera(view.layout.oblique_camera()))
+    p.camera_latent.on_click(lambda _e: view.set_camera(view.layout.latent_camera()))
+    p.clear.on_click(clear)
+    p.export_json.on_click(lambda _e: view.client.send_file_download("cigan-plan.json", export.plan_json(s),
+                                                                     save_immediately=True))
+    p.export_png.on_click(lambda _e: view.export_png())
+    p.train_start.on_click(lambda _e: view.start_training())

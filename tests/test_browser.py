@@ -1,0 +1,123 @@
+"""The explorer in a real browser: headless Chromium (Debian's package) driven by Playwright, WebGL through
+SwiftShader (see shared/notes/browser-testing.md). It launches the explorer, clicks a start and a goal on the
+map, checks that both plans were drawn and that the verdicts appeared in the page, uses the panel's camera and
+export buttons, and saves the screenshots used in the README (assets/screenshots/).
+
+Skipped with a reason when Chromium or Playwright is missing, except in CI (CI=true), where that fails.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from explorer.layout import world_to_pixel
+from explorer.screenshots import ARGS, CHROMIUM, SHOTS, dismiss_notifications, scene_has
+
+W, H = 1280, 720
+
+
+def _require_browser() -> None:
+    missing = []
+    if not CHROMIUM.exists():
+        missing.append(f"{CHROMIUM} is absent (install it: apt-get install -y chromium)")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing.append("the playwright package is not installed (pip install playwright)")
+    if missing:
+        reason = "; ".join(missing)
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"the browser test must run in CI: {reason}")
+        pytest.skip(reason)
+
+
+def _wait(predicate, timeout: float, what: str) -> None:
+    deadline = time.time() + timeout
+    while not predicate():
+        if time.time() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def test_click_start_and_goal_in_a_real_browser(tmp_path):
+    _require_browser()
+    from playwright.sync_api import sync_playwright
+
+    from explorer.app import Explorer
+
+    # k = 16 keeps the first fit on a fresh machine to ~2 s; the fit cache goes to a temporary folder.
+    app = Explorer("tunnels", port=0, n_clusters=16, cache_dir=tmp_path)
+    try:
+        app.wait_ready(60)
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+            try:
+                page = browser.new_page(viewport={"width": W, "height": H}, accept_downloads=True)
+                page.goto(app.url())
+                page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=20000)
+                _wait(lambda: len(app.tabs) == 1, 20, "the tab to connect (needs WebGL)")
+                view = next(iter(app.tabs.values()))
+                _wait(lambda: all(v is not None for v in view.views), 20, "both models to be drawn")
+                page.wait_for_function(scene_has("/map1/layer0/clusters"), timeout=20000)
+                cam = view.client.camera
+                cx = view.layout.centres_x[0]
+
+                def click(x: float, y: float) -> None:
+                    page.mouse.click(*world_to_pixel(cx + x, y, 0.0, cam.position, cam.fov, cam.aspect, W, H))
+
+                click(-0.6, 0.4)  # start, upper-left room
+                _wait(lambda: view.state.start is not None, 10, "the start click to reach the server")
+                np.testing.assert_allclose(view.state.start, [-0.6, 0.4], atol=0.02)
+                click(-0.3, 0.8)  # goal, same room
+                assert view.plans_drawn.wait(10), "the goal click did not plan"
+
+                # server side: both walkthroughs exist in this tab's scene
+                for i in range(2):
+                    assert view.client.scene.get_handle_by_name(f"/map{i}/plan/path") is not None
+                    assert view.client.scene.get_handle_by_name(f"/map{i}/plan/goal") is not None
+                # browser side: the scene nodes arrived and the verdicts are on the page
+                page.wait_for_function(scene_has("/map0/plan/path"), timeout=20000)
+                page.wait_for_function(scene_has("/map1/plan/path"), timeout=20000)
+                for i in range(2):
+                    plan = view.plan_for(i)
+                    assert plan is not None and plan.headline in ("feasible", "infeasible", "no plan")
+                    page.get_by_text(f"{plan.headline} — {plan.text()[:25]}", exact=False).first.wait_for(
+                        timeout=10000)
+                dismiss_notifications(page)
+                time.sleep(2.5)  # let software WebGL finish fading the new nodes in
+                page.screenshot(path=str(SHOTS / "explorer.png"))
+
+                # the panel's buttons: export the plan as JSON, then the latent view, then a PNG of it
+                with page.expect_download(timeout=10000) as dl:
+                    page.get_by_role("button", name="Export plan (JSON)").click()
+                assert dl.value.suggested_filename == "cigan-plan.json"
+                page.get_by_role("button", name="Latent orbit").click()
+                _wait(lambda: view.client.camera.look_at[1] > 1, 10, "the camera to move to the latent views")
+                dismiss_notifications(page)
+                time.sleep(2.5)
+                page.screenshot(path=str(SHOTS / "latent.png"))
+                with page.expect_download(timeout=20000) as dl:
+                    page.get_by_role("button", name="Export view (PNG)").click()
+                assert dl.value.suggested_filename == "cigan-view.png"
+                assert view.last_png is not None and view.last_png.shape[:2] == (cam.image_height, cam.image_width)
+            finally:
+                browser.close()
+    finally:
+        app.stop()
+
+
+def test_a_missing_browser_skips_locally_but_fails_in_ci(monkeypatch, tmp_path):
+    me = sys.modules[__name__]
+    monkeypatch.setattr(me, "CHROMIUM", tmp_path / "no-chromium")
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="no-chromium is absent"):
+        me._require_browser()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="must run in CI"):
+        me._require_browser()

@@ -1,0 +1,385 @@
+"""The explorer's logic without a browser: picking, planning on click, verdict words, per-tab state, the graph's ε,
+the model registry (baselines, fit cache, Causal InfoGAN checkpoints), and the real server driven by a
+programmatic websocket client (explorer.testing.FakeClient)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from cigan.abstraction import Abstraction
+from cigan.errors import CiganError
+from explorer import fitcache
+from explorer.colouring import WALL, cluster_raster, colour_points, palette
+from explorer.export import plan_document, plan_json
+from explorer.graph import extract_edges, state_centres, strength_class
+from explorer.latent import latent_view
+from explorer.layout import MapLayout, pickable_layers
+from explorer.registry import ModelRegistry, discover_checkpoints
+from explorer.scores import load_scores
+from explorer.session import SessionStore, TabState, plan_all
+
+K = 8  # few clusters: every fit here takes well under a second
+
+
+@pytest.fixture(scope="module")
+def registry(tmp_path_factory):
+    return ModelRegistry(n_clusters=K, cache_dir=tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="module")
+def models(registry):
+    return [(m, registry.label(m, "tunnels"), registry.get("tunnels", m)) for m in ("kmeans", "temporal-kmeans")]
+
+
+def top_ray(layout: MapLayout, map_index: int, x: float, y: float, height: float = 3.0):
+    """A click ray straight down onto (x, y) of map copy `map_index`."""
+    return np.array([layout.centres_x[map_index] + x, y, height]), np.array([0.0, 0.0, -1.0])
+
+
+class NeverPlans(Abstraction):
+    """An abstraction that answers "no plan" to everything."""
+
+    def __init__(self, domain):
+        self.domain = domain
+
+    def fit(self, data):
+        return self
+
+    def encode(self, obs):
+        return np.zeros(len(obs), dtype=int)
+
+    def plan(self, s_start, s_goal):
+        return [None] * len(s_start)
+
+    def decode(self, paths, starts, goals):
+        return [None] * len(paths)
+
+
+# ---------------------------------------------------------------------- planning and verdicts
+def test_a_start_goal_pair_gives_a_plan_and_verdict_for_both_methods(tunnels, models):
+    start, goal = np.array([-0.5, 0.5]), np.array([-0.5, 0.8])  # same room, same side of the divider
+    plans = plan_all(tunnels, models, start, goal)
+    assert [p.method for p in plans] == ["kmeans", "temporal-kmeans"]
+    for p in plans:
+        assert p.headline in ("feasible", "infeasible", "no plan")
+        assert p.text().startswith(p.headline)
+        if p.waypoints is not None:
+            np.testing.assert_allclose(p.waypoints[0], start)
+            np.testing.assert_allclose(p.waypoints[-1], goal)
+            assert "length" in p.text()
+        assert np.isclose(p.shortest, 0.3)
+
+
+def test_an_infeasible_plan_names_the_wall_it_crosses(tunnels, models):
+    # across the top divider: every K-means plan with k = 8 cuts through it or goes round the tunnel
+    plans = plan_all(tunnels, models, np.array([-0.5, 0.5]), np.array([0.5, 0.5]))
+    for p in plans:
+        if p.headline == "infeasible":
+            assert "crosses wall" in p.text() or "horizon" in p.text()
+
+
+def test_no_plan_says_whether_it_is_correct(tunnels):
+    never = [("never", "never", NeverPlans(tunnels))]
+    unreachable = plan_all(tunnels, never, np.array([-0.5, 0.5]), np.array([-0.5, -0.5]))[0]
+    assert unreachable.headline == "no plan" and "correct" in unreachable.text()
+    assert not np.isfinite(unreachable.shortest)
+    reachable = plan_all(tunnels, never, np.array([-0.5, 0.5]), np.array([-0.5, 0.8]))[0]
+    assert reachable.headline == "no plan" and "wrong" in reachable.text()
+
+
+# ---------------------------------------------------------------------- clicks
+def test_a_click_in_a_wall_says_which_wall_and_changes_nothing(tunnels):
+    layout, state = MapLayout(tunnels), TabState("tunnels", ["kmeans", "kmeans"])
+    out = state.click(tunnels, layout.pick(*top_ray(layout, 0, 0.3, -0.1)))
+    assert out.kind == "refused" and "inside wall 'meridian'" in out.message
+    assert state.start is None
+
+
+def test_a_click_off_the_map_says_so_and_far_clicks_are_ignored(tunnels):
+    layout, state = MapLayout(tunnels), TabState("tunnels", ["kmeans", "kmeans"])
+    out = state.click(tunnels, layout.pick(*top_ray(layout, 0, -1.3, 0.0)))
+    assert out.kind == "refused" and "off the map" in out.message
+    assert state.click(tunnels, layout.pick(*top_ray(layout, 0, 0.0, 9.0))).kind == "ignored"
+
+
+def test_start_then_goal_then_a_new_start(tunnels):
+    layout, state = MapLayout(tunnels), TabState("tunnels", ["kmeans", "kmeans"])
+    assert state.click(tunnels, layout.pick(*top_ray(layout, 1, -0.5, 0.5))).kind == "start"
+    assert state.click(tunnels, layout.pick(*top_ray(layout, 0, 0.5, 0.5))).kind == "goal"
+    np.testing.assert_allclose(state.start, [-0.5, 0.5])
+    np.testing.assert_allclose(state.goal, [0.5, 0.5])
+    assert state.click(tunnels, layout.pick(*top_ray(layout, 0, 0.2, 0.2))).kind == "start"
+    assert state.goal is None
+
+
+def test_picking_inverts_the_layout_on_both_key_layers(door_key):
+    layout = MapLayout(door_key)
+    for obs in (np.array([0.3, 0.5, 0.0]), np.array([-0.6, -0.5, 1.0])):
+        world = layout.to_world(1, obs)[0]
+        li = int(obs[2] > 0)
+        shown = [0, 1] if li == 1 else [0]  # the upper layer hides the lower one unless it is toggled off
+        pick = layout.pick(world + [0, 0, 3.0], [0.0, 0.0, -1.0], shown)
+        assert pick.on_map and pick.map_index == 1 and pick.layer_index == li
+        np.testing.assert_allclose(pick.obs, obs, atol=1e-12)
+
+
+def test_clicks_land_on_the_chosen_key_layer():
+    assert pickable_layers(1, True) == [0]
+    assert pickable_layers(2, True) == [0, 1] and pickable_layers(2, False) == [0]
+    assert pickable_layers(2, True, "no key") == [0] and pickable_layers(2, False, "has key") == [1]
+
+
+def test_tabs_have_their_own_state():
+    store = SessionStore()
+    a = store.get(1, lambda: TabState("tunnels", ["kmeans", "spectral"]))
+    b = store.get(2, lambda: TabState("tunnels", ["kmeans", "spectral"]))
+    a.start = np.array([0.1, 0.2])
+    a.methods[0] = "temporal-kmeans"
+    assert b.start is None and b.methods[0] == "kmeans"
+    assert store.get(1, lambda: None) is a
+    store.drop(1)
+    assert len(store) == 1
+
+
+# ---------------------------------------------------------------------- graph, colours, latent view
+def test_graph_extraction_respects_epsilon():
+    t = np.array([[0.5, 0.3, 0.2, 0.0], [0.04, 0.0, 0.9, 0.06], [0.0, 0.0, 1.0, 0.0], [0.25, 0.25, 0.25, 0.25]])
+    for eps in (0.0, 0.05, 0.2, 0.5):
+        e = extract_edges(t, eps)
+        assert np.all(e.p > eps) and np.all(e.src != e.dst)
+        expected = {(i, j) for i in range(4) for j in range(4) if i != j and t[i, j] > eps}
+        assert set(zip(e.src.tolist(), e.dst.tolist())) == expected
+        assert np.all(np.diff(e.p) >= 0)  # strongest last
+    assert strength_class(np.array([0.1, 0.3, 0.9])).tolist() == [0, 1, 2]
+
+
+def test_per_tab_epsilon_leaves_the_shared_model_alone(registry):
+    model = registry.get("tunnels", "kmeans")
+    loose = registry.with_epsilon(model, "tunnels", "kmeans", 0.0)
+    strict = registry.with_epsilon(model, "tunnels", "kmeans", 0.4)
+    assert model.graph_.epsilon == 0.05 and loose.graph_.epsilon == 0.0 and strict.graph_.epsilon == 0.4
+    assert strict.graph_.edges.sum() <= model.graph_.edges.sum() <= loose.graph_.edges.sum()
+    assert registry.with_epsilon(model, "tunnels", "kmeans", 0.05) is model
+
+
+def test_cluster_map_rows_run_bottom_to_top(tunnels):
+    class UpperHalf(NeverPlans):
+        def encode(self, obs):
+            return (np.asarray(obs)[:, 1] > 0).astype(int)
+
+    img = cluster_raster(tunnels, UpperHalf(tunnels), res=200, n_states=2)
+    pal = palette(2)
+    assert img.shape == (200, 200, 3)
+    assert (img[0, 5] == pal[0]).all() and (img[-1, 5] == pal[1]).all()  # row 0 is y = -1
+    assert (img[89, 5] == WALL).all()  # the cell centred at y = -0.105 lies in the meridian
+
+
+def test_latent_view_and_colours(registry, models, tunnels):
+    obs = registry.dataset("tunnels").observations
+    model = models[0][2]
+    lv = latent_view(model, obs, max_points=500)
+    assert lv.points.shape == (500, 3) and np.abs(lv.points).max() <= 1 + 1e-9
+    assert lv.nodes.shape == (K, 3)
+    assert lv.project(obs[:2]).shape == (2, 3)
+    for mode in ("abstract state", "true x", "true y", "true key"):
+        assert colour_points(mode, lv.obs, lv.states, K).shape == (500, 3)
+    np.testing.assert_allclose(state_centres(model, obs), model.centroids_)
+
+
+# ---------------------------------------------------------------------- registry, cache, scores, export
+def test_fit_cache_round_trip(tmp_path, tunnels, models):
+    model = models[0][2]
+    fitcache.save(tmp_path, tunnels, "kmeans", K, 0, model)
+    back = fitcache.load(tmp_path, tunnels, "kmeans", K, 0)
+    probe = np.random.default_rng(0).uniform(-1, 1, (200, 2))
+    np.testing.assert_array_equal(back.encode(probe), model.encode(probe))
+    np.testing.assert_array_equal(back.graph_.transition, model.graph_.transition)
+    assert fitcache.load(tmp_path, tunnels, "kmeans", K + 1, 0) is None
+
+
+def test_shipped_fits_are_used_without_fitting(tmp_path, monkeypatch, models):
+    shipped = tmp_path / "shipped"
+    fitcache.save(shipped, models[0][2].domain, "kmeans", K, 0, models[0][2])
+    monkeypatch.setattr(fitcache, "SHIPPED", shipped)
+    reg = ModelRegistry(n_clusters=K, cache_dir=None)
+
+    def no_data(name):
+        raise AssertionError("a shipped fit needs no training data")
+
+    reg.dataset = no_data
+    model = reg.get("tunnels", "kmeans")
+    np.testing.assert_array_equal(model.centroids_, models[0][2].centroids_)
+
+
+def test_scores_come_from_the_benchmark_files():
+    scores = load_scores()
+    if ("tunnels", "kmeans") not in scores:
+        pytest.skip("benchmarks/results has no tunnels K-means file")
+    s = scores[("tunnels", "kmeans")]
+    assert 0 <= s.feasibility_mean <= 1 and "feasible" in s.text()
+
+
+def test_exported_plan_is_json(tunnels, models):
+    state = TabState("tunnels", ["kmeans", "temporal-kmeans"], start=np.array([-0.5, 0.5]),
+                     goal=np.array([-0.5, -0.5]))
+    state.plans = plan_all(tunnels, models, state.start, state.goal)
+    doc = json.loads(plan_json(state))
+    assert doc == json.loads(json.dumps(plan_document(state)))
+    assert [m["method"] for m in doc["methods"]] == ["kmeans", "temporal-kmeans"]
+    assert all(m["shortest"] is None for m in doc["methods"])  # unreachable: inf becomes null
+
+
+def test_checkpoint_folders_are_discovered_and_bad_ones_refused(tmp_path):
+    good = tmp_path / "runs" / "a"
+    good.mkdir(parents=True)
+    (good / "config.json").write_text(json.dumps({"domain": "tunnels"}))
+    (good / "model.safetensors").write_bytes(b"not a safetensors file")
+    (tmp_path / "runs" / "b").mkdir()
+    (tmp_path / "runs" / "b" / "config.json").write_text("{}")  # no weights: not a checkpoint
+    found = discover_checkpoints([tmp_path / "runs"])
+    assert [c.domain for c in found] == ["tunnels"]
+    reg = ModelRegistry(runs=tmp_path / "runs", n_clusters=K, cache_dir=None)
+    method = reg.methods("tunnels")[0]
+    assert method.startswith("cigan:") and reg.default_pair("tunnels") == (method, "kmeans")
+    assert reg.methods("door-key")[0] == "kmeans"
+    with pytest.raises(CiganError):
+        reg.get("tunnels", method)
+
+
+@pytest.fixture(scope="module")
+def tiny_cigan_runs(tmp_path_factory, registry):
+    from cigan.causal_infogan import CausalInfoGAN
+
+    runs = tmp_path_factory.mktemp("runs")
+    CausalInfoGAN(registry.domain("tunnels"), seed=0, iterations=60, log_every=30, progress=False).fit(
+        registry.dataset("tunnels")).save(runs / "tiny")
+    return runs
+
+
+def test_a_causal_infogan_checkpoint_plans_beside_kmeans(tiny_cigan_runs, tunnels, tmp_path):
+    reg = ModelRegistry(runs=tiny_cigan_runs, n_clusters=K, cache_dir=tmp_path)
+    left, right = reg.default_pair("tunnels")
+    assert left.startswith("cigan:") and right == "kmeans"
+    assert reg.label(left).startswith("Causal InfoGAN")
+    models = [(m, reg.label(m), reg.get("tunnels", m)) for m in (left, right)]
+    plans = plan_all(tunnels, models, np.array([-0.5, 0.5]), np.array([-0.5, 0.8]))
+    assert [p.headline in ("feasible", "infeasible", "no plan") for p in plans] == [True, True]
+    lv = latent_view(models[0][2], reg.dataset("tunnels").observations, max_points=300)
+    assert lv.points.shape == (300, 3)
+
+
+# ---------------------------------------------------------------------- the real server, no browser
+def tunnels_free(domain, obs) -> bool:
+    return bool(domain.is_free(np.asarray(obs)[None])[0])
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")  # a draw in flight as the tab closes
+def test_server_plans_on_click_per_tab(tmp_path):
+    from explorer.app import Explorer
+    from explorer.testing import FakeClient, camera_message, click_message
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path)
+    try:
+        app.wait_ready(60)
+        a, b = FakeClient(app.port), FakeClient(app.port)
+        a.send(camera_message())
+        b.send(camera_message())
+        deadline = time.time() + 20
+        while len(app.tabs) < 2 and time.time() < deadline:
+            time.sleep(0.05)
+        (ida, va), (idb, vb) = sorted(app.tabs.items())
+        cx = va.layout.centres_x[0]
+        a.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))  # start
+        a.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))  # goal
+        assert va.plans_drawn.wait(10)
+        b.send(click_message((cx + 0.3, -0.1, 3.0), (cx + 0.3, -0.1, 0.0)))  # in the meridian
+        deadline = time.time() + 10
+        while "meridian" not in vb.state.message and time.time() < deadline:
+            time.sleep(0.05)
+        assert len(va.state.plans) == 2 and va.state.goal is not None
+        assert vb.state.start is None and vb.state.plans == [] and "meridian" in vb.state.message
+        assert any(word in va.panel.results.content for word in ("feasible", "no plan"))
+        time.sleep(0.3)
+        drawn = {m.get("name") for m in a.received}
+        assert {"/map0/plan/path", "/map1/plan/path", "/map0/plan/goal"} <= drawn
+        assert "/map0/plan/path" not in {m.get("name") for m in b.received}
+        # a click on a latent node of tab b (a client-scoped batched mesh) selects a start there
+        from viser import _messages
+
+        b.send(_messages.SceneNodeClickMessage("/latent0/nodes", 0, (0.0, 0.0, 5.0), (0.0, 0.0, -1.0), (0.5, 0.5),
+                                               None, owner=str(idb)))
+        deadline = time.time() + 10
+        while vb.state.start is None and time.time() < deadline:
+            time.sleep(0.05)
+        assert vb.state.start is not None and tunnels_free(vb.domain, vb.state.start)
+        # panel controls through real GUI messages: ε replans tab a only; a domain switch reloads tab b only
+        a.send(_messages.GuiUpdateMessage(va.panel.epsilon._impl.uuid, {"value": 0.3}))
+        b.send(_messages.GuiUpdateMessage(vb.panel.domain._impl.uuid, {"value": "door-key"}))
+        deadline = time.time() + 30
+
+        def door_key_drawn() -> bool:
+            return all(v is not None and v.latent.obs.shape[1] == 3 for v in vb.views)
+
+        while (va.state.epsilon != 0.3 or not door_key_drawn()) and time.time() < deadline:
+            time.sleep(0.05)
+        assert va.state.epsilon == 0.3 and vb.state.epsilon is None
+        assert all(va._model(i).graph_.epsilon == 0.3 for i in range(2)) and len(va.state.plans) == 2
+        assert vb.layout.domain.name == "door-key" and len(vb.layout.layers) == 2
+        assert va.layout.domain.name == "tunnels" and door_key_drawn()
+        a.close()
+        b.close()
+    finally:
+        app.stop()
+
+
+def test_a_user_maze_file_is_explorable(tmp_path):
+    maze = tmp_path / "corridor.txt"
+    maze.write_text("....\n.##.\n....\n")
+    name = f"maze:{maze}"
+    reg = ModelRegistry(n_clusters=4, cache_dir=tmp_path, extra_domains=[name])
+    assert name in reg.domain_names
+    domain = reg.domain(name)
+    layout, state = MapLayout(domain), TabState(name, ["kmeans", "temporal-kmeans"])
+    assert "inside wall" in state.click(domain, layout.pick(*top_ray(layout, 0, 0.0, 0.0))).message
+    models = [(m, reg.label(m, name), reg.get(name, m)) for m in state.methods]
+    plans = plan_all(domain, models, np.array([-0.8, 0.0]), np.array([0.8, 0.0]))
+    assert all(p.headline in ("feasible", "infeasible", "no plan") for p in plans)
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")  # a draw in flight as the tab closes
+def test_training_from_the_panel_adds_a_method_and_shows_it(tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import FakeClient, camera_message
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=tmp_path)
+    try:
+        app.wait_ready(60)
+        fc = FakeClient(app.port)
+        fc.send(camera_message())
+        deadline = time.time() + 20
+        while not app.tabs and time.time() < deadline:
+            time.sleep(0.05)
+        view = next(iter(app.tabs.values()))
+        fc.send(_messages.GuiUpdateMessage(view.panel.train_iterations._impl.uuid, {"value": 30}))
+        fc.send(_messages.GuiUpdateMessage(view.panel.train_start._impl.uuid, {"value": True}))
+        while view.train_job is None and time.time() < deadline:
+            time.sleep(0.05)
+        assert view.train_job is not None and view.train_job.iterations == 30
+        assert view.train_job.done.wait(60), view.train_job.describe()
+        assert view.train_job.status == "done", view.train_job.describe()
+        method = view.train_job.method
+        assert method in app.registry.methods("tunnels") and method.startswith("cigan:")
+        deadline = time.time() + 30
+        while (view.views[0] is None or view.state.methods[0] != method) and time.time() < deadline:
+            time.sleep(0.05)
+        assert view.state.methods[0] == method and view.views[0] is not None
+        assert (view.train_job.out_dir / "config.json").is_file()
+        fc.close()
+    finally:
+        app.stop()
