@@ -1,17 +1,28 @@
 """Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
 
 Planning graph (discrete latents):
-  * graph="model" (default; paper-faithful, §4.3): T's transition matrix, edges where T(s'|s) > ε.
-  * graph="data": P(s'|s) from counts of hard Q labels on the real training pairs (pairs that stay in one state
+  * graph="model" (paper-faithful, §4.3): T's transition matrix, edges where T(s'|s) > ε.
+  * graph="data" (default since Q is also trained on real pairs, TrainConfig.real_mi_weight; that removed the
+    straddling described next, and on tunnels dev seeds 0/1/2 (15k iterations) the data graph then planned
+    99.5/100/100% with decoder="routes" vs 70.5/75.8/70.5% for the model graph, whose T still misses the tunnel
+    edges — 97–121 reachable pairs answered "no plan"):
+    P(s'|s) from counts of hard Q labels on the real training pairs (pairs that stay in one state
     not counted), edges where P > ε. The throwaway tunnels experiment found this best (97% vs 52–65%), but on
     this project's tunnels (thin dividers, 0.06-wide tunnels) it measured worse at ε = 0.05: a Q state that
     straddles a wall by even 1–2% of its points puts a cross-wall edge into the counts, and T smooths such
     rare pairs away. Dev feasibility over seeds 0–2 (15k iterations, fixed τ 0.5): model/ε 0.05 65.1%, data/ε 0.2 60.6%,
     data/ε 0.05 22.6% (see the report that introduced this module).
 Decoders:
-  * decoder="edges" (default): for each planned edge s→s', the means of the real o and o' of the training pairs
+  * decoder="edges": for each planned edge s→s', the means of the real o and o' of the training pairs
     whose Q labels are (s, s') — the "exit" and "entry" points of the edge. Waypoints: start, exit₁, entry₁, …,
     goal. (97.25% in the experiment; one mean per state cuts corners, 82.8%.)
+  * decoder="routes" (default; ours): the "edges" waypoints, and between the entry and the exit of each state a route
+    through the real observations of that state: Dijkstra over the one-step moves of the training walks (wall-free
+    by construction of the data) plus links between observations of the state closer than `route_radius`. Added
+    because the states are not convex: on tunnels a state wraps around the end of a thin wall (entered above it,
+    left in the tunnel below it), so the straight hop from its entry to its exit crossed the wall (all 103 failing
+    reachable dev pairs of seed 0 with real_mi_weight 1 and the data graph failed that way; "edges" 74.3%,
+    "routes" 99.5%). Routes have many waypoints (30–140 on tunnels) and take 2–5 s for 400 plans.
   * decoder="generator": with one z per plan, each edge decoded as the generated pair G(z, s, s') (G1 then G2);
     the best of `n_samples` z by the mean discriminator logit (the paper's best-of-K by D).
   * decoder="sequential": the paper's chain o₁ = G1(z, s₁, s₂), o_{t+1} = G2(z, o_t, s_t, s_{t+1}), best of K by D.
@@ -38,7 +49,7 @@ from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
 
 GRAPHS = ("data", "model")
-DECODERS = ("edges", "generator", "sequential")
+DECODERS = ("edges", "routes", "generator", "sequential")
 
 __all__ = ["CausalInfoGAN", "straddling_share", "GRAPHS", "DECODERS"]
 
@@ -63,8 +74,10 @@ class CausalInfoGAN(Abstraction):
     Args:
         domain: the planar domain.
         seed: training seed (TrainConfig.seed).
-        graph: "model" (default) or "data" (see the module docstring).
-        decoder: "edges", "generator" or "sequential".
+        graph: "data" (default) or "model" (see the module docstring).
+        decoder: "routes" (default), "edges", "generator" or "sequential".
+        route_radius: decoder "routes" — links between observations closer than this (see _route_in_state). 0.005 on tunnels dev seed 0: 99.25%; 0.01: 92.0% (links cut wall
+            corners); 0.003: 96.75% (routes broke up). It must stay well below the thinnest wall.
         epsilon: edge threshold ε on P(s'|s) (data graph) or T(s'|s) (model graph); e⁻³ ≈ 0.05 as the authors.
         count_self: data graph — count pairs that stay in one state (see TransitionGraph.from_labels).
         n_samples: generator decoders — best of this many noise samples z, scored by D.
@@ -74,8 +87,9 @@ class CausalInfoGAN(Abstraction):
         **config: any TrainConfig field (latent, iterations, lr_g, ...).
     """
 
-    def __init__(self, domain: PlanarDomain, *, seed: int = 0, graph: str = "model", decoder: str = "edges",
+    def __init__(self, domain: PlanarDomain, *, seed: int = 0, graph: str = "data", decoder: str = "routes",
                  epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32, n_interp: int = 10,
+                 route_radius: float = 0.005,
                  progress: bool = True, log_dir: str | Path | None = None, **config) -> None:
         self.domain = domain
         self.seed = seed
@@ -85,6 +99,7 @@ class CausalInfoGAN(Abstraction):
         self.count_self = count_self
         self.n_samples = n_samples
         self.n_interp = n_interp
+        self.route_radius = route_radius
         self.progress = progress
         self.log_dir = log_dir
         self.config = config
@@ -115,7 +130,7 @@ class CausalInfoGAN(Abstraction):
         model = self._check_fitted()
         planning = {"graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon,
                     "count_self": self.count_self, "n_samples": self.n_samples, "n_interp": self.n_interp,
-                    "progress": self.progress, "log_dir": self.log_dir}
+                    "route_radius": self.route_radius, "progress": self.progress, "log_dir": self.log_dir}
         planning.update(options)
         new = type(self)(self.domain, seed=self.seed, **planning, **self.config)
         return new._attach(model, self.tables_)
@@ -145,7 +160,8 @@ class CausalInfoGAN(Abstraction):
         sc = state_counts[:, None]
         state_means = np.divide(state_sum, sc, out=np.full_like(state_sum, np.nan), where=sc > 0)
         return {"pair_counts": counts_all, "exits": exits, "entries": entries, "state_means": state_means,
-                "state_counts": state_counts}
+                "state_counts": state_counts, "route_points": obs, "route_labels": lab_obs.astype(np.float64),
+                "route_length": np.array([float(data.trajectories.shape[1])])}
 
     def _attach(self, model: CausalInfoGANModel, tables: dict[str, np.ndarray]) -> "CausalInfoGAN":
         self.model_ = model
@@ -180,7 +196,7 @@ class CausalInfoGAN(Abstraction):
         extras = {k: torch.as_tensor(v) for k, v in self.tables_.items()}
         return checkpoint.save(model, directory, extras=extras, meta={"planning": {
             "graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon, "count_self": self.count_self,
-            "n_samples": self.n_samples, "n_interp": self.n_interp}})
+            "n_samples": self.n_samples, "n_interp": self.n_interp, "route_radius": self.route_radius}})
 
     @classmethod
     def load(cls, directory: str | Path, domain: PlanarDomain, *, latent: str | None = None, **options
@@ -221,7 +237,9 @@ class CausalInfoGAN(Abstraction):
             if p is None:
                 out.append(None)
                 continue
-            if model.latent.discrete and len(p) == 1:
+            if model.latent.discrete and self.decoder == "routes":
+                mid = self._routed_waypoints(list(p), starts[i], goals[i])
+            elif model.latent.discrete and len(p) == 1:
                 mid = np.zeros((0, model.obs_dim))
             elif model.latent.discrete and self.decoder == "edges":
                 mid = self._edge_waypoints(list(p))
@@ -246,6 +264,75 @@ class CausalInfoGAN(Abstraction):
                                        torch.Generator().manual_seed(self.seed + 3))[0]
                 pts.append(q)
         return np.asarray(pts, dtype=np.float64)
+
+    def _routed_waypoints(self, path: list[int], start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """"edges" waypoints with a route through the state's real observations between entry and exit."""
+        edge_pts = self._edge_waypoints(path) if len(path) > 1 else np.zeros((0, len(start)))
+        ends = np.concatenate([start[None], edge_pts, goal[None]])  # start, exit1, entry1, ..., goal
+        pts: list[np.ndarray] = []
+        for j, s in enumerate(path):
+            a, b = ends[2 * j], ends[2 * j + 1]
+            if j > 0:
+                pts.append(a)
+            pts.extend(self._route_in_state(s, a, b))
+            if j < len(path) - 1:
+                pts.append(b)
+        return np.asarray(pts, dtype=np.float64).reshape(-1, len(start))
+
+    def _route_in_state(self, s: int, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+        """Real observations from near a to near b (shortest route; [] if none): first through the observations
+        of state s only; where those links leave a and b unconnected (a state can have several pieces), through
+        all the observations, at `route_radius` and then at twice it. (Doubling inside the state, up to 8×, was
+        measured worse: on tunnels seed 2 the 0.04 links joined two pieces of a state across a 0.02 wall.)"""
+        from scipy.sparse.csgraph import dijkstra
+        for state, radius in ((s, self.route_radius), (None, self.route_radius), (None, 2 * self.route_radius)):
+            g = self._state_graph(state, radius)
+            if g is None:
+                continue
+            pts, tree, graph = g
+            src, dst = int(tree.query(a)[1]), int(tree.query(b)[1])
+            if src == dst:
+                return [pts[src]]
+            dist, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+            if np.isfinite(dist[dst]):
+                route = [dst]
+                while route[-1] != src:
+                    route.append(int(pred[route[-1]]))
+                return [pts[k] for k in reversed(route)]
+        return []
+
+    def _state_graph(self, s: int | None, radius: float):
+        """(points, KD-tree, sparse graph) over the real observations of state s (None: all of them): the walks'
+        one-step moves inside the set plus links shorter than `radius`."""
+        from scipy.sparse import coo_matrix
+        from scipy.spatial import cKDTree
+        cache = self.__dict__.setdefault("_route_cache", {})
+        if (s, radius) in cache:
+            return cache[(s, radius)]
+        t = self.tables_
+        if "route_points" not in t:
+            raise CiganError("decoder='routes' needs the route tables (retrain or wrap with from_model)")
+        pts_all, lab = t["route_points"], t["route_labels"].astype(np.int64)
+        length = int(t["route_length"].ravel()[0])
+        member = np.ones(len(lab), dtype=bool) if s is None else lab == s
+        idx = np.flatnonzero(member)
+        if len(idx) == 0:
+            cache[(s, radius)] = None
+            return None
+        pts = pts_all[idx]
+        local = np.full(len(lab), -1)
+        local[idx] = np.arange(len(idx))
+        step = idx[(idx % length != length - 1)]  # one-step moves of the walks inside the set
+        step = step[member[np.minimum(step + 1, len(lab) - 1)]]
+        i1, j1 = local[step], local[step + 1]
+        tree = cKDTree(pts)
+        near = tree.query_pairs(radius, output_type="ndarray")
+        i = np.concatenate([i1, near[:, 0]])
+        j = np.concatenate([j1, near[:, 1]])
+        w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
+        graph = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
+        cache[(s, radius)] = (pts, tree, graph)
+        return cache[(s, radius)]
 
     @torch.no_grad()
     def _generate(self, codes: torch.Tensor, gen: torch.Generator) -> np.ndarray:

@@ -39,8 +39,11 @@ class TrainConfig:
     """Width of the two hidden layers of the transition MLP. Appendix B.1: 10 (the continuous T uses it too)."""
     batch: int = 128
     """Minibatch size, for real and for generated pairs (the paper gives none; the experiment used 128)."""
-    iterations: int = 15000
-    """Number of (D step, G+Q+T step) iterations. The experiment found a good tunnels model at 12.5–15k."""
+    iterations: int = 8000
+    """Number of (D step, G+Q+T step) iterations. Was 15000 (the experiment found a good tunnels model at
+    12.5–15k without real_mi_weight). With real_mi_weight 1, graph="data", decoder="routes", tunnels seeds 0–2:
+    8000 iterations dev 99.0/100/100%, test 98.5/100/100%, 179–191 s each on a shared 2-core machine; 15000
+    dev 99.5/100/100%, test 99.5/100/100%, 329–513 s. Measured on tunnels only (τ anneals over the run)."""
     lr_g: float = 3e-4
     """Adam learning rate of G, Q and T together. The paper says 1e-4, but in the tunnels experiment that had
     not converged after 20k iterations (17% feasible); 3× (3e-4) is the measured-better default."""
@@ -59,6 +62,19 @@ class TrainConfig:
     -Σ_ij Q(i|o) Q(j|o') log T(j|i), so that it also trains Q to label real pairs consistently with T (the hard
     version trains T only). Off by default: measured harmful — on tunnels seed 0 it made Q degenerate (43% of the
     points in a state lying mostly in the other room; test feasibility 20% vs 66% without it)."""
+    real_mi_weight: float = 1.0
+    """Ours (discrete latents): weight of an IIC-style term (Ji et al. 2019) that trains Q on the REAL pairs:
+    -I(s; s') of the joint P(s, s') = E_pairs[Q(s|o) Q(s'|o')ᵀ] (symmetrised) over each minibatch. 0 disables
+    it (the paper: Q sees generated pairs only). Why: the GAN rarely generates low-density regions (tunnels
+    seed 0: 0.0% / 0.7% of generated samples in the bottom / top tunnel vs 2.7% of the data), so Q's states there
+    were extrapolated, and the two tunnels (0.02 apart across the meridian) fell into the same states (state 0:
+    3705 top-left + 420 bottom-left + 641 bottom-tunnel + 473 top-tunnel points): room straddling 2–3%, so the
+    data graph linked the rooms and T smoothed the tunnel edge away (T(12|0) < 0.005 though 17% of the moves out
+    of state 0 went to state 12). With 1.0: straddling 0.0 on seeds 0 and 1, every tunnel point in a state of
+    its own room, all 187 cross-room dev pairs answered "no plan". Dev feasibility, seeds 0/1/2, 15k iterations:
+    with it + graph="data" + decoder="routes" 99.5/100/100%; without it, same planner, 28.5/72.3/52.5%; with it
+    and the old planner (model graph, edges) 69.8/74.3/69.3%; old defaults 72.0/73.5/74.3%. Cost: ~10–15% more
+    time per iteration (one extra Q pass over 16 states; not measured cleanly, the machine was shared)."""
     cont_weight: float = 0.1
     """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
     temperature: float = 1.0
@@ -101,7 +117,7 @@ class TrainConfig:
                 raise CiganError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.temperature_final is not None and not self.temperature_final > 0:
             raise CiganError(f"temperature_final must be > 0, got {self.temperature_final}")
-        for name in ("mi_weight", "self_consistency_weight", "cont_weight", "key_noise_std"):
+        for name in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std"):
             if getattr(self, name) < 0:
                 raise CiganError(f"{name} must be ≥ 0, got {getattr(self, name)}")
         if not 0 <= self.beta1 < 1:

@@ -106,6 +106,18 @@ def _bce(logits: Tensor, target: float) -> Tensor:
     return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
 
 
+def _pair_mi_loss(latent: LatentSystem, params: Tensor, params_next: Tensor) -> Tensor:
+    """-I(s; s') of the symmetrised joint P(s, s') = mean over the pairs of Q(s|o) Q(s'|o')ᵀ (IIC)."""
+    codes = latent.state_codes()
+    q, q_next = (torch.stack([latent.posterior_log_prob(p, c.expand(p.shape[0], -1)) for c in codes], -1)
+                 .softmax(-1) for p in (params, params_next))  # (n, S) each
+    joint = q.T @ q_next / q.shape[0]
+    joint = ((joint + joint.T) / 2).clamp_min(1e-8)
+    joint = joint / joint.sum()
+    marg = joint.sum(1)
+    return -(joint * (joint.log() - marg.log()[:, None] - marg.log()[None, :])).sum()
+
+
 def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
           progress: bool = True) -> CausalInfoGANModel:
     """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed."""
@@ -197,7 +209,14 @@ def _train(domain: PlanarDomain, data: Dataset, config: TrainConfig, log_dir, pr
         else:
             loss_sc = o_fake.new_zeros(())
 
-        loss_g = loss_gan + mi_weight * loss_mi + config.cont_weight * loss_cont + sc_weight * loss_sc
+        # ---------------------------------------------------------------- IIC term on real pairs (trains Q)
+        if config.real_mi_weight > 0 and latent.discrete:
+            loss_real_mi = _pair_mi_loss(latent, Q(o_real), Q(o_next_real))
+        else:
+            loss_real_mi = o_fake.new_zeros(())
+
+        loss_g = (loss_gan + mi_weight * loss_mi + config.cont_weight * loss_cont + sc_weight * loss_sc
+                  + config.real_mi_weight * loss_real_mi)
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
