@@ -1,4 +1,4 @@
-"""The `cigan` command line: `cigan evaluate`, `cigan plan`, `cigan explore`.
+"""The `cigan` command line: `cigan evaluate`, `cigan plan`, `cigan train`, `cigan explore`.
 
 Each subcommand is a dataclass whose field docstrings are its --help. User mistakes raise `CiganError` and are
 printed as one line, `error: ...`, with exit status 2 — never a traceback.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Union
 
@@ -16,6 +16,7 @@ import numpy as np
 import tyro
 
 from cigan.errors import CiganError
+from cigan.model.config import TrainConfig
 
 
 def parse_point(text: str, what: str) -> np.ndarray:
@@ -76,6 +77,8 @@ class Plan:
     """Training seed (data and model)."""
     n_clusters: int | None = None
     """Clusters for the clustering baselines; by default the value chosen on dev for this seed."""
+    checkpoint: Path | None = None
+    """Causal InfoGAN checkpoint folder (default: assets/models/DOMAIN-cigan if shipped, else train one)."""
     json: bool = False
     """Print JSON: {"plan": [[x, y(, key)], ...] | null, "feasible": bool, "reason": str}."""
 
@@ -90,6 +93,15 @@ class Plan:
         start = domain.check_observation(parse_point(self.start, "--start"), "start")
         goal = domain.check_observation(parse_point(self.goal, "--goal"), "goal")
         data = Dataset.generate(domain, self.seed)
+        if self.method == "cigan":
+            from cigan.causal_infogan import CausalInfoGAN
+            from cigan.domains import ASSETS
+
+            shipped = ASSETS / "models" / f"{domain.name.replace('maze:', '')}-cigan"
+            ckpt = self.checkpoint or (shipped if (shipped / "config.json").exists() else None)
+            model = CausalInfoGAN.load(ckpt, domain) if ckpt else CausalInfoGAN(domain, seed=self.seed).fit(data)
+            self._report(domain, model, start, goal, {"checkpoint": str(ckpt) if ckpt else None})
+            return
         candidates = spec.grid
         if self.n_clusters is not None:
             if self.n_clusters < 1:
@@ -102,6 +114,9 @@ class Plan:
             model, params = models[int(np.argmax(scores))], candidates[int(np.argmax(scores))]
         else:
             model, params = models[0], candidates[0]
+        self._report(domain, model, start, goal, params)
+
+    def _report(self, domain, model, start: np.ndarray, goal: np.ndarray, params: dict) -> None:
         plan = model.plan_observations(start[None], goal[None])[0]
         verdict = domain.check_plans(start[None], goal[None], [plan])[0]
         out = {"plan": None if plan is None else plan.tolist(), "feasible": bool(verdict.feasible),
@@ -113,6 +128,35 @@ class Plan:
             print("  no plan" if plan is None else "  " + " → ".join(
                 "(" + ", ".join(f"{v:.3f}" for v in w) + ")" for w in plan))
             print(f"  oracle: {verdict.reason}")
+
+
+@dataclass
+class Train:
+    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on a domain's data and save a checkpoint folder."""
+
+    domain: str
+    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    out: Path
+    """Checkpoint folder to write (model.safetensors + config.json, written atomically)."""
+    config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainConfig)
+    log_dir: Path | None = None
+    """TensorBoard log folder (default: OUT/tensorboard)."""
+
+    def run(self) -> None:
+        from cigan.causal_infogan import CausalInfoGAN
+        from cigan.data import Dataset
+        from cigan.domains import make_domain
+
+        domain = make_domain(self.domain)
+        self.config.validate()
+        if not self.out.parent.is_dir():
+            raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
+        options = {k: v for k, v in asdict(self.config).items() if k != "seed"}
+        model = CausalInfoGAN(domain, seed=self.config.seed, log_dir=self.log_dir or self.out / "tensorboard", **options)
+        model.fit(Dataset.generate(domain, self.config.seed))
+        model.save(self.out)
+        print(f"trained {self.config.latent} Causal InfoGAN on {domain.name} in {model.model_.train_time_s:.0f} s; "
+              f"saved {self.out}")
 
 
 @dataclass
@@ -145,6 +189,7 @@ class Explore:
 Command = Union[
     Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
     Annotated[Plan, tyro.conf.subcommand("plan")],
+    Annotated[Train, tyro.conf.subcommand("train")],
     Annotated[Explore, tyro.conf.subcommand("explore")],
 ]
 

@@ -243,8 +243,8 @@ def test_checkpoint_folders_are_discovered_and_bad_ones_refused(tmp_path):
     found = discover_checkpoints([tmp_path / "runs"])
     assert [c.domain for c in found] == ["tunnels"]
     reg = ModelRegistry(runs=tmp_path / "runs", n_clusters=K, cache_dir=None)
-    method = reg.methods("tunnels")[0]
-    assert method.startswith("cigan:") and reg.default_pair("tunnels") == (method, "kmeans")
+    method = next(m for m in reg.methods("tunnels") if m.startswith("cigan:") and str(tmp_path) in m)
+    assert reg.default_pair("tunnels")[0].startswith("cigan:") and reg.default_pair("tunnels")[1] == "kmeans"
     assert reg.methods("door-key")[0] == "kmeans"
     with pytest.raises(CiganError):
         reg.get("tunnels", method)

@@ -41,10 +41,10 @@ class ClusterAbstraction(Abstraction):
         return self
 
     def encode(self, obs: np.ndarray) -> np.ndarray:
-        """Nearest centroid (Euclidean)."""
+        """Nearest centroid (Euclidean), as |o|² - 2 o·c + |c|² so that the work is one matrix product."""
         obs = np.asarray(obs, dtype=np.float64)
-        d = ((obs[:, None, :] - self.centroids_[None, :, :]) ** 2).sum(-1)
-        return d.argmin(axis=1)
+        c = self.centroids_
+        return ((c * c).sum(axis=1)[None, :] - 2.0 * obs @ c.T).argmin(axis=1)
 
     def plan(self, s_start: np.ndarray, s_goal: np.ndarray) -> list[list[int] | None]:
         return self.graph_.shortest_paths(s_start, s_goal)
