@@ -178,3 +178,27 @@ def test_evaluate_out_in_a_missing_folder_exits_2_and_writes_nothing(capsys, tmp
 ])
 def test_evaluate_user_errors_exit_2(capsys, argv, words):
     assert_user_error(capsys, argv, *words)
+
+
+# ============================================================================ train → plan with the checkpoint
+def test_train_writes_a_checkpoint_that_plan_loads(capsys, tmp_path):
+    out = tmp_path / "ckpt"
+    assert main(["train", "--domain", "tunnels", "--out", str(out), "--iterations", "40", "--log-every", "20"]) == 0
+    assert (out / "model.safetensors").exists() and (out / "config.json").exists()
+    capsys.readouterr()
+    result = run_plan_json(capsys, ["plan", "--domain", "tunnels", "--method", "cigan", "--checkpoint", str(out),
+                                    "--start", "0.5,0.5", "--goal", "0.5,-0.5"])
+    assert set(result) >= {"plan", "feasible", "reason"}
+
+
+def test_train_into_a_missing_folder_is_a_user_error(capsys, tmp_path):
+    assert_user_error(capsys, ["train", "--domain", "tunnels", "--out", str(tmp_path / "no" / "such"),
+                               "--iterations", "10"], "does not exist")
+
+
+def test_plan_with_a_checkpoint_of_another_domain_is_a_user_error(capsys, tmp_path):
+    out = tmp_path / "ckpt"
+    assert main(["train", "--domain", "tunnels", "--out", str(out), "--iterations", "10"]) == 0
+    capsys.readouterr()
+    assert_user_error(capsys, ["plan", "--domain", "door-key", "--method", "cigan", "--checkpoint", str(out),
+                               "--start", "0.5,0.5,0", "--goal", "0.5,0.6,0"], "tunnels")
