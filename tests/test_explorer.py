@@ -245,7 +245,7 @@ def test_checkpoint_folders_are_discovered_and_bad_ones_refused(tmp_path):
     reg = ModelRegistry(runs=tmp_path / "runs", n_clusters=K, cache_dir=None)
     method = next(m for m in reg.methods("tunnels") if m.startswith("cigan:") and str(tmp_path) in m)
     assert reg.default_pair("tunnels")[0].startswith("cigan:") and reg.default_pair("tunnels")[1] == "kmeans"
-    assert reg.methods("door-key")[0] == "kmeans"
+    assert reg.methods("rescaled-door-key")[0] == "kmeans"  # no checkpoint shipped for it
     with pytest.raises(CiganError):
         reg.get("tunnels", method)
 
