@@ -28,7 +28,7 @@ import tyro
 from cigan.evaluation import evaluation_set
 from explorer import fitcache
 from explorer.app import Explorer
-from explorer.testing import FakeClient, camera_message, click_message
+from explorer.testing import click_message, connect_tab
 
 
 @dataclass
@@ -61,14 +61,7 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
     app = Explorer(domain, port=0, n_clusters=args.n_clusters, cache_dir=cache_dir, runs=args.runs)
     ready_s = app.wait_ready(600)
     try:
-        fc = FakeClient(app.port)
-        fc.send(camera_message())
-        deadline = time.time() + 30
-        while not app.tabs and time.time() < deadline:
-            time.sleep(0.02)
-        view = next(iter(app.tabs.values()))
-        while any(v is None for v in view.views) and time.time() < deadline:
-            time.sleep(0.02)
+        fc, view = connect_tab(app)
         dev = evaluation_set(app.registry.domain(domain), "dev")
         times, headlines = [], []
         for s, g in zip(dev.starts[:args.clicks], dev.goals[:args.clicks]):

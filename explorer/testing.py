@@ -82,3 +82,22 @@ class FakeClient:
     def close(self) -> None:
         self._loop.call_soon_threadsafe(self._queue.put_nowait, None)
         self._thread.join(5)
+
+
+def connect_tab(app, timeout: float = 30.0):
+    """Connect a FakeClient to a running Explorer and wait until its tab has drawn both maps.
+
+    Returns (client, view). Raises TimeoutError if the tab is not ready in time.
+    """
+    import time
+
+    client = FakeClient(app.port)
+    client.send(camera_message())
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        views = list(app.tabs.values())
+        if views and all(v is not None for v in views[0].views):
+            return client, views[0]
+        time.sleep(0.02)
+    client.close()
+    raise TimeoutError(f"no explorer tab was ready within {timeout:g} s")

@@ -355,17 +355,13 @@ def test_training_from_the_panel_adds_a_method_and_shows_it(tmp_path):
     from viser import _messages
 
     from explorer.app import Explorer
-    from explorer.testing import FakeClient, camera_message
+    from explorer.testing import connect_tab
 
     app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=tmp_path)
     try:
         app.wait_ready(60)
-        fc = FakeClient(app.port)
-        fc.send(camera_message())
+        fc, view = connect_tab(app, timeout=20)
         deadline = time.time() + 20
-        while not app.tabs and time.time() < deadline:
-            time.sleep(0.05)
-        view = next(iter(app.tabs.values()))
         fc.send(_messages.GuiUpdateMessage(view.panel.train_iterations._impl.uuid, {"value": 30}))
         fc.send(_messages.GuiUpdateMessage(view.panel.train_start._impl.uuid, {"value": True}))
         while view.train_job is None and time.time() < deadline:
