@@ -12,8 +12,9 @@ from cigan.errors import CiganError
 
 LATENTS = ("binary", "onehot", "continuous")
 VARIANTS = ("causal", "infogan", "gan")
+NETWORKS = ("mlp", "dcgan")
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS"]
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS"]
 
 
 @dataclass
@@ -94,6 +95,20 @@ class TrainConfig:
     variant: str = "causal"
     """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
     independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
+    network: str = "mlp"
+    """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
+    Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
+    width: int = 16
+    """DCGAN networks: channels of the first (discriminator) / last (generator) conv layer; the others are 2×, 4×,
+    8× that. The paper and the released code use 64 (a GPU); 16 trains on 2 CPU cores (≈0.3 s per iteration in
+    the rope experiment). Ignored by the MLP networks."""
+    min_log_var: float | None = None
+    """Continuous latent: lower bound of log σ²_θ(s) of the transition (None: unbounded). See ContinuousLatent:
+    a learned σ² drifts to wherever the losses balance, so the rope model bounds it deliberately."""
+    max_log_var: float | None = None
+    """Continuous latent: upper bound of log σ²_θ(s) (min == max fixes σ²). None: unbounded."""
+    cont_squared: bool = False
+    """Continuous latent: L_cont as E Σ σ⁴ (the released rope code) instead of E ‖Σ_θ(s)‖₂ (the paper, §4.3.3)."""
     seed: int = 0
     """Seeds torch (network initialisation) and the training torch.Generator (batches, noise)."""
     num_threads: int = 1
@@ -104,10 +119,14 @@ class TrainConfig:
     def validate(self) -> "TrainConfig":
         if self.latent not in LATENTS:
             raise CiganError(f"latent must be one of {', '.join(LATENTS)}, got {self.latent!r}")
+        if self.network not in NETWORKS:
+            raise CiganError(f"network must be one of {', '.join(NETWORKS)}, got {self.network!r}")
+        if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
+            raise CiganError(f"min_log_var {self.min_log_var} > max_log_var {self.max_log_var}")
         if self.variant not in VARIANTS:
             raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
         for name in ("n_bits", "n_action_bits", "n_states", "code_dim", "noise_dim", "hidden",
-                     "transition_hidden", "batch", "iterations", "num_threads", "log_every"):
+                     "transition_hidden", "batch", "iterations", "num_threads", "log_every", "width"):
             if int(getattr(self, name)) < 1:
                 raise CiganError(f"{name} must be ≥ 1, got {getattr(self, name)}")
         if self.latent == "onehot" and self.n_states < 2:

@@ -119,6 +119,11 @@ class DiscreteLatent(LatentSystem):
         """(num_states, num_states) row-stochastic T(s'=j|s=i)."""
         return self.log_transition_matrix().exp()
 
+    def posterior_log_prob_all(self, params: Tensor) -> Tensor:
+        """(n, num_states) log Q(s = i | o) for every state i at once (generic: one call per state)."""
+        codes = self.state_codes()
+        return torch.stack([self.posterior_log_prob(params, c.expand(params.shape[0], -1)) for c in codes], -1)
+
     def next_entropy(self, s: Tensor) -> Tensor:
         codes = self.state_codes()  # (S, dim): score every s' for every s at once
         n, n_states = s.shape[0], codes.shape[0]
@@ -181,6 +186,9 @@ class OneHotLatent(DiscreteLatent):
 
     def posterior_hard(self, params: Tensor) -> Tensor:
         return F.one_hot(params.argmax(-1), self.num_states).to(params.dtype)
+
+    def posterior_log_prob_all(self, params: Tensor) -> Tensor:
+        return F.log_softmax(params, dim=-1)
 
 
 class BinaryLatent(DiscreteLatent):
@@ -255,6 +263,11 @@ class BinaryLatent(DiscreteLatent):
 
     def posterior_hard(self, params: Tensor) -> Tensor:
         return (params > 0).to(params.dtype)
+
+    def posterior_log_prob_all(self, params: Tensor) -> Tensor:
+        # Σ_k c_ik log σ(p_k) + (1 - c_ik) log σ(-p_k) for every code c_i: two matmuls, not 2^N calls
+        codes = self.state_codes()
+        return F.logsigmoid(params) @ codes.T + F.logsigmoid(-params) @ (1.0 - codes).T
 
 
 class ContinuousLatent(LatentSystem):

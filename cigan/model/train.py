@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -32,7 +33,7 @@ from cigan.model.config import TrainConfig
 from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, OneHotLatent
 from cigan.model.networks import Discriminator, Generator, Posterior
 
-__all__ = ["CausalInfoGANModel", "build_model", "train"]
+__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs"]
 
 
 class CausalInfoGANModel(nn.Module):
@@ -51,11 +52,19 @@ class CausalInfoGANModel(nn.Module):
         elif config.latent == "onehot":
             self.latent = OneHotLatent(config.n_states)
         else:
-            self.latent = ContinuousLatent(config.code_dim, config.transition_hidden)
-        self.generator = Generator(obs_dim=obs_dim, noise_dim=config.noise_dim, code_dim=self.latent.dim,
-                                   hidden=config.hidden, residual=config.residual)
-        self.discriminator = Discriminator(obs_dim=obs_dim, hidden=config.hidden)
-        self.posterior = Posterior(obs_dim=obs_dim, out_dim=self.latent.posterior_param_dim, hidden=config.hidden)
+            self.latent = ContinuousLatent(config.code_dim, config.transition_hidden, min_log_var=config.min_log_var,
+                                           max_log_var=config.max_log_var)
+        if config.network == "dcgan":  # 64×64 grayscale images (Appendix B.2); obs_dim = 64 * 64
+            from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior
+
+            self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width)
+            self.discriminator = DCGANDiscriminator(width=config.width)
+            self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width)
+        else:
+            self.generator = Generator(obs_dim=obs_dim, noise_dim=config.noise_dim, code_dim=self.latent.dim,
+                                       hidden=config.hidden, residual=config.residual)
+            self.discriminator = Discriminator(obs_dim=obs_dim, hidden=config.hidden)
+            self.posterior = Posterior(obs_dim=obs_dim, out_dim=self.latent.posterior_param_dim, hidden=config.hidden)
         self.history: dict[str, list[float]] = {}
         """Losses recorded every `config.log_every` iterations (key "iteration" holds the x axis)."""
         self.train_time_s: float | None = None
@@ -108,9 +117,7 @@ def _bce(logits: Tensor, target: float) -> Tensor:
 
 def _pair_mi_loss(latent: LatentSystem, params: Tensor, params_next: Tensor) -> Tensor:
     """-I(s; s') of the symmetrised joint P(s, s') = mean over the pairs of Q(s|o) Q(s'|o')ᵀ (IIC)."""
-    codes = latent.state_codes()
-    q, q_next = (torch.stack([latent.posterior_log_prob(p, c.expand(p.shape[0], -1)) for c in codes], -1)
-                 .softmax(-1) for p in (params, params_next))  # (n, S) each
+    q, q_next = latent.posterior_log_prob_all(params).softmax(-1), latent.posterior_log_prob_all(params_next).softmax(-1)
     joint = q.T @ q_next / q.shape[0]
     joint = ((joint + joint.T) / 2).clamp_min(1e-8)
     joint = joint / joint.sum()
@@ -118,67 +125,90 @@ def _pair_mi_loss(latent: LatentSystem, params: Tensor, params_next: Tensor) -> 
     return -(joint * (joint.log() - marg.log()[:, None] - marg.log()[None, :])).sum()
 
 
+RealPairs = Callable[[Tensor], tuple[Tensor, Tensor]]
+"""sample(idx) -> (o, o'): the real training pairs with indices idx (LongTensor (n,)), augmented if need be."""
+Callback = Callable[["CausalInfoGANModel", int, dict[str, float]], object]
+"""callback(model, iteration, losses) after every `log_every` iterations; returning False stops training."""
+
+
 def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
-          progress: bool = True) -> CausalInfoGANModel:
+          progress: bool = True, callback: Callback | None = None) -> CausalInfoGANModel:
     """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed."""
     config = (config or TrainConfig()).validate()
     if data.o.shape[1] != domain.obs_dim:
         raise CiganError(f"data has observations of size {data.o.shape[1]}, domain {domain.name!r} has {domain.obs_dim}")
+    model = build_model(domain, config)  # torch.manual_seed(config.seed) inside: the initialisation
+    real_o = torch.as_tensor(data.o, dtype=torch.float32)
+    real_o_next = torch.as_tensor(data.o_next, dtype=torch.float32)
+    key_std = config.key_noise_std * domain.key_scale if domain.key is not None else 0.0
+
+    def sample(idx: Tensor, gen: torch.Generator) -> tuple[Tensor, Tensor]:
+        o, o_next = real_o[idx], real_o_next[idx]
+        if key_std > 0:  # noise on the key dimension (paper §6.1 / B.1)
+            o, o_next = o.clone(), o_next.clone()
+            o[:, 2] += key_std * torch.randn(len(idx), generator=gen)
+            o_next[:, 2] += key_std * torch.randn(len(idx), generator=gen)
+        return o, o_next
+
+    return fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
+                     desc=f"cigan {config.latent} on {domain.name}")
+
+
+def fit_pairs(model: CausalInfoGANModel, sample: Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]],
+              n_pairs: int, config: TrainConfig, *, log_dir: str | Path | None = None, progress: bool = True,
+              callback: Callback | None = None, desc: str = "cigan") -> CausalInfoGANModel:
+    """The training loop, for any observation type: `sample(idx, gen)` returns the real pairs idx (n,) ⊂ [0, n_pairs).
+
+    2D domains come through `train`; the rope images through `cigan.rope` with the DCGAN networks."""
     old_threads = torch.get_num_threads()
     torch.set_num_threads(config.num_threads)
     try:
-        return _train(domain, data, config, log_dir, progress)
+        return _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc)
     finally:
         torch.set_num_threads(old_threads)
 
 
-def _train(domain: PlanarDomain, data: Dataset, config: TrainConfig, log_dir, progress: bool) -> CausalInfoGANModel:
-    model = build_model(domain, config)  # torch.manual_seed(config.seed) inside: the initialisation
+def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc) -> CausalInfoGANModel:
     gen = torch.Generator().manual_seed(config.seed + 1)  # batches, noise, codes
     latent, G, D, Q = model.latent, model.generator, model.discriminator, model.posterior
     causal = config.variant == "causal"
     mi_weight = 0.0 if config.variant == "gan" else config.mi_weight
     sc_weight = config.self_consistency_weight if causal else 0.0
+    real_mi_weight = config.real_mi_weight if latent.discrete else 0.0
+    cont_weight = config.cont_weight if causal else 0.0
+    n = config.batch
 
+    # foreach: one fused update per optimiser instead of a Python loop over parameters (CPU default is off)
     betas = (config.beta1, 0.999)
-    opt_d = torch.optim.Adam(D.parameters(), lr=config.lr_d, betas=betas)
+    opt_d = torch.optim.Adam(D.parameters(), lr=config.lr_d, betas=betas, foreach=True)
     g_params = list(G.parameters()) + list(Q.parameters()) + (list(latent.parameters()) if causal else [])
-    opt_g = torch.optim.Adam(g_params, lr=config.lr_g, betas=betas)
-
-    real_o = torch.as_tensor(data.o, dtype=torch.float32)
-    real_o_next = torch.as_tensor(data.o_next, dtype=torch.float32)
-    n_pairs, n = len(real_o), config.batch
-    key_std = config.key_noise_std * domain.key_scale if domain.key is not None else 0.0
+    opt_g = torch.optim.Adam(g_params, lr=config.lr_g, betas=betas, foreach=True)
 
     writer = None
     if log_dir is not None:
         from torch.utils.tensorboard import SummaryWriter
         writer = SummaryWriter(str(log_dir))
 
-    history: dict[str, list[float]] = {k: [] for k in ("iteration", "loss_d", "loss_gan", "loss_mi", "loss_sc",
-                                                       "loss_cont", "temperature")}
-    acc = {k: 0.0 for k in history if k not in ("iteration", "temperature")}
+    names = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont")
+    history: dict[str, list[float]] = {k: [] for k in ("iteration", *names, "temperature")}
+    acc = torch.zeros(len(names))
     n_acc = 0
+    model.history = history
+    model.train()
     t0 = time.perf_counter()
-    bar = tqdm(range(config.iterations), desc=f"cigan {config.latent} on {domain.name}", disable=not progress,
-               leave=False, mininterval=1.0)
+    bar = tqdm(range(config.iterations), desc=desc, disable=not progress, leave=False, mininterval=1.0)
     for it in bar:
         tau = config.temperature_at(it)
 
         # ---------------------------------------------------------------- real and generated pairs
-        idx = torch.randint(n_pairs, (n,), generator=gen)
-        o_real, o_next_real = real_o[idx], real_o_next[idx]
-        if key_std > 0:  # noise on the key dimension (paper §6.1 / B.1)
-            o_real = o_real.clone()
-            o_next_real = o_next_real.clone()
-            o_real[:, 2] += key_std * torch.randn(n, generator=gen)
-            o_next_real[:, 2] += key_std * torch.randn(n, generator=gen)
+        o_real, o_next_real = sample(torch.randint(n_pairs, (n,), generator=gen), gen)
         s, s_next = model.sample_codes(n, tau, gen)
         z = model.noise(n, gen)
         o_fake, o_next_fake = G(z, s, s_next)
 
         # ---------------------------------------------------------------- D step: BCE, real → 1, generated → 0
-        loss_d = _bce(D(o_real, o_next_real), 1.0) + _bce(D(o_fake.detach(), o_next_fake.detach()), 0.0)
+        logits = D(torch.cat([o_real, o_fake.detach()]), torch.cat([o_next_real, o_next_fake.detach()]))
+        loss_d = _bce(logits[:n], 1.0) + _bce(logits[n:], 0.0)
         opt_d.zero_grad(set_to_none=True)
         loss_d.backward()
         opt_d.step()
@@ -187,63 +217,70 @@ def _train(domain: PlanarDomain, data: Dataset, config: TrainConfig, log_dir, pr
         loss_gan = _bce(D(o_fake, o_next_fake), 1.0)
 
         # ---------------------------------------------------------------- mutual information (variational bound)
-        # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations.
-        loss_mi = -(latent.posterior_log_prob(Q(o_fake), s) + latent.posterior_log_prob(Q(o_next_fake), s_next)).mean()
+        # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).
+        q_fake = Q(torch.cat([o_fake, o_next_fake]))
+        loss_mi = -(latent.posterior_log_prob(q_fake[:n], s) + latent.posterior_log_prob(q_fake[n:], s_next)).mean()
 
         # ---------------------------------------------------------------- L_cont (continuous latent only)
-        loss_cont = latent.regulariser(s) if causal else o_fake.new_zeros(())
+        if cont_weight > 0 and not latent.discrete:
+            loss_cont = latent.regulariser(s, squared=config.cont_squared)
+        else:
+            loss_cont = o_fake.new_zeros(())
+
+        # ---------------------------------------------------------------- Q on the real pairs
+        q_real = Q(torch.cat([o_real, o_next_real])) if (sc_weight > 0 or real_mi_weight > 0) else None
 
         # ---------------------------------------------------------------- self-consistency on real pairs
         # -log T(s*(o')|s*(o)), s* = hard Q labels of the real observations (trains T, not Q).
         if sc_weight > 0 and config.soft_self_consistency and latent.discrete:
-            codes = latent.state_codes()  # (S, dim)
-            log_q, log_q_next = (torch.stack([latent.posterior_log_prob(p, c.expand_as(p)) for c in codes], -1)
-                                 for p in (Q(o_real), Q(o_next_real)))  # (n, S) each
-            log_t = latent.log_transition_matrix()  # (S, S)
-            loss_sc = -((log_q.exp() @ log_t) * log_q_next.exp()).sum(-1).mean()
+            q_all = latent.posterior_log_prob_all(q_real).exp()  # (2n, S)
+            loss_sc = -((q_all[:n] @ latent.log_transition_matrix()) * q_all[n:]).sum(-1).mean()
         elif sc_weight > 0:
-            with torch.no_grad():
-                s_star = latent.posterior_hard(Q(o_real))
-                s_star_next = latent.posterior_hard(Q(o_next_real))
-            loss_sc = -latent.log_prob_next(s_star, s_star_next).mean()
+            s_star = latent.posterior_hard(q_real.detach())
+            loss_sc = -latent.log_prob_next(s_star[:n], s_star[n:]).mean()
         else:
             loss_sc = o_fake.new_zeros(())
 
         # ---------------------------------------------------------------- IIC term on real pairs (trains Q)
-        if config.real_mi_weight > 0 and latent.discrete:
-            loss_real_mi = _pair_mi_loss(latent, Q(o_real), Q(o_next_real))
+        if real_mi_weight > 0:
+            loss_real_mi = _pair_mi_loss(latent, q_real[:n], q_real[n:])
         else:
             loss_real_mi = o_fake.new_zeros(())
 
-        loss_g = (loss_gan + mi_weight * loss_mi + config.cont_weight * loss_cont + sc_weight * loss_sc
-                  + config.real_mi_weight * loss_real_mi)
+        loss_g = (loss_gan + mi_weight * loss_mi + cont_weight * loss_cont + sc_weight * loss_sc
+                  + real_mi_weight * loss_real_mi)
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
 
         # ---------------------------------------------------------------- logging
-        for k, v in (("loss_d", loss_d), ("loss_gan", loss_gan), ("loss_mi", loss_mi), ("loss_sc", loss_sc),
-                     ("loss_cont", loss_cont)):
-            acc[k] += float(v.detach())
+        acc += torch.stack([loss_d, loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont]).detach()
         n_acc += 1
         if (it + 1) % config.log_every == 0 or it + 1 == config.iterations:
+            means = dict(zip(names, (acc / n_acc).tolist()))
             history["iteration"].append(it + 1)
             history["temperature"].append(tau)
-            for k in acc:
-                history[k].append(acc[k] / n_acc)
+            for k, v in means.items():
+                history[k].append(v)
                 if writer is not None:
-                    writer.add_scalar(f"loss/{k[5:]}", acc[k] / n_acc, it + 1)
+                    writer.add_scalar(f"loss/{k[5:]}", v, it + 1)
             if writer is not None:
                 writer.add_scalar("temperature", tau, it + 1)
             if progress:
-                bar.set_postfix(d=f"{acc['loss_d'] / n_acc:.3f}", mi=f"{acc['loss_mi'] / n_acc:.3f}",
-                                sc=f"{acc['loss_sc'] / n_acc:.3f}", refresh=False)
-            acc = {k: 0.0 for k in acc}
+                bar.set_postfix(d=f"{means['loss_d']:.3f}", mi=f"{means['loss_mi']:.3f}",
+                                sc=f"{means['loss_sc']:.3f}", refresh=False)
+            acc.zero_()
             n_acc = 0
+            if callback is not None:
+                model.train_time_s = time.perf_counter() - t0
+                model.eval()
+                keep_going = callback(model, it + 1, means)
+                model.train()
+                if keep_going is False:
+                    break
     bar.close()
     if writer is not None:
         writer.close()
-    model.history = history
     model.train_time_s = time.perf_counter() - t0
     model.eval()
     return model
