@@ -1,4 +1,4 @@
-"""The `cigan` command line: `cigan evaluate`, `cigan plan`, `cigan train`, `cigan explore`.
+"""The `cigan` command line: `cigan evaluate`, `cigan plan`, `cigan train`, `cigan explore`, `cigan data`.
 
 Each subcommand is a dataclass whose field docstrings are its --help. User mistakes raise `CiganError` and are
 printed as one line, `error: ...`, with exit status 2 — never a traceback.
@@ -186,11 +186,68 @@ class Explore:
                 n_clusters=self.n_clusters)
 
 
+@dataclass
+class DataRope:
+    """Generate simulated rope runs (random pokes, camera frames, background subtraction) and save them to a folder.
+
+    The folder's layout (rope.json, processed.npz, runNNN/img_XXXX.png + actions.npy + nodes.npy) is documented in
+    cigan/rope/dataset.py; it is written to a temporary folder beside OUT and renamed into place, so a failed or
+    interrupted run leaves nothing half-written."""
+
+    runs: int
+    """Number of runs; each starts from a random smooth rope shape."""
+    out: Path
+    """Folder to write (must not exist, or be empty)."""
+    pokes_per_run: int = 30
+    """Pokes per run (each run has pokes_per_run + 1 frames); 20% of pokes miss."""
+    seed: int = 0
+    """Seed of the simulator, the table textures and the camera noise: the same seed gives the same data."""
+    n_nodes: int = 24
+    """Nodes of the simulated rope (links = n_nodes - 1)."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def run(self) -> None:
+        import time
+
+        from cigan.rope import dataset
+
+        if self.runs < 1:
+            raise CiganError(f"--runs must be at least 1, got {self.runs}")
+        if self.pokes_per_run < 1:
+            raise CiganError(f"--pokes-per-run must be at least 1, got {self.pokes_per_run}")
+        out = self.out
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):
+            raise CiganError(f"--out {str(out)!r} exists and is not an empty folder; refusing to overwrite it")
+        if not out.parent.is_dir():
+            raise CiganError(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist")
+        t0 = time.perf_counter()
+        data = dataset.generate(self.runs, pokes_per_run=self.pokes_per_run, seed=self.seed, n_nodes=self.n_nodes,
+                                progress=self.progress)
+        dataset.save(data, out, progress=self.progress)
+        print(f"wrote {len(data)} frames of {self.runs} runs ({self.pokes_per_run} pokes each, seed {self.seed}) to "
+              f"{out} in {time.perf_counter() - t0:.1f} s")
+
+
+@dataclass
+class Data:
+    """Generate a data set and save it to a folder: `cigan data rope --runs N --out DIR`."""
+
+    domain: tyro.conf.OmitSubcommandPrefixes[Union[
+        Annotated[DataRope, tyro.conf.subcommand("rope")],
+        Annotated[None, tyro.conf.Suppress],  # a one-member Union would collapse into a plain nested argument
+    ]]
+
+    def run(self) -> None:
+        self.domain.run()
+
+
 Command = Union[
     Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
     Annotated[Plan, tyro.conf.subcommand("plan")],
     Annotated[Train, tyro.conf.subcommand("train")],
     Annotated[Explore, tyro.conf.subcommand("explore")],
+    Annotated[Data, tyro.conf.subcommand("data")],
 ]
 
 
