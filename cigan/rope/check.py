@@ -108,7 +108,7 @@ def _targets(frames: np.ndarray, thr: float = 0.15):
 
 
 def fit_states(frames: np.ndarray, init: np.ndarray, link: float, *, iters: int = 80, lr: float = 0.4,
-               length_weight: float = 4.0) -> np.ndarray:
+               length_weight: float = 4.0, on_rope_weight: float = 1.0) -> np.ndarray:
     """Fit rope nodes to frames (B, 64, 64) from initial states (B, L, 2) (table coordinates); returns (B, L, 2).
 
     The loss is a two-sided chamfer distance in pixels² — each bright pixel (weighted by brightness) to the rope's
@@ -144,7 +144,7 @@ def fit_states(frames: np.ndarray, init: np.ndarray, link: float, *, iters: int 
         d2s = ((samples[:, :, None, :] - pts[:, None]) ** 2).sum(-1) + far[:, None, :]
         term_b = d2s.min(dim=2).values.mean(1)
         length = ((ab.norm(dim=-1) - ell) ** 2).sum(1)
-        loss = (term_a + term_b + length_weight * length).sum()
+        loss = (term_a + on_rope_weight * term_b + length_weight * length).sum()
         loss.backward()
         opt.step()
         sched.step()
@@ -179,9 +179,27 @@ class _Nearest:
         return idx, dist
 
 
-def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, **fit) -> tuple[np.ndarray, np.ndarray]:
-    """Fit every frame from every candidate initial state (each (B, L, 2)); keep the fit with the smallest residual.
-    Returns states (B, L, 2) and residuals (B,)."""
+def slide(states: np.ndarray, shift: float) -> np.ndarray:
+    """The ropes (B, L, 2) slid along themselves by `shift` links (positive: towards the last node): node k moves to
+    the point at fractional index k + shift of the polyline, extended straight beyond its ends."""
+    L = states.shape[-2]
+    u = np.arange(L) + shift
+    k = np.clip(np.floor(u).astype(int), 0, L - 2)
+    t = (u - k)[:, None]
+    return states[..., k, :] + t * (states[..., k + 1, :] - states[..., k, :])
+
+
+SLIDES = (-3.0, -2.0, -1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0, 3.0)
+"""Slides (in links) tried after a fit: the chamfer fit cannot feel a rope sliding along itself except at its ends,
+so after a poke with a component along the rope it stays slid (errors at the ends up to 2 px, residuals twice the
+real ones); a slide search on the residual (cheap renders) and a short re-fit remove most of it."""
+
+
+def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, *, refine_iters: int = 30,
+            **fit) -> tuple[np.ndarray, np.ndarray]:
+    """Fit every frame from every candidate initial state (each (B, L, 2)); keep the fit with the smallest residual;
+    then try sliding it along itself by `SLIDES` links, re-fit the best slide for `refine_iters` steps and keep it if
+    its residual is smaller. Returns states (B, L, 2) and residuals (B,)."""
     B = len(frames)
     C = len(candidates)
     init = np.concatenate(candidates)
@@ -190,7 +208,17 @@ def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, **fit
     res = residual(fr, states).reshape(C, B)
     best = res.argmin(0)
     states = states.reshape(C, B, *states.shape[1:])[best, np.arange(B)]
-    return states, res[best, np.arange(B)]
+    res = res[best, np.arange(B)]
+    if refine_iters > 0 and SLIDES:
+        slid = np.stack([slide(states, d) for d in SLIDES])  # (S, B, L, 2)
+        slid_res = residual(np.concatenate([frames] * len(SLIDES)), slid.reshape(-1, *states.shape[1:]))
+        pick = slid_res.reshape(len(SLIDES), B).argmin(0)
+        fit2 = {**fit, "iters": refine_iters, "lr": min(fit.get("lr", 0.4), 0.2)}
+        refined = fit_states(frames, slid[pick, np.arange(B)], link, **fit2)
+        res2 = residual(frames, refined)
+        better = res2 < res
+        states[better], res[better] = refined[better], res2[better]
+    return states, res
 
 
 # ------------------------------------------------------------------------------------------------ calibration
@@ -343,8 +371,10 @@ def tasks(data, n: int = 57, *, min_pokes: int = 5, max_pokes: int = 9, min_dist
           runs=None, seed: int = 0) -> np.ndarray:
     """`n` start/goal tasks: (n, 2) frame indices (i_start, i_goal) in the same run (default: the held-out runs),
     min_pokes..max_pokes *hits* apart (misses do not count) and at least `min_distance` apart in `curve_distance`
-    (so a jump between them is more than one poke). With T = 10 frames a real path then needs at most one hit per
-    step."""
+    (so "stay, then jump" must jump: the calibrated one_poke is about 0.17-0.19, and at 0.2 a crossfade's fits
+    sometimes pass in steps under one poke). With T = 10 frames a real path then needs at most one hit per step.
+    Such pairs are rare (random pokes mostly wander): per run of 30 pokes about 1.2 at 0.25, 7 at 0.2, 30 at 0.15,
+    so 57 tasks at the default need about 50 held-out runs."""
     if data.nodes is None or data.actions is None:
         raise CiganError("tasks needs generated rope data with ground-truth nodes and actions")
     runs = held_out_runs(data) if runs is None else np.asarray(runs)
