@@ -1,0 +1,499 @@
+"""Visual plans on the rope (paper §6.2, Fig. 5 and 6): Causal InfoGAN vs InfoGAN vs DCGAN, beside control plans.
+
+    nice -n 19 .venv/bin/python benchmarks/rope_plans.py                          # runs/rope/{causal,infogan,gan}_w16_s0
+    .venv/bin/python benchmarks/rope_plans.py --samples 400 --encoder search       # the paper's K and encoder
+    .venv/bin/python benchmarks/rope_plans.py --runs /tmp/rt --n-tasks 4 --samples 4 --calib-pairs 30 --out /tmp/rp
+
+For `--n-tasks` (the paper: 57) start/goal pairs of the HELD-OUT runs (`cigan.rope.check.tasks`: 5–9 hits apart and
+far apart as rope states), every model encodes the start and the goal (latent search, amortised or hybrid), plans by
+linear interpolation in `--n-frames` codes and decodes the best of `--samples` noise samples z by the causal
+classifier (the paper's procedure). The plans are scored two ways:
+
+* the paper's **trajectory score**: the causal classifier's mean over consecutive pairs (the same classifier also
+  picks the best of K, as in the paper — so it is an optimistic score for the generated plans);
+* the **exact check** (`cigan.rope.check.check_plans`): a rope state is fitted to every frame; a plan passes when
+  every frame is a rope (gate), consecutive states are within one poke, and its ends match the real start and goal
+  (thresholds calibrated on real held-out frames, `check.calibrate`). The check's nearest-frame initialisation uses
+  the TRAINING runs only, so real paths get no help from their own frames.
+
+Beside the models, three control plans per task: a pixel crossfade, "stay at the start, then jump to the goal",
+and the real path between the two frames, subsampled to the plan length. A metric counts only if it ranks the real
+paths above both other controls; the table says whether it does.
+
+Data: regenerated from the first model's summary.json (benchmarks/rope_train.py's arguments), or `--data`. Writes
+under `--out`: boxplot.png (trajectory scores per method, and the check's pass rates), table.md, strips.png (a few
+tasks: the real path, each model's plan, the crossfade), results.json (per-task numbers and timings).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import tyro
+
+from cigan.io import write_json
+from cigan.rope import check
+from cigan.rope.classifier import CausalClassifier
+from cigan.rope.model import RopeAbstraction
+
+NAMES = {"causal": "Causal InfoGAN", "infogan": "InfoGAN", "gan": "DCGAN"}
+CONTROLS = ("real path", "crossfade", "stay then jump")
+
+
+@dataclass
+class Args:
+    runs: Path = Path("runs/rope")
+    """Folder of benchmarks/rope_train.py run folders."""
+    models: tuple[str, ...] = ("causal_w16_s0", "infogan_w16_s0", "gan_w16_s0")
+    """Run folders (under --runs) whose checkpoint/ to compare. A missing one is skipped and listed in the table."""
+    classifier: Path | None = None
+    """Causal classifier folder; None: the first <run>/classifier of --models, else --runs/classifier_w16_s0."""
+    data: Path | None = None
+    """A saved RopeData folder; None: regenerate the data of the first model's summary.json."""
+    n_tasks: int = 57
+    """Start/goal tasks (the paper: 57)."""
+    samples: int = 16
+    """K, noise samples z per task, best by the classifier (the paper: 400; 16 keeps a CPU run in minutes)."""
+    n_frames: int = 10
+    """Frames per plan, start and goal included (the paper: 10)."""
+    encoder: str = "hybrid"
+    """search (the paper's latent search), amortised or hybrid (the checkpoint's encoder + a short search)."""
+    min_pokes: int = 5
+    """Tasks: fewest hits between start and goal."""
+    max_pokes: int = 9
+    """Tasks: most hits between start and goal (≤ n_frames - 1, so a real path needs ≤ one hit per step)."""
+    min_distance: float | None = None
+    """Tasks: least distance between the start and goal rope states (None: `check.tasks`' default)."""
+    exact: bool = True
+    """Run the exact check (about 1–2 s per plan on one CPU thread)."""
+    calib_pairs: int = 200
+    """Real hits (and half as many misses) that calibrate the exact check."""
+    strips: int = 4
+    """Tasks drawn in strips.png."""
+    seed: int = 0
+    """Seeds the tasks."""
+    threads: int = 1
+    """torch CPU threads."""
+    out: Path = Path("benchmarks/results/rope_plans")
+    """Output folder."""
+
+
+# ---------------------------------------------------------------------------------------------- loading
+def _summary(run_dir: Path) -> dict:
+    p = run_dir / "summary.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
+
+
+def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
+    """{run name: (RopeAbstraction, summary)} of the run folders that have a checkpoint, and the missing ones."""
+    found, missing = {}, []
+    for name in args.models:
+        run_dir = args.runs / name
+        if not (run_dir / "checkpoint").is_dir():
+            print(f"skipping {run_dir}: no checkpoint/", flush=True)
+            missing.append(name)
+            continue
+        ab = RopeAbstraction.load(run_dir / "checkpoint", classifier=clf, n_samples=args.samples,
+                                  n_frames=args.n_frames, encoder=args.encoder)
+        found[name] = (ab, _summary(run_dir))
+    if not found:
+        raise SystemExit(f"no checkpoint found among {', '.join(str(args.runs / m) for m in args.models)}")
+    return found, missing
+
+
+def find_classifier(args: Args) -> Path:
+    cands = [args.classifier] if args.classifier is not None else (
+        [args.runs / m / "classifier" for m in args.models] + [args.runs / "classifier_w16_s0" / "classifier"])
+    for c in cands:
+        if (c / "classifier.json").is_file():
+            return c
+    raise SystemExit("no causal classifier found (looked in " + ", ".join(map(str, cands)) + "); train one with "
+                     "benchmarks/rope_train.py --classifier")
+
+
+def load_data(args: Args, summary: dict):
+    """The data the models were trained on, and the held-out runs (the tasks' and the calibration's)."""
+    from cigan.rope import dataset
+
+    a = summary.get("args", {})
+    path = args.data if args.data is not None else (Path(a["data"]) if a.get("data") not in (None, "None") else None)
+    t0 = time.perf_counter()
+    if path is not None:
+        data = dataset.load(path)
+    else:
+        data = dataset.generate(int(a.get("n_runs", 300)), pokes_per_run=int(a.get("pokes_per_run", 30)),
+                                seed=int(a.get("data_seed", 0)))
+    print(f"data: {len(data)} frames, {len(data.runs())} runs ({time.perf_counter() - t0:.1f} s)", flush=True)
+    held = np.asarray(summary.get("held_out_runs", []), np.int64)
+    notes = []
+    if len(held) == 0:
+        held = check.held_out_runs(data)
+        notes.append(f"the models' summary names no held-out runs: tasks come from runs {held.tolist()}, which the "
+                     f"models may have been trained on")
+    return data, held, notes
+
+
+# ---------------------------------------------------------------------------------------------- exact check
+def rope_area(reference, n: int = 2000, margin: float = 1.5, seed: int = 0) -> int:
+    """M: an upper bound on the pixels that one rope's render (`render_clean`) can cover — the largest count over
+    `n` reference states × `margin` (the check's fit may stretch links a little)."""
+    from cigan.rope.render import render_clean
+
+    idx = np.random.default_rng(seed).choice(len(reference), min(n, len(reference)), replace=False)
+    return int(np.ceil(margin * (render_clean(reference.nodes[idx]) > -1).sum((1, 2)).max()))
+
+
+def gate_lower_bound(frames: np.ndarray, area: int) -> np.ndarray:
+    """(B,) a lower bound of the gate's residual for ANY rope state: a render is exactly -1 outside at most `area`
+    pixels, so the error is at least that of the frame's 4096 - area smallest (f + 1)² against -1."""
+    e = np.sort(((np.asarray(frames, np.float32).reshape(len(frames), -1) + 1) ** 2), axis=1)
+    return np.sqrt(e[:, :e.shape[1] - area].sum(1) / e.shape[1])
+
+
+def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: int) -> tuple[list, int]:
+    """check.check_plans, except that a plan with a frame whose `gate_lower_bound` exceeds the gate is failed
+    without fitting (the check would fail it on the gate too: its residual cannot be lower). Why: check_plans pads
+    every frame of a batch to the largest bright-pixel count, so one blank or noisy frame (an untrained or collapsed
+    generator) makes the fit of the whole batch ~20× slower (35 s per plan measured). Returns (verdicts, n pregated)."""
+    lb = gate_lower_bound(plans.reshape(-1, *plans.shape[2:]), area).reshape(plans.shape[:2])
+    off = lb > cal.gate
+    bad = off.any(1)
+    out: list = [None] * len(plans)
+    keep = np.flatnonzero(~bad)
+    if len(keep):
+        for k, v in zip(keep, check.check_plans(list(plans[keep]), starts[keep], goals[keep], reference, cal)):
+            out[k] = v
+    T, L = plans.shape[1], starts.shape[1]
+    for k in np.flatnonzero(bad):
+        t = int(np.flatnonzero(off[k])[0])
+        nan = float("nan")
+        out[k] = check.PlanVerdict(
+            feasible=False, reason=f"frame {t} is not a rope: residual ≥ {lb[k, t]:.3f} > gate {cal.gate:.3f} for "
+            f"any rope (lower bound; {int(off[k].sum())} such frames)", residual=lb[k], states=np.full((T, L, 2), nan),
+            steps=np.full(T - 1, nan), to_goal=np.full(T, nan), start_error=nan, goal_error=nan,
+            n_off=int(off[k].sum()), n_jumps=0, n_stays=0, n_moves=0, n_away=0)
+    return out, int(bad.sum())
+
+
+# ---------------------------------------------------------------------------------------------- drawing
+def to_u8(f: np.ndarray) -> np.ndarray:
+    return np.clip((np.asarray(f) + 1) * 127.5, 0, 255).astype(np.uint8)
+
+
+def draw_strips(rows: list[tuple[str, np.ndarray]], scale: int = 2, label_w: int = 150) -> np.ndarray:
+    """Labelled rows of frames (T, 64, 64) in [-1, 1] → a BGR image (frames ×scale, 2-px gaps)."""
+    cell = 64 * scale + 2
+    t_max = max(len(f) for _, f in rows)
+    img = np.full((len(rows) * cell + 2, label_w + t_max * cell + 2, 3), 255, np.uint8)
+    for i, (label, frames) in enumerate(rows):
+        y = 2 + i * cell
+        for k, line in enumerate(label.split("\n")):
+            cv2.putText(img, line, (4, y + 20 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+        for j, f in enumerate(frames):
+            x = label_w + 2 + j * cell
+            g = cv2.resize(to_u8(f), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+            img[y:y + 64 * scale, x:x + 64 * scale] = g[..., None]
+    return img
+
+
+def draw_boxplot(scores: dict[str, np.ndarray], passes: dict[str, float] | None, title: str) -> np.ndarray:
+    """A box plot of the trajectory scores per method (box: quartiles, line: median, whiskers: 1.5 IQR, dots:
+    outliers), with the exact check's pass rate as bars in a second panel when given. OpenCV only (no matplotlib
+    in the environment)."""
+    names = list(scores)
+    W, H, left, top, ph = 120 * len(names) + 90, 640 if passes else 380, 60, 40, 260
+    img = np.full((H, W, 3), 255, np.uint8)
+    black, grey = (0, 0, 0), (170, 170, 170)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, title, (left, 24), font, 0.5, black, 1, cv2.LINE_AA)
+
+    def panel(y0: int, label: str):
+        cv2.line(img, (left, y0), (left, y0 + ph), black, 1)
+        for v in np.linspace(0, 1, 6):
+            y = int(y0 + ph - v * ph)
+            cv2.line(img, (left - 4, y), (W - 20, y), (230, 230, 230) if v > 0 else black, 1)
+            cv2.putText(img, f"{v:.1f}", (left - 34, y + 4), font, 0.38, black, 1, cv2.LINE_AA)
+        cv2.putText(img, label, (left, y0 - 8), font, 0.42, black, 1, cv2.LINE_AA)
+
+    def xname(i: int, y: int):
+        for k, part in enumerate(names[i].split(" ", 1) if len(names[i]) > 12 else [names[i]]):
+            cv2.putText(img, part, (left + 20 + 120 * i, y + 16 + 14 * k), font, 0.4, black, 1, cv2.LINE_AA)
+
+    panel(top + 10, "trajectory score (causal classifier), one value per task")
+    Y = lambda v, y0: int(round(y0 + ph - float(np.clip(v, 0, 1)) * ph))
+    y0 = top + 10
+    for i, n in enumerate(names):
+        v = np.asarray(scores[n], float)
+        v = v[np.isfinite(v)]
+        cx = left + 60 + 120 * i
+        color = (180, 110, 30) if n not in CONTROLS else (60, 140, 60)
+        if len(v):
+            q1, med, q3 = np.percentile(v, [25, 50, 75])
+            lo = v[v >= q1 - 1.5 * (q3 - q1)].min()
+            hi = v[v <= q3 + 1.5 * (q3 - q1)].max()
+            cv2.line(img, (cx, Y(lo, y0)), (cx, Y(q1, y0)), black, 1)
+            cv2.line(img, (cx, Y(q3, y0)), (cx, Y(hi, y0)), black, 1)
+            for w in (lo, hi):
+                cv2.line(img, (cx - 12, Y(w, y0)), (cx + 12, Y(w, y0)), black, 1)
+            cv2.rectangle(img, (cx - 30, Y(q3, y0)), (cx + 30, Y(q1, y0)), color, -1)
+            cv2.rectangle(img, (cx - 30, Y(q3, y0)), (cx + 30, Y(q1, y0)), black, 1)
+            cv2.line(img, (cx - 30, Y(med, y0)), (cx + 30, Y(med, y0)), (0, 0, 200), 2)
+            for o in v[(v < lo) | (v > hi)]:
+                cv2.circle(img, (cx, Y(o, y0)), 2, grey, -1)
+        xname(i, y0 + ph)
+    if passes:
+        y1 = top + ph + 80
+        panel(y1, "exact check: share of tasks whose plan is feasible")
+        for i, n in enumerate(names):
+            cx = left + 60 + 120 * i
+            p = passes.get(n, float("nan"))
+            if np.isfinite(p):
+                cv2.rectangle(img, (cx - 30, Y(p, y1)), (cx + 30, Y(0, y1)),
+                              (180, 110, 30) if n not in CONTROLS else (60, 140, 60), -1)
+                cv2.putText(img, f"{100 * p:.0f}%", (cx - 16, Y(p, y1) - 6), font, 0.4, black, 1, cv2.LINE_AA)
+            xname(i, y1 + ph)
+    return img
+
+
+# ---------------------------------------------------------------------------------------------- the benchmark
+def _stats(v: np.ndarray) -> dict:
+    v = np.asarray(v, float)
+    return {"median": float(np.median(v)), "mean": float(v.mean()), "q1": float(np.percentile(v, 25)),
+            "q3": float(np.percentile(v, 75))}
+
+
+def main(args: Args) -> dict:
+    torch.set_num_threads(args.threads)
+    if args.max_pokes > args.n_frames - 1:
+        print(f"note: tasks up to {args.max_pokes} hits apart but plans of {args.n_frames} frames: a real path "
+              f"then needs more than one hit per step", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    clf_dir = find_classifier(args)
+    clf = CausalClassifier.load(clf_dir)
+    models, missing = load_models(args, clf)
+    first_summary = next(iter(models.values()))[1]
+    data, held, notes = load_data(args, first_summary)
+    for name, (_, summ) in models.items():
+        if list(summ.get("held_out_runs", held.tolist())) != held.tolist():
+            notes.append(f"{name} was trained with other held-out runs than {models and next(iter(models))}")
+    train_runs = np.setdiff1d(data.runs(), held)
+    reference = data.subset(train_runs) if len(train_runs) else data
+    T = args.n_frames
+
+    # ------------------------------------------------------------------ tasks and control plans
+    extra = {} if args.min_distance is None else {"min_distance": args.min_distance}
+    tk = check.tasks(data, n=args.n_tasks, min_pokes=args.min_pokes, max_pokes=args.max_pokes, runs=held,
+                     seed=args.seed, **extra)
+    i_start, i_goal = tk[:, 0], tk[:, 1]
+    starts, goals = data.frames[i_start], data.frames[i_goal]
+    print(f"{len(tk)} tasks in held-out runs {held.tolist()}; K = {args.samples}; encoder {args.encoder}", flush=True)
+    plans: dict[str, np.ndarray] = {
+        "real path": np.stack([check.real_path(data, a, b, T)[0] for a, b in tk]),
+        "crossfade": np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk]),
+        "stay then jump": np.stack([check.stay_then_jump(data.frames[a], data.frames[b], T) for a, b in tk]),
+    }
+    timing: dict[str, dict] = {}
+
+    # ------------------------------------------------------------------ generated plans
+    labels = {}
+    for name, (ab, summ) in models.items():
+        label = NAMES.get(ab.variant, ab.variant)
+        if label in labels.values():
+            label = f"{label} ({name})"
+        labels[name] = label
+        t0 = time.perf_counter()
+        codes = ab.encode_full(np.concatenate([starts, goals]), args.encoder)
+        t_enc = time.perf_counter() - t0
+        s = codes["s"].numpy().astype(np.float64)
+        t0 = time.perf_counter()
+        frames, best = ab.decode_scored(ab.plan(s[:len(tk)], s[len(tk):]))
+        t_dec = time.perf_counter() - t0
+        plans[label] = np.stack(frames)
+        tr = summ.get("training", {})
+        used = "search" if args.encoder == "hybrid" and getattr(ab, "encoder_", None) is None else args.encoder
+        if used != args.encoder:
+            notes.append(f"{label}: the checkpoint has no amortised encoder, so 'hybrid' encoding fell back to the "
+                         f"latent search")
+        timing[label] = {"encoder": used, "encode_s_per_image": t_enc / (2 * len(tk)), "decode_s_per_plan": t_dec / len(tk),
+                         "plan_s_per_task": (t_enc + t_dec) / len(tk),
+                         "encode_rmse_median": float(codes["rmse"].median()),
+                         "train_iterations": tr.get("iterations"), "train_s_per_iteration": tr.get("s_per_iteration"),
+                         "train_wall_s": tr.get("wall_s"), "width": ab.model_.config.width,
+                         "final_diversity_ratio": tr.get("final", {}).get("diversity_ratio")}
+        print(f"{label}: encode {t_enc / (2 * len(tk)):.3f} s/image (median RMSE "
+              f"{timing[label]['encode_rmse_median']:.3f}), decode best of {args.samples}: "
+              f"{t_dec / len(tk):.3f} s/plan", flush=True)
+
+    # ------------------------------------------------------------------ trajectory scores
+    methods = [labels[n] for n in models] + list(CONTROLS)
+    scores = {m: clf.trajectory_scores(plans[m]) for m in methods}
+
+    # ------------------------------------------------------------------ exact check
+    verdicts: dict[str, list] = {}
+    cal = None
+    if args.exact:
+        t0 = time.perf_counter()
+        cal = check.calibrate(data, runs=held, n_pairs=args.calib_pairs, seed=args.seed)
+        t_cal = time.perf_counter() - t0
+        area = rope_area(reference)
+        print(f"calibrated in {t_cal:.0f} s: gate {cal.gate:.3f}, one poke {cal.one_poke:.3f}, stay {cal.stay:.4f}; "
+              f"a rope covers at most {area} px", flush=True)
+        pregated = {}
+        for m in methods:
+            t0 = time.perf_counter()
+            verdicts[m], pregated[m] = check_with_pregate(plans[m], data.nodes[i_start].astype(np.float64),
+                                                          data.nodes[i_goal].astype(np.float64), reference, cal, area)
+            dt = time.perf_counter() - t0
+            timing.setdefault(m, {})["check_s_per_plan"] = dt / len(tk)
+            print(f"checked {m}: {check.summary(verdicts[m])['feasible']:.0%} feasible ({dt / len(tk):.2f} s/plan; "
+                  f"{pregated[m]} plans failed by the gate's lower bound without a fit)", flush=True)
+        timing["calibration_s"] = t_cal
+
+    # ------------------------------------------------------------------ results
+    rows = {}
+    for m in methods:
+        r = {"kind": "control" if m in CONTROLS else "generated", "trajectory_score": _stats(scores[m])}
+        if verdicts:
+            v = verdicts[m]
+            r["exact"] = check.summary(v)
+            r["exact"]["reasons"] = _reason_counts(v)
+            r["exact"]["median_goal_error"] = float(np.median([x.goal_error for x in v]))
+            r["exact"]["median_max_residual"] = float(np.median([x.residual.max() for x in v]))
+            r["exact"]["pregated"] = pregated[m]
+        rows[m] = r
+    validity = _validity(scores, verdicts)
+    result = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "command": " ".join(sys.argv),
+              "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
+              "machine": {"torch_threads": args.threads, "cpu": platform.processor() or platform.machine(),
+                          "cuda": torch.cuda.is_available()},
+              "classifier": str(clf_dir), "classifier_held_out": getattr(clf, "meta", {}).get("held_out"),
+              "models": {labels[n]: str(args.runs / n) for n in models}, "missing": missing, "notes": notes,
+              "held_out_runs": held.tolist(), "tasks": tk.tolist(),
+              "calibration": None if cal is None else {k: v for k, v in cal.to_dict().items() if k != "stats"},
+              "methods": rows, "validity": validity, "timing": timing,
+              "per_task": {m: {"trajectory_score": scores[m].tolist(),
+                               **({"feasible": [x.feasible for x in verdicts[m]],
+                                   "reason": [x.reason for x in verdicts[m]]} if verdicts else {})}
+                           for m in methods}}
+    write_json(args.out / "results.json", _jsonable(result))
+    passes = {m: rows[m]["exact"]["feasible"] for m in methods} if verdicts else None
+    title = f"rope: {len(tk)} tasks, best of K={args.samples}, {T} frames"
+    cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
+    strip_rows = []
+    for k in range(min(args.strips, len(tk))):
+        for m in ["real path"] + [labels[n] for n in models] + ["crossfade"]:
+            tag = f"task {k}: {m}" if m == "real path" else m
+            extra = f"\nscore {scores[m][k]:.2f}" + (
+                f", {'pass' if verdicts[m][k].feasible else 'fail'}" if verdicts else "")
+            strip_rows.append((tag + extra, plans[m][k]))
+    cv2.imwrite(str(args.out / "strips.png"), draw_strips(strip_rows))
+    (args.out / "table.md").write_text(table_md(result, methods))
+    print((args.out / "table.md").read_text(), flush=True)
+    print(f"wrote {args.out}", flush=True)
+    return result
+
+
+def _reason_counts(verdicts) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for v in verdicts:
+        key = ("feasible" if v.feasible else "off gate" if v.n_off else "start" if v.reason.startswith("does not begin")
+               else "goal" if v.reason.startswith("does not end") else "jump" if v.n_jumps else "other")
+        out[key] = out.get(key, 0) + 1
+    return out
+
+
+def _validity(scores: dict, verdicts: dict) -> dict:
+    """Does a metric rank the real paths above both other controls? Medians (scores) / pass rates (check), and
+    per task the share of tasks where the real path beats the control."""
+    out = {}
+    real = scores["real path"]
+    cs = {c: {"real_median": float(np.median(real)), "control_median": float(np.median(scores[c])),
+              "real_wins_share": float(np.mean(real > scores[c]))} for c in CONTROLS[1:]}
+    out["trajectory_score"] = {"valid": all(v["real_median"] > v["control_median"] for v in cs.values()), **cs}
+    if verdicts:
+        pr = {m: float(np.mean([x.feasible for x in verdicts[m]])) for m in CONTROLS}
+        out["exact"] = {"valid": all(pr["real path"] > pr[c] for c in CONTROLS[1:]), "pass_rates": pr}
+    return out
+
+
+def table_md(r: dict, methods: list[str]) -> str:
+    a = r["args"]
+    exact = r["calibration"] is not None
+    lines = [f"# Rope plans: {len(r['tasks'])} tasks, best of K = {a['samples']} noise samples, {a['n_frames']} frames",
+             "", f"`{r['command']}` — {r['date']}, {r['machine']['torch_threads']} torch thread(s), "
+             f"CUDA {'yes' if r['machine']['cuda'] else 'no'}.", "",
+             f"Tasks: held-out runs {r['held_out_runs']}, {a['min_pokes']}–{a['max_pokes']} hits apart. Encoder: "
+             f"{a['encoder']}. Classifier: `{r['classifier']}` (held-out accuracy "
+             f"{_fmt((r.get('classifier_held_out') or {}).get('accuracy'))}; it also picks the best of K).", ""]
+    head = "| method | median score | mean | IQR |"
+    sep = "|---|---|---|---|"
+    if exact:
+        head += " exact: feasible | off gate | jumps/plan | reasons |"
+        sep += "---|---|---|---|"
+    head += " encode s/image | decode s/plan | train s/it (its) |"
+    sep += "---|---|---|"
+    lines += [head, sep]
+    for m in methods:
+        row, t = r["methods"][m], r["timing"].get(m, {})
+        ts = row["trajectory_score"]
+        cells = [m, _fmt(ts["median"]), _fmt(ts["mean"]), f"{_fmt(ts['q1'])}–{_fmt(ts['q3'])}"]
+        if exact:
+            e = row["exact"]
+            cells += [f"{100 * e['feasible']:.0f}%", f"{100 * e['off_gate']:.0f}%" + (
+                f" ({e['pregated']} by bound)" if e.get("pregated") else ""), f"{e['jumps']:.2f}",
+                      ", ".join(f"{k} {v}" for k, v in sorted(e["reasons"].items()))]
+        its = t.get("train_iterations")
+        cells += [_fmt(t.get("encode_s_per_image")), _fmt(t.get("decode_s_per_plan")),
+                  f"{_fmt(t.get('train_s_per_iteration'))} ({its})" if its else "–"]
+        lines.append("| " + " | ".join(cells) + " |")
+    v = r["validity"]["trajectory_score"]
+    lines += ["", "A metric counts only if it ranks the real paths above the other controls:", "",
+              f"- trajectory score: {'VALID' if v['valid'] else 'NOT VALID'} — real-path median "
+              f"{_fmt(v['crossfade']['real_median'])} vs crossfade {_fmt(v['crossfade']['control_median'])} (real "
+              f"higher on {100 * v['crossfade']['real_wins_share']:.0f}% of tasks) and stay-then-jump "
+              f"{_fmt(v['stay then jump']['control_median'])} ({100 * v['stay then jump']['real_wins_share']:.0f}%)."]
+    if exact:
+        e = r["validity"]["exact"]
+        pr = e["pass_rates"]
+        c = r["calibration"]
+        lines.append(f"- exact check: {'VALID' if e['valid'] else 'NOT VALID'} — feasible: real paths "
+                     f"{100 * pr['real path']:.0f}%, crossfade {100 * pr['crossfade']:.0f}%, stay-then-jump "
+                     f"{100 * pr['stay then jump']:.0f}%. Thresholds: gate {c['gate']:.3f} RMS, one poke "
+                     f"{c['one_poke']:.3f}, stay {c['stay']:.4f}; check {_fmt(r['timing'].get('real path', {}).get('check_s_per_plan'))} s/plan.")
+    for n in r["notes"] + [f"missing run folder: {m}" for m in r["missing"]]:
+        lines.append(f"- note: {n}")
+    lines += ["", "Figures: `boxplot.png`, `strips.png`; per-task numbers: `results.json`.", ""]
+    return "\n".join(lines)
+
+
+def _fmt(x) -> str:
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "–"
+    return f"{x:.3g}" if abs(x) < 1 else f"{x:.1f}"
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,157 @@
+"""DCGAN networks for 64×64 grayscale images (Kurutach et al. 2018, Appendix B.2, and the released rope code).
+
+* `DCGANGenerator`: G(z, s, s') → (o, o'). The input [z, s, s'] is a (dim, 1, 1) image; transposed convolutions
+  8w (k4 s1 p0, 1→4 px) → 4w → 2w → w (k4 s2 p1: 8, 16, 32 px), each with batch norm and ReLU (the released
+  code; the paper says leaky ReLU) → a transposed convolution to 2 channels (64 px) + tanh: channel 0 is o,
+  channel 1 is o'. Both frames of a pair come from one network, so they share their "rope" features.
+* `DCGANDiscriminator`: D(o, o') → logits (n,), the pair stacked as 2 channels; convolutions w (no BN), 2w, 4w,
+  8w (k4 s2 p1, BN, leaky ReLU 0.2: 64 → 4 px) → a conv 1 (k4) on the 4×4 map. Logits, not probabilities (the
+  trainer uses BCE-with-logits). The trainer feeds real and generated pairs in ONE call, so BN statistics mix
+  both batches (as a plain DCGAN with a concatenated batch; fine, and it keeps one pass).
+* `DCGANPosterior`: Q(s|o) on ONE image, the same trunk as D (no weights shared with it, as the released code) →
+  `out_dim` outputs (the latent system's `posterior_param_dim`: mean and log-variance for the continuous latent).
+
+The paper's width is w = 64; w = 16 trains on a CPU (shared/notes/rope-experiment.md). Initialisation as DCGAN:
+conv weights N(0, 0.02), BN weights N(1, 0.02), biases 0.
+
+Image shapes: every network accepts one image per sample as (n, 1, 64, 64), (n, 64, 64) or flattened
+(n, 4096) (the trainer's `obs_dim` = 64·64), and the generator returns (n, 1, 64, 64) each for o and o'.
+A wrong shape raises CiganError.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from cigan.errors import CiganError
+
+__all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
+           "conv_trunk"]
+
+IMAGE_SIZE = 64
+D_LEAKY_SLOPE = 0.2  # DCGAN / the released code
+
+
+def as_images(x: Tensor, name: str = "o") -> Tensor:
+    """(n, 1, 64, 64) from (n, 1, 64, 64), (n, 64, 64) or (n, 4096); CiganError for anything else."""
+    if not isinstance(x, Tensor):
+        x = torch.as_tensor(x, dtype=torch.float32)
+    s = IMAGE_SIZE
+    if x.dim() == 4 and tuple(x.shape[1:]) == (1, s, s):
+        return x
+    if x.dim() == 3 and tuple(x.shape[1:]) == (s, s):
+        return x[:, None]
+    if x.dim() == 2 and x.shape[1] == s * s:
+        return x.reshape(-1, 1, s, s)
+    raise CiganError(f"{name} must be 64×64 grayscale images shaped (n, 1, 64, 64), (n, 64, 64) or (n, 4096), "
+                     f"got {tuple(x.shape)}")
+
+
+def init_dcgan(module: nn.Module) -> None:
+    """DCGAN initialisation: conv / transposed conv weights N(0, 0.02), BN weights N(1, 0.02), biases 0."""
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.normal_(m.weight, 0.0, 0.02)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.BatchNorm2d):
+            nn.init.normal_(m.weight, 1.0, 0.02)
+            nn.init.zeros_(m.bias)
+
+
+def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, first_bn: bool = False) -> nn.Sequential:
+    """64 px → 4 px: convolutions w, 2w, 4w, 8w (k4 s2 p1), BN (not on the first unless `first_bn`), leaky ReLU."""
+    layers: list[nn.Module] = []
+    c_in = in_channels
+    for i, mult in enumerate((1, 2, 4, 8)):
+        c_out = width * mult
+        bn = i > 0 or first_bn
+        layers.append(nn.Conv2d(c_in, c_out, 4, 2, 1, bias=not bn))
+        if bn:
+            layers.append(nn.BatchNorm2d(c_out))
+        layers.append(nn.LeakyReLU(slope, inplace=True))
+        c_in = c_out
+    return nn.Sequential(*layers)
+
+
+class DCGANGenerator(nn.Module):
+    """G(z, s, s') → (o, o'), each (n, 1, 64, 64) in [-1, 1] (channel 0 / 1 of one 2-channel image).
+
+    Args:
+        noise_dim: size of z (2 in the released rope code, 4 in the paper).
+        code_dim: size of one abstract state s (7 for the rope).
+        width: channels of the last hidden layer (w; the others 2w, 4w, 8w). 64 in the paper.
+    """
+
+    def __init__(self, noise_dim: int, code_dim: int, width: int = 64) -> None:
+        super().__init__()
+        self.noise_dim, self.code_dim, self.width = noise_dim, code_dim, width
+        in_dim = noise_dim + 2 * code_dim
+        layers: list[nn.Module] = [nn.ConvTranspose2d(in_dim, 8 * width, 4, 1, 0, bias=False),
+                                   nn.BatchNorm2d(8 * width), nn.ReLU(inplace=True)]
+        for mult in (4, 2, 1):
+            layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
+                       nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
+        layers += [nn.ConvTranspose2d(width, 2, 4, 2, 1), nn.Tanh()]
+        self.net = nn.Sequential(*layers)
+        init_dcgan(self)
+
+    def pair(self, z: Tensor, s: Tensor, s_next: Tensor) -> Tensor:
+        """(n, 2, 64, 64): channel 0 = o, channel 1 = o'."""
+        for name, x, d in (("z", z, self.noise_dim), ("s", s, self.code_dim), ("s_next", s_next, self.code_dim)):
+            if x.dim() != 2 or x.shape[1] != d or x.shape[0] != z.shape[0]:
+                raise CiganError(f"{name} must be shaped (n, {d}) with the same n as z, got {tuple(x.shape)}")
+        return self.net(torch.cat([z, s, s_next], dim=1)[:, :, None, None])
+
+    def forward(self, z: Tensor, s: Tensor, s_next: Tensor) -> tuple[Tensor, Tensor]:
+        out = self.pair(z, s, s_next)
+        return out[:, :1], out[:, 1:]
+
+    def first(self, z: Tensor, s: Tensor, s_next: Tensor) -> Tensor:
+        """o = G(z, s, s')[0] (n, 1, 64, 64): the image of s in the pair (s, s') — what a plan decodes per step."""
+        return self.pair(z, s, s_next)[:, :1]
+
+    def decode_path(self, z: Tensor, codes: Tensor) -> Tensor:
+        """Frames of latent paths: z (B, noise_dim), codes (B, T, code_dim), T ≥ 2 → (B, T, 64, 64).
+
+        Frame t < T-1 is o of the pair (s_t, s_{t+1}); the last frame is o' of the pair (s_{T-2}, s_{T-1}) — one
+        z per path, as the paper's planner. All B·(T-1) pairs go through G in one batch."""
+        if codes.dim() != 3 or codes.shape[1] < 2 or codes.shape[2] != self.code_dim:
+            raise CiganError(f"codes must be shaped (B, T ≥ 2, {self.code_dim}), got {tuple(codes.shape)}")
+        b, t, d = codes.shape
+        if z.shape != (b, self.noise_dim):
+            raise CiganError(f"z must be shaped ({b}, {self.noise_dim}), got {tuple(z.shape)}")
+        zz = z[:, None].expand(b, t - 1, self.noise_dim).reshape(-1, self.noise_dim)
+        out = self.pair(zz, codes[:, :-1].reshape(-1, d), codes[:, 1:].reshape(-1, d)).reshape(b, t - 1, 2, 64, 64)
+        return torch.cat([out[:, :, 0], out[:, -1:, 1]], dim=1)
+
+
+class DCGANDiscriminator(nn.Module):
+    """D(o, o') → logits (n,) that the pair is a real one-step transition; o, o' as in `as_images`."""
+
+    def __init__(self, width: int = 64) -> None:
+        super().__init__()
+        self.width = width
+        self.trunk = conv_trunk(2, width)
+        self.head = nn.Conv2d(8 * width, 1, 4, 1, 0)
+        init_dcgan(self)
+
+    def forward(self, o: Tensor, o_next: Tensor) -> Tensor:
+        x = torch.cat([as_images(o, "o"), as_images(o_next, "o_next")], dim=1)
+        return self.head(self.trunk(x)).flatten()
+
+
+class DCGANPosterior(nn.Module):
+    """Q(s|o) on one image (as in `as_images`) → (n, out_dim): for the continuous latent, the mean and the
+    log-variance of a diagonal Gaussian (out_dim = 2·code_dim). No weights are shared with D."""
+
+    def __init__(self, out_dim: int, width: int = 64) -> None:
+        super().__init__()
+        self.out_dim, self.width = out_dim, width
+        self.trunk = conv_trunk(1, width)
+        self.head = nn.Conv2d(8 * width, out_dim, 4, 1, 0)
+        init_dcgan(self)
+
+    def forward(self, o: Tensor) -> Tensor:
+        return self.head(self.trunk(as_images(o, "o"))).flatten(1)

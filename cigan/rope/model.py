@@ -1,0 +1,510 @@
+"""Causal InfoGAN (and the InfoGAN / DCGAN baselines) on 64×64 rope images (paper §6.2, Appendix B.2).
+
+* `rope_config(variant, **overrides)`: the preset — DCGAN networks, continuous 7-d code, noise 2 (released code).
+* `train_rope(data, config)`: builds the model and runs the project's ONE training loop (`fit_pairs`) on the
+  one-poke pairs of a `RopeData` (moved only), logging σ of T and a mode-collapse check.
+* `latent_search(...)`: the paper's encoder — restarts × Adam steps on (s, z) minimising the pixel error of G's
+  output, all restarts of all images in one batch.
+* `RopeEncoder` / `train_encoder(...)`: an amortised encoder (ours) so that a click is answered in milliseconds
+  on a CPU: a conv net E(o) → (s, z) trained on generated (o, s, z) AND on real frames through the frozen G
+  (a pixel loss — amortised latent search). "hybrid" encoding refines E's answer with a few search steps.
+* `RopeAbstraction`: fit / encode / plan / decode as every method of the project. plan = linear interpolation of
+  the codes in `n_frames` frames; decode = G with one z per plan, the best of K z by a causal classifier.
+
+The transition variance is a deliberate choice, not learned: see `STEP_SIGMA`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from cigan.errors import CiganError
+from cigan.model import checkpoint
+from cigan.model.config import VARIANTS, TrainConfig
+from cigan.model.dcgan import as_images, conv_trunk, init_dcgan
+from cigan.model.train import CausalInfoGANModel, fit_pairs
+
+__all__ = ["STEP_SIGMA", "rope_config", "train_rope", "frame_diversity", "transition_sigma", "RopePairs",
+           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "DOMAIN"]
+
+DOMAIN = "rope"
+ENCODERS = ("search", "amortised", "hybrid")
+
+STEP_SIGMA = 0.1
+"""σ of one poke in the code space, per dimension, FIXED (log σ² = min_log_var = max_log_var). Why: the prior is
+U(-1, 1)⁷ (per-dimension std 0.58, mean distance between two random codes ≈ 2.2); a poke moves the rope a
+median 4 px of its ≈ 51 px (shared/notes/rope-experiment.md), and a run of 30 pokes changes it substantially.
+σ = 0.1 makes one poke ≈ 0.1·√7 ≈ 0.26 in code space, ≈ 1/8 of the distance between two random ropes, so a
+10-frame interpolation between distant codes takes steps of about one poke. A learned σ is worse both ways: the
+released loss (0.1·Σσ⁴ against the entropy in the bound) settles at σ ≈ 0.45–0.7 (no locality), and without the
+entropy term it collapses to σ ≈ 0.003 (s' ≈ s). Bound it instead with rope_config(min_log_var=..., max_log_var=...)
+to let T learn inside a range."""
+
+
+def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
+    """The rope training preset (`TrainConfig`); any field may be overridden. Sources per field:
+
+    network "dcgan", width 16 (the paper: 64; 16 trains on 2 CPU cores, ≈ 0.3 s / iteration); latent continuous,
+    code_dim 7 (paper), noise_dim 2 (released code; the paper says 4); transition_hidden 64 (released code);
+    lr 2e-4 for D and for G+Q+T, β1 0.5 (paper / DCGAN); batch 64 (released: 100; 64 is cheaper on a CPU);
+    mi_weight 0.1, cont_weight 0.1 with the released squared form Σσ⁴ (a constant while σ is fixed);
+    log σ² fixed at 2·log STEP_SIGMA; self_consistency_weight 0 (the released code has none, and with σ fixed
+    it would train nothing); log every 50 iterations."""
+    if variant not in VARIANTS:
+        raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    log_var = 2.0 * math.log(STEP_SIGMA)
+    base = dict(variant=variant, network="dcgan", width=16, latent="continuous", code_dim=7, noise_dim=2,
+                transition_hidden=64, lr_g=2e-4, lr_d=2e-4, beta1=0.5, batch=64, mi_weight=0.1, cont_weight=0.1,
+                cont_squared=True, min_log_var=log_var, max_log_var=log_var, self_consistency_weight=0.0,
+                real_mi_weight=0.0, temperature_final=None, iterations=3000, log_every=50, num_threads=1)
+    base.update(overrides)
+    return TrainConfig(**base).validate()
+
+
+# ---------------------------------------------------------------------------------------------- training
+class RopeData(Protocol):  # the contract of cigan.rope.dataset.RopeData that this module uses
+    frames: np.ndarray
+    run: np.ndarray
+
+    def pairs(self, k: int = 1, *, moved_only: bool = False) -> np.ndarray: ...
+
+
+def _frames_tensor(frames: np.ndarray | Tensor) -> Tensor:
+    x = torch.as_tensor(np.asarray(frames, dtype=np.float32))
+    return as_images(x, "frames")
+
+
+class RopePairs:
+    """sample(idx, gen) → (o, o') (n, 1, 64, 64): the real pairs `pairs[idx]` of `frames` (for `fit_pairs`)."""
+
+    def __init__(self, frames: np.ndarray, pairs: np.ndarray) -> None:
+        self.frames = _frames_tensor(frames)
+        pairs = np.asarray(pairs)
+        if pairs.ndim != 2 or pairs.shape[1] != 2 or len(pairs) == 0:
+            raise CiganError(f"pairs must be a non-empty (P, 2) index array, got shape {pairs.shape}")
+        if pairs.min() < 0 or pairs.max() >= len(self.frames):
+            raise CiganError(f"pair indices must lie in [0, {len(self.frames)}), got [{pairs.min()}, {pairs.max()}]")
+        self.pairs = torch.as_tensor(pairs, dtype=torch.long)
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def __call__(self, idx: Tensor, gen: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
+        p = self.pairs[idx]
+        return self.frames[p[:, 0]], self.frames[p[:, 1]]
+
+
+def frame_diversity(frames: Tensor | np.ndarray) -> float:
+    """Mean pairwise RMSE between the frames (n ≥ 2): ≈ 0 for a mode-collapsed generator."""
+    x = _frames_tensor(frames).flatten(1).double()
+    if len(x) < 2:
+        raise CiganError("frame_diversity needs at least two frames")
+    d2 = torch.cdist(x, x).pow(2) / x.shape[1]
+    n = len(x)
+    return float(d2.clamp_min(0).sqrt().sum() / (n * (n - 1)))
+
+
+@torch.no_grad()
+def transition_sigma(model: CausalInfoGANModel, n: int = 256) -> float:
+    """Mean per-dimension σ of T(s'|s) over prior samples (0 for the variants without T)."""
+    if model.config.variant != "causal":
+        return 0.0
+    s = model.latent.sample_prior(n, torch.Generator().manual_seed(0))
+    return float(torch.exp(0.5 * model.latent.log_var(s)).mean())
+
+
+@torch.no_grad()
+def _diversity_of_samples(model: CausalInfoGANModel, n: int = 64) -> float:
+    gen = torch.Generator().manual_seed(1234)
+    s, s_next = model.sample_codes(n, 1.0, gen)
+    o, _ = model.generator(model.noise(n, gen), s, s_next)
+    return frame_diversity(o)
+
+
+def train_rope(data: RopeData, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
+               progress: bool = True, callback: Callable | None = None) -> CausalInfoGANModel:
+    """Train on the one-poke pairs of `data` (`data.pairs(1, moved_only=True)`) with `fit_pairs`. Seeded by
+    config.seed. Besides the losses, model.history gets, every log_every iterations: "sigma" (T's mean σ),
+    "diversity" (mean pairwise RMSE of 64 generated frames) and "diversity_ratio" (that over the diversity of
+    real frames; ≪ 1, e.g. < 0.3, means mode collapse) — also passed to `callback(model, it, losses)` in losses."""
+    config = (config or rope_config()).validate()
+    if config.network != "dcgan":
+        raise CiganError(f"the rope images need network='dcgan', got {config.network!r}")
+    pairs = np.asarray(data.pairs(1, moved_only=True))
+    sampler = RopePairs(data.frames, pairs)
+    rng = np.random.default_rng(config.seed)
+    pick = rng.choice(len(sampler.frames), size=min(256, len(sampler.frames)), replace=False)
+    real_div = frame_diversity(sampler.frames[torch.as_tensor(pick)]) if len(pick) >= 2 else float("nan")
+
+    torch.manual_seed(config.seed)
+    model = CausalInfoGANModel(config, domain_name=DOMAIN, obs_dim=64 * 64)
+    writer = None
+    if log_dir is not None:
+        from torch.utils.tensorboard import SummaryWriter
+        writer = SummaryWriter(str(Path(log_dir) / "rope"))
+
+    def hook(m: CausalInfoGANModel, it: int, losses: dict[str, float]):
+        extra = {"sigma": transition_sigma(m), "diversity": _diversity_of_samples(m)}
+        extra["diversity_ratio"] = extra["diversity"] / real_div if real_div > 0 else float("nan")
+        for k, v in extra.items():
+            m.history.setdefault(k, []).append(v)
+            if writer is not None:
+                writer.add_scalar(f"rope/{k}", v, it)
+        m.history["real_diversity"] = [real_div]
+        if callback is not None:
+            return callback(m, it, {**losses, **extra})
+        return None
+
+    try:
+        return fit_pairs(model, sampler, len(sampler), config, log_dir=log_dir, progress=progress, callback=hook,
+                         desc=f"rope {config.variant} w{config.width}")
+    finally:
+        if writer is not None:
+            writer.close()
+
+
+# ---------------------------------------------------------------------------------------------- encoding
+def _ties_next(model: CausalInfoGANModel) -> bool:
+    """Causal: an image of s is decoded as G(z, s, s) (s' ≈ s under T). InfoGAN/GAN: s' is an independent,
+    free nuisance code searched alongside s and z."""
+    return model.config.variant == "causal"
+
+
+def _decode_first(model: CausalInfoGANModel, s: Tensor, z: Tensor, s_next: Tensor | None) -> Tensor:
+    return model.generator.first(z, s, s if s_next is None else s_next)
+
+
+class _FrozenEval:
+    """G in eval mode (BN running statistics) with its parameters frozen, restored on exit."""
+
+    def __init__(self, module: nn.Module) -> None:
+        self.module = module
+
+    def __enter__(self):
+        self.mode = self.module.training
+        self.flags = [p.requires_grad for p in self.module.parameters()]
+        self.module.eval()
+        for p in self.module.parameters():
+            p.requires_grad_(False)
+        return self.module
+
+    def __exit__(self, *exc):
+        for p, f in zip(self.module.parameters(), self.flags):
+            p.requires_grad_(f)
+        self.module.train(self.mode)
+
+
+def latent_search(model: CausalInfoGANModel, images: np.ndarray | Tensor, *, restarts: int = 16, steps: int = 200,
+                  lr: float = 0.05, init: tuple[Tensor, Tensor, Tensor | None] | None = None, seed: int = 0
+                  ) -> dict[str, Tensor]:
+    """The paper's encoding: argmin over (s, z) (and s' for InfoGAN/GAN) of the pixel MSE between G's o and each
+    image, by Adam from `restarts` random starts (s ~ U(-1,1), z ~ N(0, 1)); s is kept in [-1, 1], z in [-3, 3].
+    All restarts of all images run as one batch. `init` = (s, z, s' or None), each (n, ·): replaces restart 0
+    (e.g. the amortised encoder's answer). Returns {"s", "z", "s_next" (or absent), "rmse"} of the best restart
+    per image. The paper: 400 restarts × 1000 steps at lr 1e-2; the default is sized for a CPU."""
+    target = _frames_tensor(images)
+    n, r = len(target), int(restarts)
+    if r < 1 or steps < 0:
+        raise CiganError(f"restarts must be ≥ 1 and steps ≥ 0, got {restarts}, {steps}")
+    d, nz = model.latent.dim, model.config.noise_dim
+    gen = torch.Generator().manual_seed(seed)
+    s = 2 * torch.rand(n, r, d, generator=gen) - 1
+    z = torch.randn(n, r, nz, generator=gen)
+    tie = _ties_next(model)
+    s2 = None if tie else 2 * torch.rand(n, r, d, generator=gen) - 1
+    if init is not None:
+        s[:, 0], z[:, 0] = init[0], init[1]
+        if s2 is not None and init[2] is not None:
+            s2[:, 0] = init[2]
+    params = [p.reshape(n * r, -1).clone().requires_grad_(True) for p in (s, z, s2) if p is not None]
+    tgt = target.repeat_interleave(r, 0)
+    with _FrozenEval(model.generator):
+        opt = torch.optim.Adam(params, lr=lr)
+        for _ in range(steps):
+            o = _decode_first(model, params[0], params[1], None if tie else params[2])
+            loss = (o - tgt).pow(2).mean((1, 2, 3)).sum()
+            grads = torch.autograd.grad(loss, params)
+            for p, g in zip(params, grads):
+                p.grad = g
+            opt.step()
+            with torch.no_grad():
+                params[0].clamp_(-1, 1)
+                params[1].clamp_(-3, 3)
+                if not tie:
+                    params[2].clamp_(-1, 1)
+        with torch.no_grad():
+            o = _decode_first(model, params[0], params[1], None if tie else params[2])
+            err = (o - tgt).pow(2).mean((1, 2, 3)).reshape(n, r)
+    best = err.argmin(1)
+    rows = torch.arange(n)
+    out = {"s": params[0].detach().reshape(n, r, d)[rows, best], "z": params[1].detach().reshape(n, r, nz)[rows, best],
+           "rmse": err[rows, best].sqrt()}
+    if not tie:
+        out["s_next"] = params[2].detach().reshape(n, r, d)[rows, best]
+    return out
+
+
+class RopeEncoder(nn.Module):
+    """E(o) → (s, z, s'): the amortised inverse of G (ours). The DCGAN trunk (leaky 0.2, BN) on one image, a conv
+    head; s and s' through tanh (the prior's support), z linear. `free_next`: also predict s' (InfoGAN/GAN)."""
+
+    def __init__(self, code_dim: int, noise_dim: int, width: int = 16, *, free_next: bool = False) -> None:
+        super().__init__()
+        self.code_dim, self.noise_dim, self.width, self.free_next = code_dim, noise_dim, width, free_next
+        self.trunk = conv_trunk(1, width)
+        self.head = nn.Conv2d(8 * width, code_dim * (2 if free_next else 1) + noise_dim, 4, 1, 0)
+        init_dcgan(self)
+
+    def forward(self, o: Tensor) -> tuple[Tensor, Tensor, Tensor | None]:
+        h = self.head(self.trunk(as_images(o, "o"))).flatten(1)
+        d = self.code_dim
+        s, z = torch.tanh(h[:, :d]), h[:, d:d + self.noise_dim]
+        s_next = torch.tanh(h[:, d + self.noise_dim:]) if self.free_next else None
+        return s, z, s_next
+
+    def spec(self) -> dict:
+        return {"code_dim": self.code_dim, "noise_dim": self.noise_dim, "width": self.width,
+                "free_next": self.free_next}
+
+
+def train_encoder(model: CausalInfoGANModel, frames: np.ndarray | None = None, *, iterations: int = 1000,
+                  batch: int = 64, lr: float = 1e-3, width: int | None = None, recon_weight: float = 1.0,
+                  seed: int = 0, progress: bool = False) -> tuple[RopeEncoder, dict[str, list[float]]]:
+    """Train a `RopeEncoder` for `model` (G frozen, eval mode). Each iteration: (1) codes (s, s', z) from the prior
+    (and T) → o = G's image → loss MSE(E(o), codes); (2) if `frames` (real images) are given, a batch of them →
+    G(E(x)) → recon_weight · pixel MSE against x (amortised latent search on the real data). Returns (E, history)."""
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed + 1)
+    tie = _ties_next(model)
+    enc = RopeEncoder(model.latent.dim, model.config.noise_dim, width or model.config.width, free_next=not tie)
+    real = _frames_tensor(frames) if frames is not None and len(frames) else None
+    opt = torch.optim.Adam(enc.parameters(), lr=lr, betas=(0.5, 0.999))
+    hist: dict[str, list[float]] = {"iteration": [], "loss_code": [], "loss_recon": []}
+    enc.train()
+    with _FrozenEval(model.generator):
+        for it in range(iterations):
+            with torch.no_grad():
+                s, s_next = model.sample_codes(batch, 1.0, gen)
+                z = model.noise(batch, gen)
+                o = _decode_first(model, s, z, None if tie else s_next)
+            e_s, e_z, e_next = enc(o)
+            loss_code = F.mse_loss(e_s, s) + F.mse_loss(e_z, z) + (F.mse_loss(e_next, s_next) if e_next is not None
+                                                                    else 0.0)
+            loss_recon = o.new_zeros(())
+            if real is not None and recon_weight > 0:
+                x = real[torch.randint(len(real), (batch,), generator=gen)]
+                r_s, r_z, r_next = enc(x)
+                loss_recon = F.mse_loss(_decode_first(model, r_s, r_z, r_next), x)
+            loss = loss_code + recon_weight * loss_recon
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if (it + 1) % 50 == 0 or it + 1 == iterations:
+                hist["iteration"].append(it + 1)
+                hist["loss_code"].append(float(loss_code.detach()))
+                hist["loss_recon"].append(float(loss_recon.detach()))
+                if progress:
+                    print(f"encoder {it + 1}/{iterations}: code {float(loss_code):.4f} recon {float(loss_recon):.4f}")
+    enc.eval()
+    return enc, hist
+
+
+# ---------------------------------------------------------------------------------------------- abstraction
+class TrajectoryScorer(Protocol):  # cigan.rope.classifier.CausalClassifier
+    def trajectory_scores(self, frames: Tensor | np.ndarray) -> np.ndarray: ...
+
+
+class RopeAbstraction:
+    """Causal InfoGAN / InfoGAN / DCGAN on rope images behind the project's fit / encode / plan / decode interface.
+
+    Args:
+        variant: "causal", "infogan" or "gan" (the training config's variant).
+        seed: training and sampling seed.
+        encoder: "search" (the paper's latent search), "amortised" (E only; milliseconds) or "hybrid" (E's answer
+            as restart 0 of a short latent search; the default once an encoder exists). "amortised"/"hybrid" need
+            an encoder (fit with amortise=True, or `fit_encoder`).
+        restarts, steps, lr: latent search (the paper: 400 × 1000 at 1e-2); hybrid_restarts, hybrid_steps for
+            "hybrid".
+        n_frames: frames per plan, start and goal codes included (the paper: 10).
+        n_samples: best of K noise samples z per plan, by `classifier` (the paper 400, the released code 100).
+            Without a classifier only the first z is decoded: never a silent fallback to D.
+        classifier: a causal classifier (`cigan.rope.classifier.CausalClassifier`) or None.
+        amortise: `fit` also trains the amortised encoder (encoder_iterations, on the data's frames too).
+        progress, log_dir: for training. **config: TrainConfig overrides of `rope_config`.
+    """
+
+    def __init__(self, variant: str = "causal", *, seed: int = 0, encoder: str = "hybrid", restarts: int = 16,
+                 steps: int = 200, lr: float = 0.05, hybrid_restarts: int = 4, hybrid_steps: int = 50,
+                 n_frames: int = 10, n_samples: int = 32, classifier: TrajectoryScorer | None = None,
+                 amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
+                 log_dir: str | Path | None = None, **config) -> None:
+        if encoder not in ENCODERS:
+            raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {encoder!r}")
+        if n_frames < 2 or n_samples < 1 or restarts < 1:
+            raise CiganError(f"n_frames must be ≥ 2, n_samples and restarts ≥ 1; got {n_frames}, {n_samples}, "
+                             f"{restarts}")
+        self.variant, self.seed, self.encoder = variant, seed, encoder
+        self.restarts, self.steps, self.lr = restarts, steps, lr
+        self.hybrid_restarts, self.hybrid_steps = hybrid_restarts, hybrid_steps
+        self.n_frames, self.n_samples, self.classifier = n_frames, n_samples, classifier
+        self.amortise, self.encoder_iterations = amortise, encoder_iterations
+        self.progress, self.log_dir, self.config = progress, log_dir, config
+        self.train_config = rope_config(variant, seed=seed, **config)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, data: RopeData) -> "RopeAbstraction":
+        self.model_ = train_rope(data, self.train_config, log_dir=self.log_dir, progress=self.progress)
+        self.encoder_ = None
+        if self.amortise:
+            self.fit_encoder(np.asarray(data.frames))
+        return self
+
+    def fit_encoder(self, frames: np.ndarray | None = None, **options) -> "RopeAbstraction":
+        """(Re)train the amortised encoder for the fitted model (`train_encoder` options)."""
+        options.setdefault("iterations", self.encoder_iterations)
+        options.setdefault("seed", self.seed)
+        self.encoder_, self.encoder_history_ = train_encoder(self._check_fitted(), frames, **options)
+        return self
+
+    @classmethod
+    def from_model(cls, model: CausalInfoGANModel, encoder_net: RopeEncoder | None = None, **options) -> "RopeAbstraction":
+        cfg = model.config.to_dict()
+        for k in ("seed", "variant"):
+            cfg.pop(k)
+        self = cls(model.config.variant, seed=model.config.seed, **options, **cfg)
+        self.model_, self.encoder_ = model.eval(), encoder_net
+        return self
+
+    def _check_fitted(self) -> CausalInfoGANModel:
+        if getattr(self, "model_", None) is None:
+            raise CiganError("this rope model is not fitted: call fit(data) or RopeAbstraction.load(directory)")
+        return self.model_
+
+    # ------------------------------------------------------------------ save / load
+    def save(self, directory: str | Path) -> Path:
+        """checkpoint.save of the model, with the encoder's tensors as extras "encoder.*" (atomic writes)."""
+        model = self._check_fitted()
+        extras, spec = {}, None
+        if getattr(self, "encoder_", None) is not None:
+            extras = {f"encoder.{k}": v for k, v in self.encoder_.state_dict().items()}
+            spec = self.encoder_.spec()
+        meta = {"rope_abstraction": {"encoder_spec": spec, "encoder": self.encoder, "restarts": self.restarts,
+                                     "steps": self.steps, "lr": self.lr, "hybrid_restarts": self.hybrid_restarts,
+                                     "hybrid_steps": self.hybrid_steps, "n_frames": self.n_frames,
+                                     "n_samples": self.n_samples}}
+        return checkpoint.save(model, directory, extras=extras, meta=meta)
+
+    @classmethod
+    def load(cls, directory: str | Path, *, classifier: TrajectoryScorer | None = None, **options) -> "RopeAbstraction":
+        model = checkpoint.load(directory, DOMAIN, latent="continuous")
+        if model.config.network != "dcgan":
+            raise CiganError(f"checkpoint {str(directory)!r} is not a DCGAN (image) model")
+        saved = dict(model.meta.get("rope_abstraction", {}))
+        spec = saved.pop("encoder_spec", None)
+        encoder = None
+        if spec is not None:
+            encoder = RopeEncoder(spec["code_dim"], spec["noise_dim"], spec["width"], free_next=spec["free_next"])
+            state = {k[len("encoder."):]: v for k, v in model.extras.items() if k.startswith("encoder.")}
+            try:
+                encoder.load_state_dict(state)
+            except RuntimeError as e:
+                raise CiganError(f"checkpoint {str(directory)!r}: encoder tensors do not match ({e})") from None
+            encoder.eval()
+        elif saved.get("encoder") in ("amortised", "hybrid"):
+            saved["encoder"] = "search"
+        saved.update(options)
+        return cls.from_model(model, encoder, classifier=classifier, progress=False, **saved)
+
+    # ------------------------------------------------------------------ encode / plan / decode
+    def encode_full(self, obs: np.ndarray | Tensor, method: str | None = None) -> dict[str, Tensor]:
+        """{"s", "z", ("s_next"), "rmse"} for images (n, 64, 64) or (n, 1, 64, 64), by `method` (default
+        self.encoder; "hybrid"/"amortised" fall back to "search" when no encoder is fitted)."""
+        model = self._check_fitted()
+        x = _frames_tensor(obs)
+        method = method or self.encoder
+        if method not in ENCODERS:
+            raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {method!r}")
+        enc = getattr(self, "encoder_", None)
+        if method != "search" and enc is None:
+            if method == "amortised":
+                raise CiganError("encoder='amortised' needs a fitted encoder (fit with amortise=True or fit_encoder)")
+            method = "search"
+        if method == "search":
+            return latent_search(model, x, restarts=self.restarts, steps=self.steps, lr=self.lr, seed=self.seed)
+        with torch.no_grad():
+            s, z, s_next = enc(x)
+        if method == "hybrid":
+            return latent_search(model, x, restarts=self.hybrid_restarts, steps=self.hybrid_steps, lr=self.lr,
+                                 init=(s, z, s_next), seed=self.seed)
+        with torch.no_grad(), _FrozenEval(model.generator):
+            err = (_decode_first(model, s, z, None if _ties_next(model) else s_next) - x).pow(2).mean((1, 2, 3))
+        out = {"s": s, "z": z, "rmse": err.sqrt()}
+        if s_next is not None:
+            out["s_next"] = s_next
+        return out
+
+    def encode(self, obs: np.ndarray | Tensor) -> np.ndarray:
+        """Codes s (n, code_dim) of images (n, 64, 64) (the abstract states)."""
+        return self.encode_full(obs)["s"].numpy().astype(np.float64)
+
+    def plan(self, s_start: np.ndarray, s_goal: np.ndarray) -> list[np.ndarray]:
+        """Linear interpolation start → goal in `n_frames` codes, (n_frames, code_dim) per pair."""
+        a, b = np.atleast_2d(np.asarray(s_start, dtype=np.float64)), np.atleast_2d(np.asarray(s_goal, dtype=np.float64))
+        d = self._check_fitted().latent.dim
+        if a.shape != b.shape or a.shape[1] != d:
+            raise CiganError(f"start and goal codes must both be shaped (n, {d}), got {a.shape} and {b.shape}")
+        w = np.linspace(0.0, 1.0, self.n_frames)[:, None]
+        return [(1 - w) * sa + w * sb for sa, sb in zip(a, b)]
+
+    @torch.no_grad()
+    def decode_scored(self, paths: Sequence[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+        """Frames (T, 64, 64) float32 per code path (T, code_dim), and the classifier score of each chosen plan
+        (NaN without a classifier). Best of n_samples z per path (one z per plan), reproducible (self.seed)."""
+        model = self._check_fitted()
+        G = model.generator
+        was_training = G.training
+        G.eval()
+        k = self.n_samples if self.classifier is not None else 1
+        out, scores = [], []
+        try:
+            for i, path in enumerate(paths):
+                codes = torch.as_tensor(np.asarray(path), dtype=torch.float32)
+                if codes.dim() != 2 or codes.shape[0] < 2 or codes.shape[1] != model.latent.dim:
+                    raise CiganError(f"a path must be shaped (T ≥ 2, {model.latent.dim}), got {tuple(codes.shape)}")
+                gen = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+                z = model.noise(k, gen)
+                frames = G.decode_path(z, codes[None].expand(k, -1, -1))  # (k, T, 64, 64)
+                if self.classifier is not None:
+                    sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
+                    best = int(np.argmax(sc))
+                    scores.append(float(sc[best]))
+                else:
+                    best = 0
+                    scores.append(float("nan"))
+                out.append(frames[best].numpy().astype(np.float32))
+        finally:
+            G.train(was_training)
+        return out, np.asarray(scores)
+
+    def decode(self, paths: Sequence[np.ndarray], starts: np.ndarray | None = None, goals: np.ndarray | None = None
+               ) -> list[np.ndarray]:
+        """Generated frames (n_frames, 64, 64) per plan (the generated start and goal, not the real ones)."""
+        return self.decode_scored(paths)[0]
+
+    def plan_observations(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray]:
+        """encode → plan → decode for start / goal images (n, 64, 64)."""
+        return self.decode(self.plan(self.encode(starts), self.encode(goals)), starts, goals)
+
+    def timed_encode(self, obs: np.ndarray, method: str | None = None) -> tuple[np.ndarray, float]:
+        """(codes, seconds per image) — for benchmarks."""
+        t0 = time.perf_counter()
+        codes = self.encode_full(obs, method)["s"].numpy()
+        return codes, (time.perf_counter() - t0) / max(len(codes), 1)

@@ -1,0 +1,112 @@
+"""The DCGAN networks of Appendix B.2 (cigan.model.dcgan) and one pass of the shared trainer through them."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cigan.errors import CiganError
+from cigan.model.config import TrainConfig
+from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior, as_images
+from cigan.model.train import CausalInfoGANModel, fit_pairs
+
+
+def tiny_config(**kw) -> TrainConfig:
+    base = dict(network="dcgan", width=4, latent="continuous", code_dim=3, noise_dim=2, transition_hidden=8,
+                batch=8, iterations=1, log_every=1, lr_g=2e-4, lr_d=2e-4, mi_weight=0.1, cont_weight=0.1,
+                min_log_var=-6.0, max_log_var=-2.0, self_consistency_weight=0.0, real_mi_weight=0.0)
+    base.update(kw)
+    return TrainConfig(**base).validate()
+
+
+def random_pairs(n: int = 32, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    o = torch.rand(n, 1, 64, 64, generator=g) * 2 - 1
+    o_next = (o + 0.1 * torch.randn(n, 1, 64, 64, generator=g)).clamp(-1, 1)
+    return lambda idx, gen: (o[idx], o_next[idx])
+
+
+def test_shapes_and_ranges():
+    torch.manual_seed(0)
+    G, D, Q = DCGANGenerator(2, 7, 8), DCGANDiscriminator(8), DCGANPosterior(14, 8)
+    z, s, s2 = torch.randn(5, 2), torch.rand(5, 7) * 2 - 1, torch.rand(5, 7) * 2 - 1
+    o, o_next = G(z, s, s2)
+    assert o.shape == o_next.shape == (5, 1, 64, 64)
+    assert o.abs().max() <= 1 and o_next.abs().max() <= 1
+    assert torch.equal(G.first(z, s, s2), o)
+    assert D(o, o_next).shape == (5,)
+    assert Q(o).shape == (5, 14)
+    # (n, 64, 64) and flattened (n, 4096) images are accepted too, with the same result
+    assert torch.allclose(D(o[:, 0], o_next.flatten(1)), D(o, o_next))
+    assert torch.allclose(Q(o[:, 0]), Q(o))
+
+
+def test_decode_path_uses_consecutive_pairs():
+    torch.manual_seed(0)
+    G = DCGANGenerator(2, 3, 4).eval()
+    z, codes = torch.randn(2, 2), torch.rand(2, 5, 3)
+    frames = G.decode_path(z, codes)
+    assert frames.shape == (2, 5, 64, 64)
+    o, o_next = G(z, codes[:, 1], codes[:, 2])
+    assert torch.allclose(frames[:, 1], o[:, 0], atol=1e-6)
+    _, last = G(z, codes[:, 3], codes[:, 4])
+    assert torch.allclose(frames[:, 4], last[:, 0], atol=1e-6)
+
+
+def test_dcgan_init():
+    torch.manual_seed(0)
+    D = DCGANDiscriminator(16)
+    conv = D.trunk[2]
+    assert abs(float(conv.weight.detach().std()) - 0.02) < 0.002
+    bn = D.trunk[3]
+    assert abs(float(bn.weight.detach().mean()) - 1.0) < 0.01 and float(bn.bias.detach().abs().max()) == 0.0
+
+
+@pytest.mark.parametrize("bad", [torch.zeros(3, 32, 32), torch.zeros(3, 2, 64, 64), torch.zeros(3, 100)])
+def test_bad_image_shapes_raise(bad):
+    with pytest.raises(CiganError, match="64×64"):
+        as_images(bad)
+    with pytest.raises(CiganError):
+        DCGANPosterior(4, 4)(bad)
+
+
+def test_bad_code_shapes_raise():
+    G = DCGANGenerator(2, 3, 4)
+    with pytest.raises(CiganError, match="z"):
+        G(torch.zeros(2, 5), torch.zeros(2, 3), torch.zeros(2, 3))
+    with pytest.raises(CiganError, match="s_next"):
+        G(torch.zeros(2, 2), torch.zeros(2, 3), torch.zeros(3, 3))
+    with pytest.raises(CiganError, match="codes"):
+        G.decode_path(torch.zeros(2, 2), torch.zeros(2, 1, 3))
+
+
+def test_one_fit_pairs_step_reaches_g_q_and_t():
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    for part in (model.generator, model.posterior, model.latent, model.discriminator):
+        grads = [p.grad for p in part.parameters() if p.grad is not None]
+        assert grads and any(float(g.abs().sum()) > 0 for g in grads), type(part).__name__
+    after = model.state_dict()
+    for prefix in ("generator.", "posterior.", "latent.", "discriminator."):
+        assert any(not torch.equal(before[k], after[k]) for k in before if k.startswith(prefix)), prefix
+
+
+@pytest.mark.parametrize("variant", ["infogan", "gan"])
+def test_baseline_variants_train(variant):
+    cfg = tiny_config(variant=variant, iterations=2)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    assert all(torch.isfinite(torch.tensor(v)).all() for v in model.history.values())
+
+
+def test_a_few_iterations_raise_the_mi_bound():
+    cfg = tiny_config(iterations=40, log_every=10, mi_weight=1.0, lr_g=2e-3, lr_d=2e-4)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    mi = model.history["loss_mi"]
+    assert mi[-1] < mi[0] - 1.0, mi  # -E[log Q(s|o) + log Q(s'|o')] falls: the variational MI bound rises

@@ -1,0 +1,306 @@
+"""Rope image models (cigan.rope.model) and the causal classifier (cigan.rope.classifier) on tiny synthetic data.
+
+The synthetic data follows the RopeData contract of cigan.rope.dataset (frames in [-1, 1], contiguous runs, pairs)
+with a bent polyline that drifts a little per step, so the tests do not depend on the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from cigan.errors import CiganError
+from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
+from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, frame_diversity, latent_search, rope_config,
+                              train_rope)
+
+
+@dataclass
+class FakeRopeData:
+    frames: np.ndarray
+    run: np.ndarray
+    step: np.ndarray
+
+    def pairs(self, k: int = 1, *, moved_only: bool = False) -> np.ndarray:
+        i = np.arange(len(self.frames) - k)
+        i = i[self.run[i] == self.run[i + k]]
+        p = np.stack([i, i + k], 1)
+        if moved_only:
+            p = p[np.abs(self.frames[p[:, 0]] - self.frames[p[:, 1]]).max((1, 2)) > 0.5]
+        return p.astype(np.int64)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def _render(points: np.ndarray) -> np.ndarray:
+    img = np.zeros((64, 64), np.uint8)
+    cv2.polylines(img, [np.round(points * 64 * 16).astype(np.int32)], False, 255, 2, cv2.LINE_AA, shift=4)
+    return img.astype(np.float32) / 127.5 - 1.0
+
+
+def fake_rope(n_runs: int = 6, steps: int = 12, seed: int = 0, *, spread: bool = False) -> FakeRopeData:
+    """`spread`: run r starts at angle r·π/n_runs with little drift, so that runs are easy to tell apart."""
+    rng = np.random.default_rng(seed)
+    frames, run, step = [], [], []
+    u = np.linspace(-0.3, 0.3, 8)
+    for r in range(n_runs):
+        ang, curv, c = rng.uniform(0, np.pi), rng.uniform(-1, 1), rng.uniform(0.35, 0.65, 2)
+        if spread:
+            ang, c = r * np.pi / n_runs, np.full(2, 0.5)
+        for t in range(steps):
+            x = c[0] + u * np.cos(ang) - curv * u**2 * np.sin(ang)
+            y = c[1] + u * np.sin(ang) + curv * u**2 * np.cos(ang)
+            frames.append(_render(np.stack([x, y], 1)))
+            run.append(r)
+            step.append(t)
+            ang += rng.normal(0, 0.03 if spread else 0.15)
+            curv = np.clip(curv + rng.normal(0, 0.3), -2, 2)
+            c = np.clip(c + rng.normal(0, 0.02, 2), 0.3, 0.7)
+    return FakeRopeData(np.stack(frames), np.array(run, np.int64), np.array(step, np.int64))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return fake_rope()
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    """A tiny trained RopeAbstraction with an amortised encoder (seconds)."""
+    torch.manual_seed(0)
+    ab = RopeAbstraction("causal", width=4, batch=8, iterations=6, log_every=3, restarts=3, steps=5, hybrid_steps=3,
+                         hybrid_restarts=2, encoder_iterations=3, n_samples=4, n_frames=6, progress=False)
+    return ab.fit(data)
+
+
+class BrightnessScorer:
+    """A stand-in classifier: mean pixel of a trajectory (deterministic, easy to check)."""
+
+    def trajectory_scores(self, frames):
+        return torch.as_tensor(frames).flatten(1).mean(1).numpy()
+
+
+def test_preset():
+    cfg = rope_config()
+    assert (cfg.network, cfg.latent, cfg.code_dim, cfg.noise_dim, cfg.width) == ("dcgan", "continuous", 7, 2, 16)
+    assert cfg.lr_g == cfg.lr_d == 2e-4 and cfg.mi_weight == 0.1 and cfg.batch == 64
+    assert np.isclose(np.exp(0.5 * cfg.min_log_var), STEP_SIGMA) and cfg.min_log_var == cfg.max_log_var
+    assert rope_config("gan", width=8).width == 8
+    with pytest.raises(CiganError, match="variant"):
+        rope_config("vae")
+
+
+def test_train_rope_logs_sigma_and_diversity(fitted):
+    h = fitted.model_.history
+    assert h["iteration"] == [3, 6]
+    assert np.allclose(h["sigma"], STEP_SIGMA, atol=1e-5)
+    assert len(h["diversity"]) == 2 and len(h["diversity_ratio"]) == 2 and h["real_diversity"][0] > 0
+    assert all(np.isfinite(v).all() for v in h.values())
+
+
+def test_frame_diversity():
+    x = np.random.default_rng(0).uniform(-1, 1, (4, 64, 64)).astype(np.float32)
+    assert frame_diversity(np.repeat(x[:1], 3, 0)) == 0.0
+    assert frame_diversity(x) > 0.5
+
+
+def test_rope_pairs_checks_shapes(data):
+    with pytest.raises(CiganError, match="pairs"):
+        RopePairs(data.frames, np.zeros((3, 3), np.int64))
+    with pytest.raises(CiganError, match="lie in"):
+        RopePairs(data.frames, np.array([[0, 10_000]]))
+    with pytest.raises(CiganError, match="64×64"):
+        RopePairs(np.zeros((4, 32, 32), np.float32), np.array([[0, 1]]))
+    o, o2 = RopePairs(data.frames, data.pairs(1))(torch.tensor([0, 1]))
+    assert o.shape == o2.shape == (2, 1, 64, 64)
+
+
+def sharp_model(code_dim: int = 3) -> "CausalInfoGANModel":
+    """A random width-4 Causal InfoGAN whose images depend strongly on the codes (larger output weights, BN running
+    statistics set from 256 samples), in eval mode: a stand-in for a trained G."""
+    from cigan.model.train import CausalInfoGANModel
+
+    cfg = rope_config(width=4, code_dim=code_dim)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    G = model.generator
+    with torch.no_grad():
+        G.net[-2].weight.mul_(30)
+        for m in G.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.momentum = None
+        G(torch.randn(256, 2), torch.rand(256, code_dim) * 2 - 1, torch.rand(256, code_dim) * 2 - 1)
+    return model.eval()
+
+
+def test_latent_search_recovers_a_generated_code():
+    model = sharp_model()
+    g = torch.Generator().manual_seed(3)
+    s, z = torch.rand(2, 3, generator=g) * 1.6 - 0.8, torch.randn(2, 2, generator=g)
+    with torch.no_grad():
+        target = model.generator.first(z, s, s)
+        other = model.generator.first(torch.randn(2, 2, generator=g), torch.rand(2, 3, generator=g) * 2 - 1,
+                                      torch.rand(2, 3, generator=g) * 2 - 1)
+    baseline = float((target - other).pow(2).mean().sqrt())
+    start = latent_search(model, target, restarts=8, steps=0)  # the best of the random starts, no descent
+    found = latent_search(model, target, restarts=8, steps=150, lr=0.05)
+    assert found["s"].shape == (2, 3) and found["z"].shape == (2, 2) and "s_next" not in found
+    assert (found["rmse"] < 0.5 * start["rmse"]).all(), (found["rmse"], start["rmse"])
+    assert float(found["rmse"].max()) < 0.1 * baseline, (found["rmse"], baseline)
+    assert float(found["s"].abs().max()) <= 1.0
+    assert not model.generator.training and all(p.requires_grad for p in model.generator.parameters())
+    with pytest.raises(CiganError, match="restarts"):
+        latent_search(model, target, restarts=0)
+
+
+def test_latent_search_infogan_searches_a_free_next_code():
+    model = sharp_model()
+    model.config.variant = "infogan"
+    out = latent_search(model, np.zeros((2, 64, 64), np.float32), restarts=2, steps=3)
+    assert out["s_next"].shape == (2, 3)
+
+
+def test_amortised_encoder_learns_the_inverse_of_g():
+    from cigan.rope.model import train_encoder
+
+    model = sharp_model()
+    g = torch.Generator().manual_seed(5)
+    s = torch.rand(64, 3, generator=g) * 2 - 1
+    z = torch.randn(64, 2, generator=g)
+    with torch.no_grad():
+        x = model.generator.first(z, s, s)
+
+    def code_error(enc) -> float:
+        with torch.no_grad():
+            e_s, _, _ = enc(x)
+        return float((e_s - s).pow(2).mean())
+
+    from cigan.rope.model import RopeEncoder
+
+    torch.manual_seed(0)
+    untrained = code_error(RopeEncoder(3, 2, 4).eval())
+    enc, hist = train_encoder(model, x.numpy()[:, 0], iterations=100, batch=32, lr=3e-3)
+    assert hist["iteration"] == [50, 100] and np.isfinite(hist["loss_recon"]).all()
+    assert code_error(enc) < 0.5 * untrained, (code_error(enc), untrained)
+    assert not model.generator.training  # G stays in eval mode and frozen-then-restored
+    assert all(p.requires_grad for p in model.generator.parameters())
+
+
+def test_plan_endpoints_and_length(fitted):
+    a, b = np.full((2, 7), -0.5), np.full((2, 7), 0.5)
+    paths = fitted.plan(a, b)
+    assert len(paths) == 2 and paths[0].shape == (6, 7)
+    assert np.allclose(paths[1][0], a[1]) and np.allclose(paths[1][-1], b[1])
+    assert np.allclose(np.diff(paths[0], axis=0), 0.2)
+    with pytest.raises(CiganError, match="codes"):
+        fitted.plan(np.zeros((2, 7)), np.zeros((2, 6)))
+
+
+def test_encode_methods(fitted, data):
+    x = data.frames[:3]
+    for method in ("search", "amortised", "hybrid"):
+        out = fitted.encode_full(x, method)
+        assert out["s"].shape == (3, 7) and out["rmse"].shape == (3,)
+        assert float(out["s"].abs().max()) <= 1.0
+    assert fitted.encode(x).shape == (3, 7)
+    with pytest.raises(CiganError, match="64×64"):
+        fitted.encode(np.zeros((2, 10, 10)))
+
+
+def test_best_of_k_picks_the_highest_scoring_sample(fitted):
+    ab = RopeAbstraction.from_model(fitted.model_, fitted.encoder_, classifier=BrightnessScorer(), n_samples=5,
+                                    n_frames=4)
+    path = ab.plan(np.zeros((1, 7)), np.full((1, 7), 0.3))[0]
+    frames, scores = ab.decode_scored([path])
+    g = torch.Generator().manual_seed(0)  # RopeAbstraction seeds plan i with seed·1000003 + i
+    z = ab.model_.noise(5, g)
+    with torch.no_grad():
+        all_frames = ab.model_.generator.decode_path(z, torch.as_tensor(path, dtype=torch.float32)[None].expand(5, -1, -1))
+    all_scores = BrightnessScorer().trajectory_scores(all_frames)
+    assert np.isclose(scores[0], all_scores.max())
+    assert np.allclose(frames[0], all_frames[int(all_scores.argmax())].numpy())
+    # without a classifier: one sample and no score (never a silent fallback to D)
+    _, none = RopeAbstraction.from_model(fitted.model_, n_samples=5).decode_scored([path])
+    assert np.isnan(none[0])
+
+
+def test_save_load_gives_identical_plans(fitted, data, tmp_path):
+    fitted.classifier = BrightnessScorer()
+    try:
+        start, goal = data.frames[:2], data.frames[20:22]
+        plans = fitted.plan_observations(start, goal)
+        fitted.save(tmp_path / "ck")
+        loaded = RopeAbstraction.load(tmp_path / "ck", classifier=BrightnessScorer())
+        again = loaded.plan_observations(start, goal)
+    finally:
+        fitted.classifier = None
+    assert loaded.encoder_ is not None and loaded.model_.config == fitted.model_.config
+    assert len(again) == 2 and again[0].shape == (6, 64, 64)
+    for a, b in zip(plans, again):
+        assert np.array_equal(a, b)
+
+
+def test_unfitted_and_bad_loads_raise(tmp_path):
+    with pytest.raises(CiganError, match="not fitted"):
+        RopeAbstraction().encode(np.zeros((1, 64, 64)))
+    with pytest.raises(CiganError, match="not found"):
+        RopeAbstraction.load(tmp_path)
+    with pytest.raises(CiganError, match="encoder"):
+        RopeAbstraction(encoder="nearest")
+
+
+def test_classifier_learns_a_separable_task(tmp_path):
+    data = fake_rope(n_runs=12, steps=8, seed=1, spread=True)  # positives overlap, other runs are rotated ≥ 15°
+    cfg = ClassifierConfig(width=4, iterations=150, batch=32, share_far=0, share_crossfade=0, share_static=0,
+                           held_out=0.25)
+    clf, report = train_classifier(data, cfg)
+    assert report["train"]["paper_task"] > 0.9, report["train"]
+    assert report["held_out"]["paper_task"] > 0.8, report["held_out"]
+    sv = report["score_vs_pokes"]
+    assert sv["1"] > sv["different_runs"]
+    # save / load round trip, batched trajectory scores = one by one
+    clf.save(tmp_path / "clf")
+    again = CausalClassifier.load(tmp_path / "clf")
+    traj = data.frames[:12].reshape(3, 4, 64, 64)
+    assert np.allclose(clf.trajectory_scores(traj), again.trajectory_scores(traj))
+    assert np.isclose(clf.trajectory_score(traj[1]), clf.trajectory_scores(traj)[1])
+    with pytest.raises(CiganError, match="trajectories"):
+        clf.trajectory_scores(data.frames[:4])
+    with pytest.raises(CiganError, match="not found"):
+        CausalClassifier.load(tmp_path / "nothing")
+
+
+def test_classifier_hard_negatives_sampler(data):
+    from cigan.rope.classifier import PairSampler
+
+    smp = PairSampler(data, np.unique(data.run), far_min=4)
+    o, o2, y = smp.batch(64, np.random.default_rng(0))
+    assert o.shape == o2.shape == (64, 64, 64) and int(y.sum()) == 32
+    i, j = smp.same_run(50, 4, np.random.default_rng(1), k_max=4)
+    assert (data.run[i] == data.run[j]).all() and (np.abs(data.step[i] - data.step[j]) == 4).all()
+
+
+def test_train_rope_on_simulated_data():
+    """The real data side (cigan.rope.dataset.generate) through train_rope and the classifier's sampler."""
+    from cigan.rope import dataset
+    from cigan.rope.classifier import PairSampler
+
+    data = dataset.generate(3, pokes_per_run=6, seed=0)
+    model = train_rope(data, rope_config(width=4, batch=8, iterations=2, log_every=1), progress=False)
+    assert model.history["iteration"] == [1, 2] and np.isfinite(model.history["loss_d"]).all()
+    o, o2, y = PairSampler(data, data.runs(), far_min=2).batch(16, np.random.default_rng(0))
+    assert o.shape == (16, 64, 64) and int(y.sum()) == 8
+    with pytest.raises(CiganError, match="dcgan"):
+        train_rope(data, rope_config(network="mlp"))
