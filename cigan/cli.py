@@ -233,13 +233,13 @@ class DataRope:
 class Data:
     """Generate a data set and save it to a folder: `cigan data rope --runs N --out DIR`."""
 
-    domain: tyro.conf.OmitSubcommandPrefixes[Union[
+    dataset: tyro.conf.OmitSubcommandPrefixes[Union[
         Annotated[DataRope, tyro.conf.subcommand("rope")],
         Annotated[None, tyro.conf.Suppress],  # a one-member Union would collapse into a plain nested argument
     ]]
 
     def run(self) -> None:
-        self.domain.run()
+        self.dataset.run()
 
 
 Command = Union[

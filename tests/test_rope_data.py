@@ -100,6 +100,23 @@ def test_save_load_round_trip_is_exact(data, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left behind
 
 
+@pytest.mark.parametrize("error", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+def test_a_failed_save_leaves_nothing_behind(data, tmp_path, monkeypatch, error):
+    calls = []
+
+    def failing_png(img, where):
+        calls.append(where)
+        if len(calls) > 40:  # fail in the second run folder
+            raise error
+        return cv2.imencode(".png", img)[1].tobytes()
+
+    monkeypatch.setattr(dataset, "_png", failing_png)
+    with pytest.raises(CiganError if isinstance(error, OSError) else KeyboardInterrupt,
+                       match="No space left on device" if isinstance(error, OSError) else None):
+        dataset.save(data.subset([0, 1, 2]), tmp_path / "rope")
+    assert list(tmp_path.iterdir()) == []  # neither the folder nor its temporary twin
+
+
 def _user_folder(data, root: Path, runs=(0, 1, 2), size: int = 64) -> Path:
     for r in runs:
         d = root / f"run{r:02d}"
