@@ -20,7 +20,8 @@ Beside the models, three control plans per task: a pixel crossfade, "stay at the
 and the real path between the two frames, subsampled to the plan length. A metric counts only if it ranks the real
 paths above both other controls; the table says whether it does.
 
-Data: regenerated from the first model's summary.json (benchmarks/rope_train.py's arguments), or `--data`. Writes
+Data: `--data`, else the first model's saved data (rope_train.py --save-data), else regenerated from its
+summary.json (rope_train.py's arguments; `generate` is deterministic for one version of the simulator). Writes
 under `--out`: boxplot.png (trajectory scores per method, and the check's pass rates), table.md, strips.png (a few
 tasks: the real path, each model's plan, the crossfade), results.json (per-task numbers and timings).
 """
@@ -125,7 +126,11 @@ def load_data(args: Args, summary: dict):
     from cigan.rope import dataset
 
     a = summary.get("args", {})
-    path = args.data if args.data is not None else (Path(a["data"]) if a.get("data") not in (None, "None") else None)
+    path = args.data
+    if path is None and summary.get("data_path") and Path(summary["data_path"]).is_dir():
+        path = Path(summary["data_path"])  # saved by rope_train.py --save-data
+    elif path is None and a.get("data") not in (None, "None"):
+        path = Path(a["data"])
     t0 = time.perf_counter()
     if path is not None:
         data = dataset.load(path)
@@ -210,11 +215,12 @@ def draw_boxplot(scores: dict[str, np.ndarray], passes: dict[str, float] | None,
     outliers), with the exact check's pass rate as bars in a second panel when given. OpenCV only (no matplotlib
     in the environment)."""
     names = list(scores)
-    W, H, left, top, ph = 120 * len(names) + 90, 640 if passes else 380, 60, 40, 260
+    W, left, top, ph = 120 * len(names) + 90, 60, 60, 260
+    H = top + 2 * ph + 180 if passes else top + ph + 50
     img = np.full((H, W, 3), 255, np.uint8)
     black, grey = (0, 0, 0), (170, 170, 170)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title, (left, 24), font, 0.5, black, 1, cv2.LINE_AA)
+    cv2.putText(img, title, (left, 20), font, 0.5, black, 1, cv2.LINE_AA)
 
     def panel(y0: int, label: str):
         cv2.line(img, (left, y0), (left, y0 + ph), black, 1)
@@ -222,15 +228,15 @@ def draw_boxplot(scores: dict[str, np.ndarray], passes: dict[str, float] | None,
             y = int(y0 + ph - v * ph)
             cv2.line(img, (left - 4, y), (W - 20, y), (230, 230, 230) if v > 0 else black, 1)
             cv2.putText(img, f"{v:.1f}", (left - 34, y + 4), font, 0.38, black, 1, cv2.LINE_AA)
-        cv2.putText(img, label, (left, y0 - 8), font, 0.42, black, 1, cv2.LINE_AA)
+        cv2.putText(img, label, (left, y0 - 22), font, 0.42, black, 1, cv2.LINE_AA)
 
     def xname(i: int, y: int):
         for k, part in enumerate(names[i].split(" ", 1) if len(names[i]) > 12 else [names[i]]):
             cv2.putText(img, part, (left + 20 + 120 * i, y + 16 + 14 * k), font, 0.4, black, 1, cv2.LINE_AA)
 
-    panel(top + 10, "trajectory score (causal classifier), one value per task")
+    panel(top, "trajectory score (causal classifier), one value per task")
     Y = lambda v, y0: int(round(y0 + ph - float(np.clip(v, 0, 1)) * ph))
-    y0 = top + 10
+    y0 = top
     for i, n in enumerate(names):
         v = np.asarray(scores[n], float)
         v = v[np.isfinite(v)]
@@ -251,7 +257,7 @@ def draw_boxplot(scores: dict[str, np.ndarray], passes: dict[str, float] | None,
                 cv2.circle(img, (cx, Y(o, y0)), 2, grey, -1)
         xname(i, y0 + ph)
     if passes:
-        y1 = top + ph + 80
+        y1 = top + ph + 100
         panel(y1, "exact check: share of tasks whose plan is feasible")
         for i, n in enumerate(names):
             cx = left + 60 + 120 * i

@@ -58,6 +58,9 @@ class Args:
     """Pokes per generated run."""
     data_seed: int = 0
     """Seed of the generated data."""
+    save_data: bool = False
+    """Also save the data (all runs, `cigan.rope.dataset.save`) under the run folder as data/, so that
+    benchmarks/rope_plans.py reads the exact frames even if the simulator changes later."""
     hold_out: float = 0.2
     """Share of the runs (the LAST ones, as `cigan.rope.check.held_out_runs`) that neither the GAN, its encoder nor
     the classifier see; benchmarks/rope_plans.py draws its start/goal tasks and the check's calibration from them.
@@ -152,6 +155,13 @@ def main(args: Args) -> dict:
                           else f"classifier_w{args.classifier_width}_s{args.seed}")
     (run_dir / "grids").mkdir(parents=True, exist_ok=True)
     full = load_data(args)
+    data_path = None
+    if args.save_data:
+        from cigan.rope import dataset
+
+        if (run_dir / "data").exists():
+            raise SystemExit(f"{run_dir / 'data'} exists: remove it or drop --save-data")
+        data_path = dataset.save(full, run_dir / "data")
     data, held = split(full, args.hold_out)
     print(f"training on {len(data.runs())} runs ({len(data)} frames), {len(held)} runs held out", flush=True)
     pairs = data.pairs(1, moved_only=True)
@@ -160,7 +170,8 @@ def main(args: Args) -> dict:
     summary: dict = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
                      "cuda_available": torch.cuda.is_available(), "torch_threads": args.threads,
                      "note": "fit_pairs trains on the CPU (its torch.Generator is a CPU one); no GPU timing",
-                     "held_out_runs": held.tolist(), "train_runs": data.runs().tolist()}
+                     "held_out_runs": held.tolist(), "train_runs": data.runs().tolist(),
+                     "data_path": None if data_path is None else str(data_path)}
 
     ab = None
     if args.iterations > 0:

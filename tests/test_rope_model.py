@@ -191,8 +191,8 @@ def test_amortised_encoder_learns_the_inverse_of_g():
 
     torch.manual_seed(0)
     untrained = code_error(RopeEncoder(3, 2, 4).eval())
-    enc, hist = train_encoder(model, x.numpy()[:, 0], iterations=100, batch=32, lr=3e-3)
-    assert hist["iteration"] == [50, 100] and np.isfinite(hist["loss_recon"]).all()
+    enc, hist = train_encoder(model, x.numpy()[:, 0], iterations=60, batch=16, lr=3e-3)
+    assert hist["iteration"] == [50, 60] and np.isfinite(hist["loss_recon"]).all()
     assert code_error(enc) < 0.5 * untrained, (code_error(enc), untrained)
     assert not model.generator.training  # G stays in eval mode and frozen-then-restored
     assert all(p.requires_grad for p in model.generator.parameters())
@@ -304,3 +304,51 @@ def test_train_rope_on_simulated_data():
     assert o.shape == (16, 64, 64) and int(y.sum()) == 8
     with pytest.raises(CiganError, match="dcgan"):
         train_rope(data, rope_config(network="mlp"))
+
+
+def _script(name: str):
+    """A benchmarks/ script as a module (benchmarks/ is not a package)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_bench_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_benchmark_scripts_end_to_end(tmp_path):
+    """rope_train.py (GAN + encoder + classifier) then rope_plans.py on its checkpoint, tiny budgets."""
+    rt, rp = _script("rope_train"), _script("rope_plans")
+    summary = rt.main(rt.Args(iterations=4, width=4, n_runs=8, log_every=2, grid_every=2, encoder_iterations=4,
+                              classifier=True, classifier_iterations=4, classifier_width=4, eval_images=2,
+                              out=tmp_path, progress=False))
+    run = tmp_path / "causal_w4_s0"
+    assert summary["training"]["iterations"] == 4 and summary["held_out_runs"] == [6, 7]
+    for f in ("checkpoint/config.json", "classifier/classifier.json", "summary.json", "plans.png",
+              "grids/it_000004.png"):
+        assert (run / f).is_file(), f
+    res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0", "gan_w4_s0"), n_tasks=2, samples=2, exact=False,
+                          min_distance=0.0, strips=1, out=tmp_path / "plans"))
+    assert res["missing"] == ["gan_w4_s0"] and set(res["methods"]) == {"Causal InfoGAN", *rp.CONTROLS}
+    assert all(np.isin(np.asarray(res["tasks"]) // 31, [6, 7]).ravel())  # tasks from the held-out runs only
+    for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
+        assert (tmp_path / "plans" / f).is_file(), f
+    assert "missing run folder: gan_w4_s0" in (tmp_path / "plans" / "table.md").read_text()
+    with pytest.raises(SystemExit, match="classifier"):
+        rp.main(rp.Args(runs=tmp_path, classifier=tmp_path / "nothing", out=tmp_path / "p2"))
+
+
+def test_gate_lower_bound_never_exceeds_the_true_residual():
+    """The benchmark fails a plan without fitting only when no rope could pass the gate."""
+    from cigan.rope import check, dataset
+
+    rp = _script("rope_plans")
+    data = dataset.generate(2, pokes_per_run=10, seed=1)
+    area = rp.rope_area(data)
+    lb = rp.gate_lower_bound(data.frames, area)
+    assert (lb <= check.residual(data.frames, data.nodes.astype(np.float64)) + 1e-6).all()
+    assert rp.gate_lower_bound(np.zeros((1, 64, 64), np.float32), area)[0] > 0.9  # a grey frame is no rope
