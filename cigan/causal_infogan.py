@@ -33,6 +33,7 @@ real goal.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -49,6 +50,8 @@ from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
 
 GRAPHS = ("data", "model")
+RESTART_SEED_STEP = 1000
+"""Restart k trains with seed + k · RESTART_SEED_STEP (far from the next seeds of a 5-seed benchmark)."""
 DECODERS = ("edges", "routes", "generator", "sequential")
 
 __all__ = ["CausalInfoGAN", "straddling_share", "GRAPHS", "DECODERS"]
@@ -82,6 +85,12 @@ class CausalInfoGAN(Abstraction):
         count_self: data graph — count pairs that stay in one state (see TransitionGraph.from_labels).
         n_samples: generator decoders — best of this many noise samples z, scored by D.
         n_interp: continuous latent — interpolation steps between start and goal codes.
+        restarts: train up to this many models (seeds seed, seed + 1000, ...) and keep the one with the best
+            feasibility on the domain's dev pairs (never the test pairs), stopping at the first that reaches
+            `restart_target`. The time of every restart is part of `fit`. Why: a seed fails when one of its states
+            mixes two sides of a wall or two key layers — one false edge then answers half of door-key's
+            unreachable pairs with a plan — and that happens on some seeds whatever the recipe (see README).
+        restart_target: dev feasibility at which no further restart is trained.
         progress: show a tqdm bar while training.
         log_dir: TensorBoard log folder for training (None: no logs).
         **config: any TrainConfig field (latent, iterations, lr_g, ...).
@@ -89,7 +98,7 @@ class CausalInfoGAN(Abstraction):
 
     def __init__(self, domain: PlanarDomain, *, seed: int = 0, graph: str = "data", decoder: str = "routes",
                  epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32, n_interp: int = 10,
-                 route_radius: float = 0.005,
+                 route_radius: float = 0.005, restarts: int = 1, restart_target: float = 0.99,
                  progress: bool = True, log_dir: str | Path | None = None, **config) -> None:
         self.domain = domain
         self.seed = seed
@@ -100,6 +109,10 @@ class CausalInfoGAN(Abstraction):
         self.n_samples = n_samples
         self.n_interp = n_interp
         self.route_radius = route_radius
+        self.restarts = restarts
+        self.restart_target = restart_target
+        self.restart_dev_: list[float] = []
+        """Dev feasibility of each restart, in training order (empty with restarts=1)."""
         self.progress = progress
         self.log_dir = log_dir
         self.config = config
@@ -107,6 +120,8 @@ class CausalInfoGAN(Abstraction):
             raise CiganError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
         if decoder not in DECODERS:
             raise CiganError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
+        if restarts < 1:
+            raise CiganError(f"restarts must be ≥ 1, got {restarts}")
         if "seed" in config:
             raise CiganError("give the seed as CausalInfoGAN(seed=...), not inside the training config")
         self.train_config = TrainConfig(seed=seed, **config).validate()
@@ -115,9 +130,35 @@ class CausalInfoGAN(Abstraction):
                              "has none (use graph='data')")
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, data: Dataset) -> "CausalInfoGAN":
-        model = train(self.domain, data, self.train_config, log_dir=self.log_dir, progress=self.progress)
-        return self._attach(model, self._tables(model, data))
+    def fit(self, data: Dataset, *, callback=None) -> "CausalInfoGAN":
+        """Train on `data`; `callback(model, iteration, losses)` is passed to `train` (called every
+        `log_every` iterations, the model in eval mode; returning False stops training early). With
+        `restarts` > 1, the best of the restarts on the dev pairs (see the class doc)."""
+        best: tuple[float, CausalInfoGANModel, dict] | None = None
+        self.restart_dev_ = []
+        for k in range(self.restarts):
+            config = replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
+            log_dir = None if self.log_dir is None else Path(self.log_dir) / f"restart{k}" if self.restarts > 1 \
+                else self.log_dir
+            model = train(self.domain, data, config, log_dir=log_dir, progress=self.progress, callback=callback)
+            self._attach(model, self._tables(model, data))
+            if self.restarts == 1:
+                return self
+            feasibility = self.dev_feasibility()
+            self.restart_dev_.append(feasibility)
+            if best is None or feasibility > best[0]:
+                best = (feasibility, model, self.tables_)
+            if feasibility >= self.restart_target:
+                break
+        return self._attach(best[1], best[2])
+
+    def dev_feasibility(self) -> float:
+        """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
+        from cigan.evaluation.metrics import score
+        from cigan.evaluation.pairs import evaluation_set
+
+        dev = evaluation_set(self.domain, "dev")
+        return score(self.domain, dev, self.plan_observations(dev.starts, dev.goals))[0]["feasibility"]
 
     @classmethod
     def from_model(cls, domain: PlanarDomain, model: CausalInfoGANModel, data: Dataset, **options) -> "CausalInfoGAN":
@@ -130,7 +171,8 @@ class CausalInfoGAN(Abstraction):
         model = self._check_fitted()
         planning = {"graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon,
                     "count_self": self.count_self, "n_samples": self.n_samples, "n_interp": self.n_interp,
-                    "route_radius": self.route_radius, "progress": self.progress, "log_dir": self.log_dir}
+                    "route_radius": self.route_radius, "restarts": self.restarts,
+                    "restart_target": self.restart_target, "progress": self.progress, "log_dir": self.log_dir}
         planning.update(options)
         new = type(self)(self.domain, seed=self.seed, **planning, **self.config)
         return new._attach(model, self.tables_)
@@ -159,14 +201,17 @@ class CausalInfoGAN(Abstraction):
         np.add.at(state_sum, lab_obs, obs)
         sc = state_counts[:, None]
         state_means = np.divide(state_sum, sc, out=np.full_like(state_sum, np.nan), where=sc > 0)
-        return {"pair_counts": counts_all, "exits": exits, "entries": entries, "state_means": state_means,
-                "state_counts": state_counts, "route_points": obs, "route_labels": lab_obs.astype(np.float64),
-                "route_length": np.array([float(data.trajectories.shape[1])])}
+        tables = {"pair_counts": counts_all, "exits": exits, "entries": entries, "state_means": state_means,
+                  "state_counts": state_counts, "route_points": obs, "route_labels": lab_obs.astype(np.float64),
+                  "route_length": np.array([float(data.trajectories.shape[1])])}
+        # rounded to float32 as `save` stores them, so a loaded model plans exactly like the fitted one
+        return {k: v.astype(np.float32).astype(np.float64) for k, v in tables.items()}
 
     def _attach(self, model: CausalInfoGANModel, tables: dict[str, np.ndarray]) -> "CausalInfoGAN":
         self.model_ = model
         self.tables_ = tables
         self.graph_ = None
+        self.__dict__.pop("_route_cache", None)
         if model.latent.discrete:
             if self.graph == "data":
                 counts = tables["pair_counts"].copy()
@@ -193,10 +238,13 @@ class CausalInfoGAN(Abstraction):
     def save(self, directory: str | Path) -> Path:
         """Checkpoint the model and its planning tables (see cigan.model.checkpoint)."""
         model = self._check_fitted()
-        extras = {k: torch.as_tensor(v) for k, v in self.tables_.items()}
+        # float32 tables (and int32 labels) halve the file: positions need no more than ~1e-7 precision
+        extras = {k: torch.as_tensor(v).to(torch.int32 if k == "route_labels" else torch.float32)
+                  for k, v in self.tables_.items()}
         return checkpoint.save(model, directory, extras=extras, meta={"planning": {
             "graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon, "count_self": self.count_self,
-            "n_samples": self.n_samples, "n_interp": self.n_interp, "route_radius": self.route_radius}})
+            "n_samples": self.n_samples, "n_interp": self.n_interp, "route_radius": self.route_radius},
+            "restart_dev_feasibility": self.restart_dev_})
 
     @classmethod
     def load(cls, directory: str | Path, domain: PlanarDomain, *, latent: str | None = None, **options
@@ -293,7 +341,7 @@ class CausalInfoGAN(Abstraction):
             src, dst = int(tree.query(a)[1]), int(tree.query(b)[1])
             if src == dst:
                 return [pts[src]]
-            dist, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+            dist, pred = dijkstra(graph, directed=True, indices=src, return_predecessors=True)
             if np.isfinite(dist[dst]):
                 route = [dst]
                 while route[-1] != src:
@@ -303,7 +351,7 @@ class CausalInfoGAN(Abstraction):
 
     def _state_graph(self, s: int | None, radius: float):
         """(points, KD-tree, sparse graph) over the real observations of state s (None: all of them): the walks'
-        one-step moves inside the set plus links shorter than `radius`."""
+        one-step moves inside the set (directed) plus links shorter than `radius` (both ways)."""
         from scipy.sparse import coo_matrix
         from scipy.spatial import cKDTree
         cache = self.__dict__.setdefault("_route_cache", {})
@@ -327,8 +375,10 @@ class CausalInfoGAN(Abstraction):
         i1, j1 = local[step], local[step + 1]
         tree = cKDTree(pts)
         near = tree.query_pairs(radius, output_type="ndarray")
-        i = np.concatenate([i1, near[:, 0]])
-        j = np.concatenate([j1, near[:, 1]])
+        # walk moves are directed (on door-key a walk never drops the key: the reverse of a pick-up is no
+        # move); the short links go both ways
+        i = np.concatenate([i1, near[:, 0], near[:, 1]])
+        j = np.concatenate([j1, near[:, 1], near[:, 0]])
         w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
         graph = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
         cache[(s, radius)] = (pts, tree, graph)
@@ -352,7 +402,7 @@ class CausalInfoGAN(Abstraction):
             pairs = [G(z, c[j].expand(k, -1), c[j + 1].expand(k, -1)) for j in range(m - 1)]
             seq = torch.stack([x for pair in pairs for x in pair], 1)  # (k, 2(m-1), obs_dim)
             score = torch.stack([D(a, b) for a, b in pairs], 1).mean(1)
-        return seq[int(score.argmax())].double().numpy()
+        return model.from_net(seq[int(score.argmax())]).double().numpy()
 
     # ------------------------------------------------------------------ diagnostics
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:

@@ -136,3 +136,44 @@ def test_model_graph_needs_a_transition_model(domain):
 def test_straddling_share_and_registry():
     assert straddling_share(np.array([0, 0, 0, 1, 1]), np.array([1, 1, 0, 0, 0])) == pytest.approx(0.2)
     assert "cigan" in METHODS
+
+
+def test_networks_see_range_scaled_observations(fitted, data, tmp_path, domain):
+    model = fitted.model_
+    obs = data.observations
+    span = obs.max(0) - obs.min(0)
+    np.testing.assert_array_equal(model.obs_shift.numpy(), 0.0)  # "range" scaling: equal widths, no shift
+    np.testing.assert_allclose(model.obs_scale.numpy(), span / span.max(), rtol=1e-5)
+    import torch
+
+    x = torch.as_tensor(obs[:5], dtype=torch.float32)
+    np.testing.assert_allclose(model.from_net(model.to_net(x)).numpy(), obs[:5], atol=1e-5)
+    # Q is applied to the scaled input
+    np.testing.assert_allclose(model.posterior_params(obs[:5]).numpy(),
+                               model.posterior(model.to_net(x)).detach().numpy(), atol=1e-6)
+    loaded = CausalInfoGAN.load(fitted.save(tmp_path / "m"), domain)
+    np.testing.assert_array_equal(loaded.model_.obs_scale.numpy(), model.obs_scale.numpy())
+
+
+def test_the_training_callback_sees_progress_and_can_stop(domain, data):
+    seen = []
+
+    def callback(model, iteration, losses):
+        seen.append((iteration, sorted(losses)))
+        return iteration < 100
+
+    from cigan.model.train import train
+
+    model = train(domain, data, TrainConfig(iterations=400, log_every=50), progress=False, callback=callback)
+    assert [it for it, _ in seen] == [50, 100]
+    assert "loss_real_mi" in seen[0][1] and model.history["iteration"] == [50, 100]
+
+
+def test_restarts_keep_the_best_on_dev(domain, data):
+    model = CausalInfoGAN(domain, seed=0, iterations=20, log_every=10, progress=False, restarts=2,
+                          restart_target=1.01, decoder="edges").fit(data)  # target > 100%: both are trained
+    assert len(model.restart_dev_) == 2
+    assert model.dev_feasibility() == pytest.approx(max(model.restart_dev_))
+    assert model.model_.config.seed in (0, 1000)
+    with pytest.raises(CiganError, match="restarts"):
+        CausalInfoGAN(domain, restarts=0)

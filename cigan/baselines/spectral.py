@@ -10,8 +10,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from sklearn.cluster import SpectralClustering
-from sklearn.neighbors import KNeighborsClassifier
 
 from cigan.baselines.base import ClusterAbstraction
 from cigan.data import Dataset
@@ -27,6 +25,9 @@ class SpectralAbstraction(ClusterAbstraction):
         """Observations the spectral embedding is computed on."""
 
     def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        from sklearn.cluster import SpectralClustering  # imported here: scikit-learn costs ~1 s at import
+        from sklearn.neighbors import KNeighborsClassifier
+
         obs = data.observations
         fit_points = obs[rng.choice(len(obs), min(self.n_fit, len(obs)), replace=False)]
         sc = SpectralClustering(n_clusters=self.n_clusters, affinity="nearest_neighbors",

@@ -10,7 +10,6 @@ cluster whose centre frame — the middle of the window centroid, which is the d
 from __future__ import annotations
 
 import numpy as np
-from sklearn.cluster import KMeans
 
 from cigan.baselines.base import ClusterAbstraction
 from cigan.data import Dataset
@@ -32,6 +31,8 @@ class TemporalKMeansAbstraction(ClusterAbstraction):
     def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         windows = self._windows(data.trajectories)  # (N, T, (2w+1)·d)
         flat = windows.reshape(-1, windows.shape[-1])
+        from sklearn.cluster import KMeans  # imported here: scikit-learn costs ~1 s, a loaded fit needs none
+
         km = KMeans(n_clusters=self.n_clusters, n_init=1, random_state=self.seed)
         km.fit(self._subsample(flat, rng))
         d = data.trajectories.shape[-1]

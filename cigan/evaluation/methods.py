@@ -23,15 +23,38 @@ class MethodSpec:
 
 
 def _causal_infogan(domain, seed: int = 0, **params):
-    """Causal InfoGAN with its defaults (binary latent, T's graph, edge decoder); no training progress bar
-    inside the harness's own."""
+    """Causal InfoGAN with its defaults (binary latent, Q-label data graph, routes decoder); no training progress
+    bar inside the harness's own."""
     from cigan.causal_infogan import CausalInfoGAN  # imported here: torch costs seconds at start-up
 
-    return CausalInfoGAN(domain, seed=seed, progress=False, **params)
+    return CausalInfoGAN(domain, seed=seed, progress=False, **{"restarts": RESTARTS, **params})
+
+
+RESTARTS = 3
+"""The harness's Causal InfoGAN keeps the best of up to 3 restarts on dev (CausalInfoGAN(restarts=...)); the
+time of all of them is the seed's fit time."""
+
+
+PAPER_FAITHFUL = {"graph": "model", "decoder": "sequential", "real_mi_weight": 0.0, "residual": False,
+                  "lr_g": 1e-4, "lr_d": 5e-4, "obs_scaling": "none", "restarts": 1}
+"""The paper's recipe as written (§4, Appendix B.1): Q trained on generated pairs only, Dijkstra over T's
+transition matrix, plans decoded by the sequential generator (best of K by D), plain G2, the paper's learning
+rates, raw observations, one run per seed. Everything else (binary latent, 4 + 3 bits, iterations, τ annealing, self-consistency) as the defaults."""
+
+
+def _paper_faithful(domain, seed: int = 0, **params):
+    return _causal_infogan(domain, seed=seed, **{**PAPER_FAITHFUL, **params})
+
+
+def _infogan(domain, seed: int = 0, **params):
+    """InfoGAN: the same loop and planner with a code that has no transition model (s' drawn independently)."""
+    return _causal_infogan(domain, seed=seed, **{"variant": "infogan", **params})
 
 
 METHODS: dict[str, MethodSpec] = {
     "cigan": MethodSpec(_causal_infogan),
+    "cigan-paper": MethodSpec(_paper_faithful),
+    "infogan": MethodSpec(_infogan),
     "kmeans": MethodSpec(KMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
     "temporal-kmeans": MethodSpec(TemporalKMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
     "spectral": MethodSpec(SpectralAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
@@ -40,6 +63,7 @@ METHODS: dict[str, MethodSpec] = {
     "reachable-straight": MethodSpec(ReachableStraight, seeded=False),
 }
 BASELINES = ("kmeans", "temporal-kmeans", "spectral")
+GENERATIVE = ("cigan", "cigan-paper", "infogan")
 REFERENCES = ("no-plan", "straight", "reachable-straight")
 
 

@@ -102,6 +102,9 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
                                key_scale=float(info.get("key_scale", 1.0)))
     state = {k: v for k, v in tensors.items() if not k.startswith(EXTRA_PREFIX)}
     expected = model.state_dict()
+    for k in ("obs_shift", "obs_scale"):  # checkpoints from before standardization: identity
+        if k in expected and k not in state:
+            state[k] = expected[k]
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
     if missing or unexpected:

@@ -13,6 +13,7 @@ from cigan.errors import CiganError
 LATENTS = ("binary", "onehot", "continuous")
 VARIANTS = ("causal", "infogan", "gan")
 NETWORKS = ("mlp", "dcgan")
+OBS_SCALINGS = ("range", "std", "none")
 
 __all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS"]
 
@@ -95,6 +96,15 @@ class TrainConfig:
     variant: str = "causal"
     """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
     independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
+    obs_scaling: str = "range"
+    """Ours (MLP networks): how observations are scaled before G, D and Q see them (stored in the checkpoint;
+    encoding and decoding convert). "range": each dimension divided by its data range over the largest range
+    (no shift), so every dimension spans the same width — tunnels is unchanged; door-key's key {0, 1} and
+    rescaled door-key's {0, 0.1} both become {0, 2}, as wide as the positions, so the two domains look the same
+    to the networks. "std": (o - mean) / std. "none": the paper's raw input. Why: the failing seeds on rescaled
+    door-key had states that mix the "no key" and "has key" layers (raw, dev seeds 1/4: 47.2/73.5%);
+    standardizing fixed those (94.5/97.5%) but broke door-key (dev seeds 0/1/2: 33/93/68% vs raw 99/98/95%).
+    The README's Table 1 section has the measurements with "range"."""
     network: str = "mlp"
     """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
     Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
@@ -123,6 +133,8 @@ class TrainConfig:
             raise CiganError(f"network must be one of {', '.join(NETWORKS)}, got {self.network!r}")
         if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
             raise CiganError(f"min_log_var {self.min_log_var} > max_log_var {self.max_log_var}")
+        if self.obs_scaling not in OBS_SCALINGS:
+            raise CiganError(f"obs_scaling must be one of {', '.join(OBS_SCALINGS)}, got {self.obs_scaling!r}")
         if self.variant not in VARIANTS:
             raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
         for name in ("n_bits", "n_action_bits", "n_states", "code_dim", "noise_dim", "hidden",

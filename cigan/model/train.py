@@ -65,6 +65,9 @@ class CausalInfoGANModel(nn.Module):
                                        hidden=config.hidden, residual=config.residual)
             self.discriminator = Discriminator(obs_dim=obs_dim, hidden=config.hidden)
             self.posterior = Posterior(obs_dim=obs_dim, out_dim=self.latent.posterior_param_dim, hidden=config.hidden)
+        if config.network == "mlp":  # per-dimension scaling (config.obs_scaling), identity until fitted
+            self.register_buffer("obs_shift", torch.zeros(obs_dim))
+            self.register_buffer("obs_scale", torch.ones(obs_dim))
         self.history: dict[str, list[float]] = {}
         """Losses recorded every `config.log_every` iterations (key "iteration" holds the x axis)."""
         self.train_time_s: float | None = None
@@ -86,11 +89,20 @@ class CausalInfoGANModel(nn.Module):
         ref = next(self.parameters())
         return torch.randn(n, self.config.noise_dim, generator=generator, dtype=ref.dtype, device=ref.device)
 
+    # ------------------------------------------------------------------ observation space ↔ network space
+    def to_net(self, obs: Tensor) -> Tensor:
+        """Observations as the networks see them (scaled per config.obs_scaling)."""
+        return (obs - self.obs_shift) / self.obs_scale if hasattr(self, "obs_shift") else obs
+
+    def from_net(self, x: Tensor) -> Tensor:
+        """The inverse of `to_net`: generated outputs back to observations."""
+        return x * self.obs_scale + self.obs_shift if hasattr(self, "obs_shift") else x
+
     # ------------------------------------------------------------------ encoding
     @torch.no_grad()
     def posterior_params(self, obs: np.ndarray | Tensor) -> Tensor:
         obs = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-        return self.posterior(obs)
+        return self.posterior(self.to_net(obs))
 
     @torch.no_grad()
     def encode_codes(self, obs: np.ndarray | Tensor) -> Tensor:
@@ -141,6 +153,14 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
     real_o = torch.as_tensor(data.o, dtype=torch.float32)
     real_o_next = torch.as_tensor(data.o_next, dtype=torch.float32)
     key_std = config.key_noise_std * domain.key_scale if domain.key is not None else 0.0
+    if config.network == "mlp" and config.obs_scaling != "none":
+        obs = torch.as_tensor(data.observations, dtype=torch.float32)
+        if config.obs_scaling == "std":
+            model.obs_shift.copy_(obs.mean(0))
+            model.obs_scale.copy_(obs.std(0).clamp_min(1e-6))
+        else:  # "range": equal widths, no shift
+            span = (obs.max(0).values - obs.min(0).values).clamp_min(1e-6)
+            model.obs_scale.copy_(span / span.max())
 
     def sample(idx: Tensor, gen: torch.Generator) -> tuple[Tensor, Tensor]:
         o, o_next = real_o[idx], real_o_next[idx]
@@ -148,7 +168,7 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
             o, o_next = o.clone(), o_next.clone()
             o[:, 2] += key_std * torch.randn(len(idx), generator=gen)
             o_next[:, 2] += key_std * torch.randn(len(idx), generator=gen)
-        return o, o_next
+        return model.to_net(o), model.to_net(o_next)
 
     return fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
                      desc=f"cigan {config.latent} on {domain.name}")
