@@ -52,6 +52,8 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: b
         metrics, verdicts = score(domain, test, plans)
         entry = {"seed": seed, **metrics, "dev_feasibility": dev_scores[seed, best],
                  "fit_time_s": fit_time[seed, best], "plan_time_s": plan_time}
+        if getattr(model, "restart_dev_", None):  # Causal InfoGAN's restarts (their time is in fit_time_s)
+            entry["restart_dev_feasibility"] = list(model.restart_dev_)
         if save_plans:
             entry["plans"] = [{"start": s.tolist(), "goal": g.tolist(), "plan": None if p is None else p.tolist(),
                                "feasible": v.feasible, "reason": v.reason}
