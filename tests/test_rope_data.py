@@ -142,6 +142,18 @@ def test_user_folder_loads_with_background_estimated(data, tmp_path):
     assert len(got.pairs(1, moved_only=True)) > 0.5 * len(got.pairs(1))
 
 
+def test_user_folder_reads_actions_per_frame_or_per_transition(data, tmp_path):
+    root = _user_folder(data, tmp_path / "act", runs=(0, 1))
+    a0, a1 = data.actions[data.run == 0], data.actions[data.run == 1]
+    np.save(root / "run00" / "actions.npy", a0)  # one row per frame (NaN first)
+    np.save(root / "run01" / "actions.npy", a1[1:])  # one row per transition
+    got = dataset.load(root)
+    assert np.array_equal(got.actions, np.concatenate([a0, a1]), equal_nan=True)
+    np.save(root / "run01" / "actions.npy", a1[3:])
+    with pytest.raises(CiganError, match=r"run01.*actions\.npy.*shape \(28, 4\), expected \(31, 4\) or \(30, 4\)"):
+        dataset.load(root)
+
+
 def test_user_folder_of_larger_images_is_resized_to_64(data, tmp_path):
     got = dataset.load(_user_folder(data, tmp_path / "big", runs=(0, 1), size=128))
     assert got.frames.shape == (2 * 31, 64, 64) and got.raw.shape == (2 * 31, 64, 64, 3)
@@ -166,6 +178,13 @@ def test_user_folder_run_of_one_frame_is_a_clear_error(data, tmp_path):
     (root / "run07").mkdir()
     cv2.imwrite(str(root / "run07" / "img_0000.png"), data.raw[0])
     with pytest.raises(CiganError, match=r"run07.*1 frame"):
+        dataset.load(root)
+
+
+def test_user_folder_gap_in_frame_numbers_is_a_clear_error(data, tmp_path):
+    root = _user_folder(data, tmp_path / "gap", runs=(0,))
+    (root / "run00" / "img_0004.png").unlink()
+    with pytest.raises(CiganError, match=r"run00.*img_0005\.png follows img_0003\.png: frames 4\.\.4 are missing"):
         dataset.load(root)
 
 

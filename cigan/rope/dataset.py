@@ -15,8 +15,9 @@ On-disk format (`save` writes it, `load` reads it)::
 
 A user's folder needs only `runNN/img_XXXX.png` (or .jpg) files: any image size (one size for the whole folder) and
 colour; each image is resized to 64×64 with OpenCV (area interpolation) and its background subtracted here. Nothing
-is skipped silently: images of another size, a file OpenCV cannot decode, a run of fewer than 2 frames, a run folder
-without images or a folder without runs are each an error naming the file or folder. The background is unknown then and is
+is skipped silently: images of another size, a file OpenCV cannot decode, a gap in a run's frame numbers, a run of
+fewer than 2 frames, a run folder without images or a folder without runs are each an error naming the file or
+folder. The background is unknown then and is
 estimated as a per-pixel median: over all frames of all runs when the camera and table are the same for every run
 (checked per run: a run whose own median differs from the common one gets its own median), else over the run's
 frames. A per-run median needs the rope to move over much of its length during the run: on generated runs of 31
@@ -335,6 +336,12 @@ def _load_user(path: Path, runs: list[Path]) -> RopeData:
     for r, d in enumerate(runs):
         imgs = []
         files = _images(d)
+        nums = [_number(f) for f in files]
+        for f0, f1, n0, n1 in zip(files, files[1:], nums, nums[1:]):
+            if n1 != n0 + 1:
+                raise CiganError(f"run folder {str(d)!r}: {f1.name} follows {f0.name}"
+                                 + (" (the same frame number twice)" if n1 == n0 else f": frames {n0 + 1}..{n1 - 1} are missing")
+                                 + "; consecutive images are taken as one poke apart, so a run's numbers must have no gaps")
         if len(files) < 2:
             raise CiganError(f"run folder {str(d)!r} has {len(files)} frame ({files[0].name}): a run needs at least "
                              "2 frames (one transition); remove the folder or add its frames")
