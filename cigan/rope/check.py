@@ -132,17 +132,23 @@ def fit_states(frames: np.ndarray, init: np.ndarray, link: float, *, iters: int 
     X = torch.tensor(np.asarray(init, np.float32) * size - 0.5, requires_grad=True)
     opt = torch.optim.Adam([X], lr=lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: 1.0 - 0.9 * i / max(iters - 1, 1))
+    # x and y kept apart: (B, P, K) tensors and no reductions over a size-2 axis (3x faster than (B, P, K, 2)).
+    px, py = pts[..., 0:1], pts[..., 1:2]  # (B, P, 1)
+    p2 = (pts ** 2).sum(-1)[:, None, :] + far[:, None, :]  # (B, 1, P)
     for _ in range(iters):
         opt.zero_grad()
         a, b = X[:, :-1], X[:, 1:]
         ab = b - a  # (B, K, 2)
-        ap = pts[:, :, None, :] - a[:, None]  # (B, P, K, 2)
-        t = ((ap * ab[:, None]).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-6)[:, None]).clamp(0, 1)
-        d2 = ((ap - t[..., None] * ab[:, None]) ** 2).sum(-1).min(dim=2).values  # (B, P)
+        ax, ay = a[..., 0][:, None], a[..., 1][:, None]  # (B, 1, K)
+        abx, aby = ab[..., 0][:, None], ab[..., 1][:, None]
+        apx, apy = px - ax, py - ay  # (B, P, K)
+        t = ((apx * abx + apy * aby) / (abx * abx + aby * aby).clamp_min(1e-6)).clamp(0, 1)
+        d2 = ((apx - t * abx) ** 2 + (apy - t * aby) ** 2).min(dim=2).values  # (B, P)
         term_a = (w * d2).sum(1) / wsum
         samples = torch.cat([X, (a + b) / 2], dim=1)  # (B, M, 2)
-        d2s = ((samples[:, :, None, :] - pts[:, None]) ** 2).sum(-1) + far[:, None, :]
-        term_b = d2s.min(dim=2).values.mean(1)
+        # |s - p|² = |s|² + |p|² - 2 s·p, by a batched matrix product; `far` masks pixels that are not strong
+        d2s = (samples ** 2).sum(-1)[:, :, None] + p2 - 2.0 * samples @ pts.transpose(1, 2)
+        term_b = d2s.min(dim=2).values.clamp_min(0.0).mean(1)
         length = ((ab.norm(dim=-1) - ell) ** 2).sum(1)
         loss = (term_a + on_rope_weight * term_b + length_weight * length).sum()
         loss.backward()
