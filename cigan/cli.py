@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Union
@@ -34,7 +35,8 @@ class Evaluate:
     domain: str
     """tunnels, door-key, rescaled-door-key, or maze:PATH."""
     method: str
-    """kmeans, temporal-kmeans, spectral, or a reference: no-plan, straight, reachable-straight."""
+    """cigan (Causal InfoGAN, best of 3 restarts on dev), cigan-paper (the paper's recipe as written), infogan,
+    kmeans, temporal-kmeans, spectral, or a reference: no-plan, straight, reachable-straight."""
     seeds: int = 3
     """Number of training seeds (0 .. seeds-1); each seed has its own training data."""
     out: Path | None = None
@@ -141,6 +143,9 @@ class Train:
     config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainConfig)
     log_dir: Path | None = None
     """TensorBoard log folder (default: OUT/tensorboard)."""
+    restarts: int = 1
+    """Train up to this many models and keep the best on the domain's dev pairs (stops at 99% dev feasibility);
+    `cigan evaluate --method cigan` uses 3."""
 
     def run(self) -> None:
         from cigan.causal_infogan import CausalInfoGAN
@@ -152,10 +157,15 @@ class Train:
         if not self.out.parent.is_dir():
             raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
         options = {k: v for k, v in asdict(self.config).items() if k != "seed"}
-        model = CausalInfoGAN(domain, seed=self.config.seed, log_dir=self.log_dir or self.out / "tensorboard", **options)
+        model = CausalInfoGAN(domain, seed=self.config.seed, log_dir=self.log_dir or self.out / "tensorboard",
+                              restarts=self.restarts, **options)
+        t0 = time.perf_counter()
         model.fit(Dataset.generate(domain, self.config.seed))
+        seconds = time.perf_counter() - t0
         model.save(self.out)
-        print(f"trained {self.config.latent} Causal InfoGAN on {domain.name} in {model.model_.train_time_s:.0f} s; "
+        restarts = "" if not model.restart_dev_ else \
+            f" ({len(model.restart_dev_)} restarts, dev {', '.join(f'{100 * f:.1f}%' for f in model.restart_dev_)})"
+        print(f"trained {self.config.latent} Causal InfoGAN on {domain.name} in {seconds:.0f} s{restarts}; "
               f"saved {self.out}")
 
 
