@@ -227,7 +227,12 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         o_fake, o_next_fake = G(z, s, s_next)
 
         # ---------------------------------------------------------------- D step: BCE, real → 1, generated → 0
-        logits = D(torch.cat([o_real, o_fake.detach()]), torch.cat([o_next_real, o_next_fake.detach()]))
+        if config.network == "dcgan":  # batch norm: pure real and generated batches, as DCGAN and the released
+            # rope code. One mixed batch here vs a generated-only batch in the G step normalise differently, and D
+            # then called every generated-only batch real (loss_d ≈ 0 and loss_gan ≈ 0.01: G got no signal).
+            logits = torch.cat([D(o_real, o_next_real), D(o_fake.detach(), o_next_fake.detach())])
+        else:
+            logits = D(torch.cat([o_real, o_fake.detach()]), torch.cat([o_next_real, o_next_fake.detach()]))
         loss_d = _bce(logits[:n], 1.0) + _bce(logits[n:], 0.0)
         opt_d.zero_grad(set_to_none=True)
         loss_d.backward()
