@@ -110,3 +110,18 @@ def test_a_few_iterations_raise_the_mi_bound():
     fit_pairs(model, random_pairs(), 32, cfg, progress=False)
     mi = model.history["loss_mi"]
     assert mi[-1] < mi[0] - 1.0, mi  # -E[log Q(s|o) + log Q(s'|o')] falls: the variational MI bound rises
+
+
+def test_discriminator_sees_pure_batches():
+    """Batch norm: D must never normalise real and generated pairs together (fit_pairs, network="dcgan")."""
+    cfg = tiny_config(iterations=2)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    g = torch.Generator().manual_seed(1)
+    real = torch.rand(32, 1, 64, 64, generator=g) * 2 - 1 + 5.0  # real pairs far off the generator's [-1, 1]
+    seen = []
+    D = model.discriminator
+    D.register_forward_pre_hook(lambda mod, args: seen.append((len(args[0]), bool((args[0] > 2).all()),
+                                                               bool((args[0] <= 1).all()))))
+    fit_pairs(model, lambda idx, gen: (real[idx], real[idx]), 32, cfg, progress=False)
+    assert seen and all(n == cfg.batch and (is_real or is_fake) for n, is_real, is_fake in seen), seen

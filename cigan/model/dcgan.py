@@ -6,8 +6,9 @@
   channel 1 is o'. Both frames of a pair come from one network, so they share their "rope" features.
 * `DCGANDiscriminator`: D(o, o') → logits (n,), the pair stacked as 2 channels; convolutions w (no BN), 2w, 4w,
   8w (k4 s2 p1, BN, leaky ReLU 0.2: 64 → 4 px) → a conv 1 (k4) on the 4×4 map. Logits, not probabilities (the
-  trainer uses BCE-with-logits). The trainer feeds real and generated pairs in ONE call, so BN statistics mix
-  both batches (as a plain DCGAN with a concatenated batch; fine, and it keeps one pass).
+  trainer uses BCE-with-logits). Batch norm makes D's answer depend on the batch: the trainer (`fit_pairs`) calls
+  it on pure real and pure generated batches, as DCGAN and the released code — with one mixed batch in the D step
+  and a generated-only one in the G step, D called every generated-only batch real and G got no signal.
 * `DCGANPosterior`: Q(s|o) on ONE image, the same trunk as D (no weights shared with it, as the released code) →
   `out_dim` outputs (the latent system's `posterior_param_dim`: mean and log-variance for the continuous latent).
 
