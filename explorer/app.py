@@ -6,8 +6,13 @@ Open it on tunnels with Causal InfoGAN (when a checkpoint is found) beside K-mea
 
 Features: the domain map with walls, door and key layers; each method's cluster map; the transition graph over
 the map and in a 3D PCA latent view with clickable state nodes; click a start and a goal and both methods plan
-at once, each walkthrough judged by the exact oracle; per-tab state; ε, colour-by, layers, camera presets,
-JSON/PNG export.
+at once, each walkthrough judged by the exact oracle; per-tab state; ε, Causal InfoGAN's decoder and best-of-K,
+colour-by, layers, camera presets, JSON/PNG export; live training from the panel (progress bar, loss curves, the
+in-progress model on the left map every few hundred iterations, Stop).
+
+Start-up (`python benchmarks/explorer_launch.py`): the server answers at once; the default models load in two
+threads (nothing that needs scikit-learn: fits come from `assets/baselines` or the cache); the oracle's caches
+are warmed after both maps are computed, since they only speed up the first goal click.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import wait as futures_wait
 from pathlib import Path
 
 import viser
@@ -49,7 +55,12 @@ class Explorer:
         self.domain_name = domain
         self.views = ViewCache()
         self._prep = ThreadPoolExecutor(max_workers=2, thread_name_prefix="explorer-prepare")
-        self._ready_futures = [self.registry.warm(domain)] + [self._prep.submit(self._prepare, m) for m in self.methods]
+        prepared = [self._prep.submit(self._prepare, m) for m in self.methods]
+
+        def warm_after() -> None:  # the oracle's caches only speed up the first goal click: after the maps
+            futures_wait(prepared)
+            self.registry.warm(domain).result()
+        self._ready_futures = prepared + [self._prep.submit(warm_after)]
         self.sessions = SessionStore()
         self.tabs: dict[int, ClientView] = {}
         self._lock = threading.Lock()
@@ -80,7 +91,7 @@ class Explorer:
         """Load or fit a default model and compute its cluster maps and latent view (shared by every tab)."""
         model = self.registry.get(self.domain_name, method)
         self.views.get(self.registry.domain(self.domain_name), method, model,
-                       self.registry.dataset(self.domain_name).observations)
+                       self.registry.sample(self.domain_name))
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         state = self.sessions.get(client.client_id, lambda: TabState(self.domain_name, list(self.methods)))

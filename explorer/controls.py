@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from explorer import export
+from explorer.panel import OWN_DECODER
 
 if TYPE_CHECKING:
     from explorer.view import ClientView
@@ -58,6 +59,18 @@ def wire(view: "ClientView") -> None:
             view._update_panel()
 
     @muted
+    def decoding_changed() -> None:  # the plans (and their waypoints) change, the maps do not
+        with s.lock:
+            s.decoder = None if p.decoder.value == OWN_DECODER else p.decoder.value
+            s.best_of_k = int(p.best_of_k.value)
+            if s.goal is not None:
+                view._plan()
+            with view.client.atomic():
+                for i in range(2):
+                    view._draw_plan(i)
+            view._update_panel()
+
+    @muted
     def redraw() -> None:
         with s.lock:
             s.colour_by = p.colour_by.value
@@ -84,6 +97,8 @@ def wire(view: "ClientView") -> None:
     for i, dd in enumerate(p.methods):
         dd.on_update(method_changed(i))
     p.epsilon.on_update(epsilon_changed)
+    p.decoder.on_update(decoding_changed)
+    p.best_of_k.on_update(decoding_changed)
     for h in (p.colour_by, p.show_cluster_map, p.show_graph, p.show_data, p.show_key_layer, p.click_layer):
         h.on_update(redraw)
     p.camera_top.on_click(lambda _e: view.set_camera(view.layout.top_camera()))
@@ -94,3 +109,4 @@ def wire(view: "ClientView") -> None:
                                                                      save_immediately=True))
     p.export_png.on_click(lambda _e: view.export_png())
     p.train_start.on_click(lambda _e: view.start_training())
+    p.train_stop.on_click(lambda _e: view.stop_training())

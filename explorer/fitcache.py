@@ -81,20 +81,56 @@ def save(cache_dir: Path | None, domain: PlanarDomain, method: str, k: int, seed
         pass
 
 
-def main(out: Path = SHIPPED, domains: list[str] | None = None, methods: tuple[str, ...] = CACHEABLE) -> None:
-    """Write the explorer's default baseline fits (k chosen on dev, seed 0) for every shipped domain into `out`,
-    so that a fresh clone opens without fitting. Reuses the user cache where it holds a fit."""
+def _sample_path(cache_dir: Path, domain: PlanarDomain, seed: int, n: int) -> Path:
+    return cache_dir / f"data-n{n}-s{seed}-{fingerprint(domain)}.npz"
+
+
+def load_sample(cache_dir: Path | None, domain: PlanarDomain, seed: int, n: int) -> np.ndarray | None:
+    """The cached sample of the domain's training observations the views draw (explorer.derived.sample_data of
+    `Dataset.generate(domain, seed)`), or None. Generating the data costs ~0.2 s of CPU at start-up."""
+    if cache_dir is None:
+        return None
+    try:
+        with np.load(_sample_path(cache_dir, domain, seed, n), allow_pickle=False) as f:
+            obs = f["observations"].astype(np.float64)
+    except (OSError, KeyError, ValueError):
+        return None
+    return obs if obs.ndim == 2 and obs.shape[1] == domain.obs_dim else None
+
+
+def save_sample(cache_dir: Path | None, domain: PlanarDomain, seed: int, n: int, obs: np.ndarray) -> None:
+    """Best effort, as `save`."""
+    if cache_dir is None:
+        return
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, observations=np.asarray(obs, dtype=np.float64))
+        write_atomic(_sample_path(cache_dir, domain, seed, n), buf.getvalue())
+    except OSError:
+        pass
+
+
+def main(out: Path = SHIPPED, domains: list[str] | None = None, methods: tuple[str, ...] = CACHEABLE,
+         fits: bool = True) -> None:
+    """Write the explorer's default baseline fits (k chosen on dev, seed 0) and the sample of training data the
+    views draw, for every shipped domain, into `out`, so that a fresh clone opens without fitting or generating
+    data (`--no-fits`: only the data samples). Reuses the user cache where it holds a fit."""
     from explorer.registry import ModelRegistry
 
     registry = ModelRegistry()
     for name in domains or registry.domain_names:
         domain = registry.domain(name)
-        for method in methods:
+        for method in methods if fits else ():
             k = registry.clusters(name, method)
             model = registry.get(name, method)
             save(out, domain, method, k, registry.seed, model)
             path = _path(out, domain, method, k, registry.seed)
             print(f"{name} {method} k={k}: {path} ({path.stat().st_size // 1024} KB)", flush=True)
+        obs = registry.sample(name)
+        save_sample(out, domain, registry.seed, len(obs), obs)
+        path = _sample_path(out, domain, registry.seed, len(obs))
+        print(f"{name} data sample: {path} ({path.stat().st_size // 1024} KB)", flush=True)
     registry.close()
 
 

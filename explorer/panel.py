@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import viser
 from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
@@ -14,7 +15,12 @@ from explorer.colouring import COLOUR_BY
 from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
 from explorer.session import MethodPlan
-from explorer.training import LATENTS
+from explorer.registry import DECODERS
+from explorer.training import LATENTS, LOSSES
+
+OWN_DECODER = "model's own"
+DECODER_OPTIONS = (OWN_DECODER, *DECODERS)
+LOSS_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 SIDES = ("Left map", "Right map")
 
@@ -22,10 +28,14 @@ SIDES = ("Left map", "Right map")
 @dataclass
 class Panel:
     status: viser.GuiMarkdownHandle
+    notice: viser.GuiMarkdownHandle
+    """Domain-level notes (e.g. no pretrained Causal InfoGAN for this domain yet)."""
     results: viser.GuiMarkdownHandle
     domain: viser.GuiDropdownHandle
     methods: list[viser.GuiDropdownHandle]
     epsilon: viser.GuiSliderHandle
+    decoder: viser.GuiDropdownHandle
+    best_of_k: viser.GuiSliderHandle
     colour_by: viser.GuiDropdownHandle
     legend: viser.GuiMarkdownHandle
     show_cluster_map: viser.GuiCheckboxHandle
@@ -42,7 +52,9 @@ class Panel:
     train_latent: viser.GuiDropdownHandle
     train_iterations: viser.GuiNumberHandle
     train_start: viser.GuiButtonHandle
+    train_stop: viser.GuiButtonHandle
     train_progress: GuiProgressBarHandle
+    train_losses: viser.GuiUplotHandle
     train_status: viser.GuiMarkdownHandle
 
 
@@ -50,6 +62,7 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
                 chosen: list[str], epsilon: float) -> Panel:
     """Create every control. `labels` maps method ids to what the dropdowns show."""
     status = gui.add_markdown("**Click a start on either map**, then a goal: both methods plan at once.")
+    notice = gui.add_markdown("", visible=False)
     results = gui.add_markdown("")
     with gui.add_folder("Domain and methods"):
         dom = gui.add_dropdown("Domain", options=domains, initial_value=domain)
@@ -57,6 +70,13 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
             f"{k}: {v}" for k, v in labels.items())) for side, m in zip(SIDES, chosen)]
         eps = gui.add_slider("ε (edge P >)", min=0.0, max=0.5, step=0.005, initial_value=epsilon,
                              hint="Transition-graph edges need T(s'|s) > ε; planning uses the same graph.")
+        decoder = gui.add_dropdown("Decoder", options=DECODER_OPTIONS, initial_value=OWN_DECODER,
+                                   hint="Causal InfoGAN maps: how a plan's abstract states become waypoints. "
+                                        "routes/edges use the real data; generator/sequential decode with G "
+                                        "and keep the best of K noise samples by the discriminator's score.")
+        best_of_k = gui.add_slider("Best of K", min=1, max=128, step=1, initial_value=32,
+                                   hint="generator/sequential decoders: K noise samples z are decoded, the one "
+                                        "D scores highest (mean logit over the plan's transitions) is kept.")
     with gui.add_folder("View"):
         colour_by = gui.add_dropdown("Colour by", options=COLOUR_BY, initial_value=COLOUR_BY[0])
         legend = gui.add_markdown("")
@@ -81,17 +101,32 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
                                           hint="The shipped models use 15000 (paper Appendix B.1 and our tunnels "
                                                "experiment); 3000 takes about a minute on one core.")
         train_start = gui.add_button("Start training", icon=viser.Icon.PLAYER_PLAY)
-        train_progress = gui.add_progress_bar(100.0, animated=True, visible=False)  # running, not a count
+        train_stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP, disabled=True,
+                                    hint="Stop at the next log point; the model so far is saved and shown.")
+        train_progress = gui.add_progress_bar(0.0, visible=False)
+        train_losses = gui.add_uplot(
+            data=(np.zeros(0),) * (len(LOSSES) + 1),
+            series=(viser.uplot.Series(label="iteration"),
+                    *(viser.uplot.Series(label=k[5:], stroke=c, width=1.5) for k, c in zip(LOSSES, LOSS_COLOURS))),
+            title="losses", aspect=1.6, visible=False)
         train_status = gui.add_markdown("")
-    return Panel(status, results, dom, pickers, eps, colour_by, legend, show_clusters, show_graph, show_data,
-                 show_key, click_layer, cam_top, cam_obl, cam_lat, clear, export_json, export_png, train_latent,
-                 train_iterations, train_start, train_progress, train_status)
+    return Panel(status, notice, results, dom, pickers, eps, decoder, best_of_k, colour_by, legend, show_clusters,
+                 show_graph, show_data, show_key, click_layer, cam_top, cam_obl, cam_lat, clear, export_json,
+                 export_png, train_latent, train_iterations, train_start, train_stop, train_progress, train_losses,
+                 train_status)
 
 
-def method_block(label: str, score: Score | None, state: str, plan: MethodPlan | None) -> str:
-    """Markdown for one map: the method, its benchmark score, and the verdict of the current plan."""
+def method_block(label: str, score: Score | None, state: str, plan: MethodPlan | None, decoding: str = "",
+                 live: bool = False) -> str:
+    """Markdown for one map: the method, its benchmark score, how it decodes, and the verdict of the current
+    plan."""
     lines = [f"**{label}**"]
-    lines.append(f"benchmark: {score.text()}" if score else "benchmark: no results file")
+    if live:
+        lines.append("benchmark: none (a model in training)")
+    else:
+        lines.append(f"benchmark: {score.text()}" if score else "benchmark: no results file")
+    if decoding:
+        lines.append(decoding)
     if state:
         lines.append(f"_{state}_")
     if plan is not None:

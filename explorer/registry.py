@@ -35,6 +35,10 @@ BASELINES = ("kmeans", "temporal-kmeans", "spectral")
 BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral"}
 DEFAULT_CLUSTERS = 64
 CIGAN_PREFIX = "cigan:"
+DECODERS = ("routes", "edges", "generator", "sequential")
+"""Causal InfoGAN's decoders (cigan.causal_infogan.DECODERS, repeated here so that listing them needs no torch)."""
+SAMPLING_DECODERS = ("generator", "sequential")
+"""Decoders that sample noise z and keep the best of K by the discriminator's score."""
 
 
 def shipped_domains() -> list[str]:
@@ -89,8 +93,10 @@ class ModelRegistry:
         self._domains: dict[str, PlanarDomain] = {}
         self._data: dict[str, Dataset] = {}
         self._data_locks: dict[str, threading.Lock] = {}
+        self._samples: dict[str, np.ndarray] = {}
         self._models: dict[tuple[str, str], Future] = {}
-        self._eps: dict[tuple[str, str, float], Abstraction] = {}
+        self._eps: dict[tuple, tuple[Abstraction, Abstraction]] = {}
+        """Derived models (per-tab ε, decoder, best-of-K): key → (the model it was made from, the variant)."""
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="explorer-fit")
 
     # ------------------------------------------------------------------ domains and methods
@@ -159,6 +165,34 @@ class ModelRegistry:
                 self._data[domain_name] = Dataset.generate(self.domain(domain_name), self.seed)
             return self._data[domain_name]
 
+    def sample(self, domain_name: str) -> np.ndarray:
+        """The training observations the views draw (`explorer.derived.sample_data` of `dataset`): from the data
+        if it is generated already, else from the fit cache or the shipped one, else generated (and cached)."""
+        from explorer.derived import DATA_POINTS, sample_data
+
+        with self._lock:
+            lock = self._data_locks.setdefault(domain_name, threading.Lock())
+            hit = self._samples.get(domain_name)
+        if hit is not None:
+            return hit
+        domain = self.domain(domain_name)
+        with lock:
+            if domain_name in self._samples:
+                return self._samples[domain_name]
+            obs = None
+            if domain_name not in self._data:  # reading a cached sample is cheaper than generating the data
+                for folder in (self.cache_dir, fitcache.SHIPPED):
+                    obs = fitcache.load_sample(folder, domain, self.seed, DATA_POINTS)
+                    if obs is not None:
+                        break
+            if obs is None:
+                if domain_name not in self._data:
+                    self._data[domain_name] = Dataset.generate(domain, self.seed)
+                obs = sample_data(self._data[domain_name].observations)
+                fitcache.save_sample(self.cache_dir, domain, self.seed, DATA_POINTS, obs)
+            self._samples[domain_name] = obs
+            return obs
+
     def request(self, domain_name: str, method: str) -> Future:
         """Future of the fitted model; the first request starts loading or fitting it in the background."""
         key = (domain_name, method)
@@ -175,14 +209,46 @@ class ModelRegistry:
         graph = getattr(model, "graph_", None)
         if not isinstance(graph, TransitionGraph) or abs(graph.epsilon - epsilon) < 1e-12:
             return model
-        key = (domain_name, method, round(float(epsilon), 6))
+        key = ("eps", domain_name, method, round(float(epsilon), 6))
+
+        def make() -> Abstraction:
+            clone = copy.copy(model)
+            clone.graph_ = TransitionGraph(graph.transition, float(epsilon))
+            clone.epsilon = float(epsilon)
+            return clone
+        return self._variant(key, model, make)
+
+    def with_planning(self, model: Abstraction, domain_name: str, method: str, *, epsilon: float | None = None,
+                      decoder: str | None = None, n_samples: int | None = None) -> Abstraction:
+        """A Causal InfoGAN with other planning options (ε, decoder, best-of-K `n_samples`), sharing the trained
+        network and tables (`CausalInfoGAN.with_options`); other models get only ε (`with_epsilon`).
+        None keeps the model's own value; K matters only for the sampling decoders (generator, sequential)."""
+        if not callable(getattr(model, "with_options", None)):
+            return model if epsilon is None else self.with_epsilon(model, domain_name, method, epsilon)
+        options = {}
+        if epsilon is not None and abs(float(epsilon) - float(model.epsilon)) > 1e-12:
+            options["epsilon"] = round(float(epsilon), 6)
+        if decoder is not None and decoder != model.decoder:
+            options["decoder"] = decoder
+        sampling = options.get("decoder", model.decoder) in SAMPLING_DECODERS
+        if sampling and n_samples is not None and int(n_samples) != int(model.n_samples):
+            options["n_samples"] = int(n_samples)
+        if not options:
+            return model
+        key = ("planning", domain_name, method, tuple(sorted(options.items())))
+        return self._variant(key, model, lambda: model.with_options(**options))
+
+    def _variant(self, key: tuple, source: Abstraction, make) -> Abstraction:
+        """Cached derived model; rebuilt when `source` is another object than the one it was made from (a
+        reloaded checkpoint, or a live training snapshot)."""
         with self._lock:
-            if key not in self._eps:
-                clone = copy.copy(model)
-                clone.graph_ = TransitionGraph(graph.transition, float(epsilon))
-                clone.epsilon = float(epsilon)
-                self._eps[key] = clone
-            return self._eps[key]
+            hit = self._eps.get(key)
+            if hit is not None and hit[0] is source:
+                return hit[1]
+        variant = make()
+        with self._lock:
+            self._eps[key] = (source, variant)
+        return variant
 
     def _build(self, domain_name: str, method: str) -> Abstraction:
         domain = self.domain(domain_name)

@@ -94,6 +94,10 @@ class TabState:
     """Method ids, one per map copy (left, right)."""
     epsilon: float | None = None
     """Edge threshold of the planning graphs; None: each model's own."""
+    decoder: str | None = None
+    """Causal InfoGAN maps: the decoder (routes, edges, generator, sequential); None: each model's own."""
+    best_of_k: int = 32
+    """Causal InfoGAN sampling decoders: noise samples decoded, the best by D kept."""
     colour_by: str = "abstract state"
     show_data: bool = False
     show_graph: bool = True

@@ -21,8 +21,9 @@ from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
 from explorer.layout import LATENT_HALF, CameraPreset, MapLayout, pickable_layers
 from explorer.panel import build_panel, method_block, results_markdown
+from explorer.registry import CIGAN_PREFIX, SAMPLING_DECODERS
 from explorer.session import TabState, plan_all
-from explorer.training import TrainJob, start_training
+from explorer.training import LIVE_PREFIX, TrainJob, start_training
 
 if TYPE_CHECKING:
     from explorer.app import Explorer
@@ -45,6 +46,10 @@ class ClientView:
         self.last_png: np.ndarray | None = None
         self.plans_drawn = threading.Event()
         self.train_job: TrainJob | None = None
+        self.train_options: dict = {}
+        """Extra keywords for `explorer.training.start_training` (log_every, snapshot_every, TrainConfig fields)."""
+        self.live_draws = 0
+        """How many training snapshots this tab has drawn."""
         self._gen = 0
         self._muted = False
         self.closed = False
@@ -65,13 +70,31 @@ class ClientView:
         d = self.state.domain_name
         return {m: self.registry.label(m, d) for m in self.registry.methods(d)}
 
+    def label(self, method: str) -> str:
+        """What the panel calls a method: the registry's label, or the live model of this tab's training run."""
+        if method.startswith(LIVE_PREFIX):
+            job = self.train_job
+            snap = None if job is None else job.snapshot
+            at = "" if snap is None else f", iteration {snap.iteration} of {job.iterations}"
+            return f"Causal InfoGAN (training{at})"
+        return self.registry.label(method, self.state.domain_name)
+
     def _model(self, i: int):
+        """Map i's model with this tab's planning choices (ε; decoder and best-of-K for Causal InfoGAN)."""
         v = self.views[i]
         if v is None:
             return None
-        eps = self.state.epsilon
-        return v.model if eps is None else self.registry.with_epsilon(v.model, self.state.domain_name,
-                                                                     self.state.methods[i], eps)
+        s = self.state
+        return self.registry.with_planning(v.model, s.domain_name, s.methods[i], epsilon=s.epsilon,
+                                           decoder=s.decoder, n_samples=s.best_of_k)
+
+    def _decoding(self, i: int) -> str:
+        """How map i's Causal InfoGAN decodes plans (empty for other models)."""
+        m = self._model(i)
+        if m is None or not callable(getattr(m, "with_options", None)):
+            return ""
+        k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
+        return f"decoder: {m.decoder}{k}"
 
     def plan_for(self, i: int):
         return next((p for p in self.state.plans if p.method == self.state.methods[i]), None)
@@ -102,12 +125,27 @@ class ClientView:
             keyed = len(self.layout.layers) > 1
             self.panel.show_key_layer.visible = keyed
             self.panel.click_layer.visible = keyed
+            self._update_notice()
             for i in range(2):
                 self._request(i)
             self._update_panel()
 
+    def _update_notice(self) -> None:
+        """Say so when the domain has no Causal InfoGAN to show (the maps then fall back to two baselines)."""
+        d = self.state.domain_name
+        has = any(m.startswith(CIGAN_PREFIX) for m in self.registry.methods(d))
+        shown = " beside ".join(self.label(m) for m in self.state.methods)
+        text = "" if has else (f"_No pretrained Causal InfoGAN for **{d}** yet (none in `assets/models` or "
+                               f"`--runs`): showing {shown}. Train one under **Train Causal InfoGAN**; it joins "
+                               "the method pickers when done._")
+        self.panel.notice.content = text
+        self.panel.notice.visible = bool(text)
+
     def _request(self, i: int) -> None:
         method, domain_name, gen = self.state.methods[i], self.state.domain_name, self._gen
+        if method.startswith(LIVE_PREFIX):
+            self._show_live(i)
+            return
         self.notes[i] = f"loading {self.registry.label(method, domain_name)} …"
         try:
             fut = self.registry.request(domain_name, method)
@@ -123,7 +161,7 @@ class ClientView:
         try:
             model = fut.result()
             views = self.app.views.get(self.registry.domain(domain_name), method, model,
-                                       self.registry.dataset(domain_name).observations)
+                                       self.registry.sample(domain_name))
         except Exception as e:  # noqa: BLE001 -- any failure to load is shown on the map, never a dead tab
             why = str(e) if isinstance(e, CiganError) else f"{type(e).__name__}: {e}"
             with self.state.lock:
@@ -156,8 +194,7 @@ class ClientView:
             edges = None if g is None else extract_edges(g.transition, g.epsilon)
             handle, self.node_states[i] = scene.draw_latent(sc, lay, i, lv.points, colours, lv.nodes,
                                                             palette(max(v.n_states, 1)), edges, s.show_graph,
-                                                            f"{self.registry.label(s.methods[i], s.domain_name)}: "
-                                                            "latent view (PCA)")
+                                                            f"{self.label(s.methods[i])}: latent view (PCA)")
             if handle is not None:
                 pointer.on_node_click(handle, lambda click, i=i: self.on_node(i, click))
             self._draw_plan(i)
@@ -188,13 +225,13 @@ class ClientView:
 
     def _update_panel(self) -> None:
         s, reg = self.state, self.registry
-        blocks = [method_block(reg.label(m, s.domain_name), reg.score(s.domain_name, m), self.notes[i],
-                               self.plan_for(i)) for i, m in enumerate(s.methods)]
+        blocks = [method_block(self.label(m), reg.score(s.domain_name, m), self.notes[i], self.plan_for(i),
+                               self._decoding(i), live=m.startswith(LIVE_PREFIX)) for i, m in enumerate(s.methods)]
         with self.client.atomic():
             for i, m in enumerate(s.methods):  # titles above the maps: update the text, never re-create
                 plan = self.plan_for(i)
                 state = self.notes[i] or ("" if plan is None else plan.headline)
-                text = reg.label(m, s.domain_name) + (f": {state}" if state else "")
+                text = self.label(m) + (f": {state}" if state else "")
                 if i < len(self.titles) and self.titles[i].text != text:
                     self.titles[i].text = text
             self.panel.status.content = s.message
@@ -205,8 +242,7 @@ class ClientView:
     # ------------------------------------------------------------------ planning
     def _plan(self) -> None:
         s = self.state
-        ready = [(m, self.registry.label(m, s.domain_name), self._model(i)) for i, m in enumerate(s.methods)
-                 if self.views[i] is not None]
+        ready = [(m, self.label(m), self._model(i)) for i, m in enumerate(s.methods) if self.views[i] is not None]
         seen, unique = set(), []
         for r in ready:
             if r[0] not in seen:
@@ -271,44 +307,118 @@ class ClientView:
             self._update_panel()
 
     def start_training(self) -> TrainJob | None:
-        """The panel's "Start training": a background Causal InfoGAN run; when it ends, its model joins the method
-        pickers and takes the left map (if the tab is still on that domain)."""
+        """The panel's "Start training": a background Causal InfoGAN run. The progress bar and the loss curves
+        follow it; every few hundred iterations the left map, its latent view and graph show the in-progress
+        model (and plan with it); when it ends (or is stopped), the saved model joins the method pickers and
+        takes the left map (if the tab is still on that domain)."""
         p = self.panel
+        if self.train_job is not None and not self.train_job.done.is_set():
+            return self.train_job
         try:
             job = start_training(self.registry, self.state.domain_name, p.train_latent.value,
-                                 int(p.train_iterations.value), on_done=self._trained)
+                                 int(p.train_iterations.value), on_done=self._trained,
+                                 on_progress=self._train_progress, on_snapshot=self._train_snapshot,
+                                 **self.train_options)
         except CiganError as e:
             p.train_status.content = f"Cannot train: {e}"
             return None
-        p.train_start.disabled = True
-        p.train_progress.visible = True
         self.train_job = job
-
-        def tick() -> None:  # elapsed time while the job runs; the panel stays responsive meanwhile
-            while not job.done.wait(1.0) and not self.closed:
-                p.train_status.content = job.describe()
-        threading.Thread(target=tick, daemon=True).start()
-        p.train_status.content = job.describe()
+        with self.client.atomic():
+            p.train_start.disabled = True
+            p.train_stop.disabled = False
+            p.train_progress.value = 0.0
+            p.train_progress.visible = True
+            p.train_losses.data = job.curves()
+            p.train_losses.visible = True
+            p.train_status.content = job.describe()
         return job
 
-    def _trained(self, job: TrainJob) -> None:
-        if self.closed:
+    def stop_training(self) -> None:
+        job = self.train_job
+        if job is not None and not job.done.is_set():
+            job.stop()
+            self.panel.train_stop.disabled = True
+            self.panel.train_status.content = job.describe()
+
+    def _train_progress(self, job: TrainJob) -> None:
+        """Every log_every iterations (training thread): progress bar, loss curves, status line."""
+        if self.closed or job is not self.train_job:
             return
         p = self.panel
-        p.train_start.disabled = False
-        p.train_progress.visible = False
-        p.train_status.content = job.describe()
-        if job.status != "done" or job.domain_name != self.state.domain_name:
+        with self.client.atomic():
+            p.train_progress.value = round(100.0 * job.fraction, 2)
+            p.train_losses.data = job.curves()
+            p.train_status.content = job.describe()
+
+    def _train_snapshot(self, job: TrainJob) -> None:
+        """A new snapshot of the in-progress model (training thread): show it on the left map, unless the tab
+        moved to another domain or put another method there since the first snapshot."""
+        if self.closed or job is not self.train_job:
             return
-        options = self.registry.methods(job.domain_name)
+        with self.state.lock:
+            s = self.state
+            if s.domain_name != job.domain_name:
+                return
+            if self.live_draws and s.methods[0] != job.live_method:
+                return  # the user chose another method for the left map: leave it
+            if s.methods[0] != job.live_method:
+                s.methods[0] = job.live_method
+                self._set_picker_options(extra=[job.live_method], values={0: job.live_method})
+            self._show_live(0)
+
+    def _show_live(self, i: int) -> None:
+        """Draw the latest training snapshot on map i (caller holds the state lock)."""
+        job = self.train_job
+        snap = None if job is None else job.snapshot
+        if snap is None or job.domain_name != self.state.domain_name:
+            self.views[i], self.notes[i] = None, "no training snapshot yet"
+            self._update_panel()
+            return
+        self.views[i], self.notes[i] = snap.views, ""
+        if self.state.goal is not None:
+            self._plan()
+        self._draw_model(i)
+        self._update_panel()
+        self.live_draws += 1
+
+    def _set_picker_options(self, extra: list[str] = (), values: dict[int, str] | None = None) -> None:
+        """Method dropdowns: the registry's methods (+ extra); map i's set to values[i]; callbacks muted."""
+        options = self.registry.methods(self.state.domain_name) + list(extra)
+        values = values or {}
         self._muted = True
         try:
-            for dd in p.methods:
+            for i, dd in enumerate(self.panel.methods):
+                value = values.get(i, dd.value)
                 dd.options = options
-            p.methods[0].value = job.method
+                dd.value = value if value in options else options[0]
         finally:
             self._muted = False
-        self.set_method(0, job.method)
+
+    def _trained(self, job: TrainJob) -> None:
+        if self.closed or job is not self.train_job:
+            return
+        p = self.panel
+        with self.client.atomic():
+            p.train_start.disabled = False
+            p.train_stop.disabled = True
+            p.train_losses.data = job.curves()
+            if job.status in ("done", "stopped"):
+                p.train_progress.value = 100.0 if job.status == "done" else round(100.0 * job.fraction, 2)
+            p.train_status.content = job.describe()
+        with self.state.lock:
+            s = self.state
+            if job.domain_name != s.domain_name:
+                return
+            # the maps showing the live model (or the left one, if no snapshot was drawn) take the saved model;
+            # a failed run leaves its last snapshot's maps to a baseline
+            take = [i for i, m in enumerate(s.methods) if m == job.live_method]
+            if job.method is not None and not self.live_draws:
+                take = sorted(set(take) | {0})
+            final = job.method or self.registry.default_pair(s.domain_name)[1]
+            self._set_picker_options(values={i: final for i in take})
+            self._update_notice()
+            for i in take:
+                self.set_method(i, final)
 
     def export_png(self) -> None:
         """Render this tab's view in its browser and download it (sync callback: get_render must not run async)."""

@@ -112,6 +112,49 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
         app.stop()
 
 
+def test_live_training_in_a_real_browser(tmp_path):
+    """Start a short training from the panel: the progress bar and the loss plot render, the left map shows the
+    in-progress model, Stop ends it and the saved model takes the map; screenshot assets/screenshots/training.png."""
+    _require_browser()
+    from playwright.sync_api import sync_playwright
+
+    from explorer.app import Explorer
+    from explorer.screenshots import open_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=16, cache_dir=tmp_path, runs=tmp_path)
+    try:
+        app.wait_ready(60)
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+            try:
+                page, view = open_tab(browser, app)
+                view.train_options = {"log_every": 25, "snapshot_every": 100}
+                view.panel.train_iterations.value = 100_000
+                page.get_by_text("Train Causal InfoGAN").first.click()
+                page.get_by_role("button", name="Start training").click()
+                _wait(lambda: view.train_job is not None, 20, "the Start click to reach the server")
+                job = view.train_job
+                _wait(lambda: view.live_draws >= 2, 120, "two snapshots of the in-progress model")
+                page.wait_for_function("() => document.querySelectorAll('.uplot').length > 0", timeout=20000)
+                page.get_by_text("Training (binary latent on tunnels): iteration", exact=False).first.wait_for(
+                    timeout=10000)
+                dismiss_notifications(page)
+                page.locator(".uplot").first.scroll_into_view_if_needed()  # the panel shows the loss plot
+                time.sleep(2.0)
+                page.screenshot(path=str(SHOTS / "training.png"))
+                page.get_by_role("button", name="Stop").click()
+                assert job.done.wait(60), job.describe()
+                assert job.status == "stopped" and job.method in app.registry.methods("tunnels")
+                _wait(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60,
+                      "the saved model to take the left map")
+                page.get_by_text("Stopped at iteration", exact=False).first.wait_for(timeout=10000)
+            finally:
+                browser.close()
+    finally:
+        app.stop()
+
+
 def test_a_missing_browser_skips_locally_but_fails_in_ci(monkeypatch, tmp_path):
     me = sys.modules[__name__]
     monkeypatch.setattr(me, "CHROMIUM", tmp_path / "no-chromium")

@@ -379,3 +379,232 @@ def test_training_from_the_panel_adds_a_method_and_shows_it(tmp_path):
         fc.close()
     finally:
         app.stop()
+
+
+# ---------------------------------------------------------------------- live training, best-of-K, fallbacks
+def _wait_for(predicate, timeout: float) -> bool:
+    deadline = time.time() + timeout
+    while not predicate():
+        if time.time() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def _gui_values(fc, uuid: str) -> list:
+    """Every value the server sent the tab for one GUI element (GuiUpdateMessage updates)."""
+    return [m["updates"] for m in list(fc.received) if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == uuid]
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_live_training_shows_progress_losses_snapshots_and_ends_registered(tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import click_message, connect_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=tmp_path)
+    try:
+        app.wait_ready(60)
+        fc, view = connect_tab(app, timeout=20)
+        view.train_options = {"log_every": 50, "snapshot_every": 100}
+        p = view.panel
+        fc.send(_messages.GuiUpdateMessage(p.train_iterations._impl.uuid, {"value": 300}))
+        fc.send(_messages.GuiUpdateMessage(p.train_start._impl.uuid, {"value": True}))
+        assert _wait_for(lambda: view.train_job is not None, 20)
+        job = view.train_job
+        assert job.iterations == 300 and job.log_every == 50
+        # a snapshot of the in-progress model takes the left map; the server still answers clicks meanwhile
+        assert _wait_for(lambda: view.live_draws >= 1 or job.done.is_set(), 120), job.describe()
+        assert view.live_draws >= 1, "training ended before a snapshot was drawn"
+        assert view.state.methods[0] == job.live_method and view.views[0] is job.snapshot.views
+        assert view.label(job.live_method).startswith("Causal InfoGAN (training, iteration ")
+        assert view.views[0].cluster_images[0].shape[2] == 3 and len(view.views[0].latent.points) > 0
+        cx = view.layout.centres_x[0]
+        fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
+        fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
+        assert view.plans_drawn.wait(20)
+        assert {q.method for q in view.state.plans} >= {"kmeans"}
+        assert job.done.wait(180), job.describe()
+        assert job.status == "done", job.describe()
+        assert job.history["iteration"] == [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
+        assert all(len(job.history[k]) == 6 and np.isfinite(job.history[k]).all() for k in ("loss_d", "loss_mi"))
+        assert job.n_snapshots == 2 and job.snapshot.iteration == 200
+        # the final model is registered, in the pickers, and drawn on the left map
+        assert job.method in app.registry.methods("tunnels")
+        assert _wait_for(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60)
+        assert job.method in p.methods[0].options and job.live_method not in p.methods[0].options
+        assert p.train_progress.value == 100.0 and not p.train_start.disabled
+        time.sleep(0.3)
+        progress = [u["value"] for u in _gui_values(fc, p.train_progress._impl.uuid) if "value" in u]
+        assert progress and progress[-1] == 100.0 and any(0 < v < 100 for v in progress)
+        assert len([u for u in _gui_values(fc, p.train_losses._impl.uuid) if "data" in u]) >= 6
+        xs, *losses = p.train_losses.data
+        assert list(xs) == job.history["iteration"] and len(losses) == 6
+        fc.close()
+    finally:
+        app.stop()
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_stop_ends_training_early_and_keeps_the_model(tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import connect_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=tmp_path)
+    try:
+        app.wait_ready(60)
+        fc, view = connect_tab(app, timeout=20)
+        view.train_options = {"log_every": 20, "snapshot_every": 10_000}
+        fc.send(_messages.GuiUpdateMessage(view.panel.train_iterations._impl.uuid, {"value": 20_000}))
+        fc.send(_messages.GuiUpdateMessage(view.panel.train_start._impl.uuid, {"value": True}))
+        assert _wait_for(lambda: view.train_job is not None and view.train_job.iteration >= 20, 60)
+        fc.send(_messages.GuiUpdateMessage(view.panel.train_stop._impl.uuid, {"value": True}))
+        job = view.train_job
+        assert job.done.wait(60), job.describe()
+        assert job.status == "stopped" and job.iteration < 20_000 and "Stopped at iteration" in job.describe()
+        assert job.method in app.registry.methods("tunnels") and (job.out_dir / "model.safetensors").is_file()
+        assert _wait_for(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60)
+        fc.close()
+    finally:
+        app.stop()
+
+
+def _mean_d_score(cigan_model, waypoints: np.ndarray) -> float:
+    """The generator decoder's score of a plan: D's mean logit over its generated (exit, entry) pairs."""
+    import torch
+
+    mid = torch.as_tensor(waypoints[1:-1], dtype=torch.float32).reshape(-1, 2, waypoints.shape[1])
+    with torch.no_grad():
+        return float(cigan_model.model_.discriminator(mid[:, 0], mid[:, 1]).mean())
+
+
+def test_best_of_k_keeps_the_sample_the_discriminator_prefers(tmp_path, tunnels):
+    reg = ModelRegistry(n_clusters=K, cache_dir=tmp_path)
+    method = reg.default_pair("tunnels")[0]
+    if not method.startswith("cigan:"):
+        pytest.skip("no shipped tunnels Causal InfoGAN")
+    model = reg.get("tunnels", method)
+    one = reg.with_planning(model, "tunnels", method, decoder="generator", n_samples=1)
+    many = reg.with_planning(model, "tunnels", method, decoder="generator", n_samples=64)
+    assert (one.decoder, one.n_samples, many.n_samples) == ("generator", 1, 64)
+    assert reg.with_planning(model, "tunnels", method, decoder="generator", n_samples=64) is many  # cached
+    assert reg.with_planning(model, "tunnels", method, decoder="routes", n_samples=7) is model  # K unused
+    assert model.decoder == "routes" and model.n_samples == 32  # the shared model is untouched
+    rng = np.random.default_rng(3)
+    starts, goals = tunnels.sample_starts(40, rng), tunnels.sample_starts(40, rng)
+    scores = {1: [], 64: []}
+    for k, m in ((1, one), (64, many)):
+        paths = m.plan(m.encode(starts), m.encode(goals))
+        for wp, path in zip(m.decode(paths, starts, goals), paths):
+            if wp is not None and len(path) > 1:
+                assert len(wp) == 2 + 2 * (len(path) - 1)  # start, (exit, entry) per edge, goal
+                scores[k].append(_mean_d_score(m, wp))
+    assert len(scores[64]) >= 5 and len(scores[64]) == len(scores[1])
+    assert np.mean(scores[64]) > np.mean(scores[1])
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_the_decoder_and_best_of_k_controls_replan_the_causal_infogan_map_only(tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import click_message, connect_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path)
+    if not app.methods[0].startswith("cigan:"):
+        app.stop()
+        pytest.skip("no shipped tunnels Causal InfoGAN")
+    try:
+        app.wait_ready(60)
+        fc, view = connect_tab(app, timeout=30)
+        p = view.panel
+        cx = view.layout.centres_x[0]
+        fc.send(click_message((cx - 0.6, 0.4, 3.0), (cx - 0.6, 0.4, 0.0)))
+        fc.send(click_message((cx - 0.3, 0.8, 3.0), (cx - 0.3, 0.8, 0.0)))
+        assert view.plans_drawn.wait(20)
+        fc.send(_messages.GuiUpdateMessage(p.decoder._impl.uuid, {"value": "generator"}))
+        fc.send(_messages.GuiUpdateMessage(p.best_of_k._impl.uuid, {"value": 8}))
+        assert _wait_for(lambda: view.state.best_of_k == 8 and view.state.decoder == "generator", 10)
+        assert _wait_for(lambda: "best of 8" in p.results.content, 10), p.results.content
+        m0, m1 = view._model(0), view._model(1)
+        assert (m0.decoder, m0.n_samples) == ("generator", 8) and m1 is view.views[1].model  # K-means untouched
+        plan = view.plan_for(0)
+        assert plan is not None and plan.headline in ("feasible", "infeasible", "no plan")
+        if plan.waypoints is not None and plan.states is not None and len(plan.states) > 1:
+            assert len(plan.waypoints) == 2 + 2 * (len(plan.states) - 1)
+        fc.close()
+    finally:
+        app.stop()
+
+
+@pytest.mark.parametrize("domain", ["maze:serpentine", "rescaled-door-key"])
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_domains_without_a_causal_infogan_fall_back_with_a_note(tmp_path, domain):
+    from explorer.app import Explorer
+    from explorer.testing import click_message, connect_tab
+
+    app = Explorer(domain, port=0, n_clusters=K, cache_dir=tmp_path)
+    try:
+        app.wait_ready(120)
+        fc, view = connect_tab(app, timeout=60)
+        has_cigan = app.methods[0].startswith("cigan:")
+        assert has_cigan or app.methods == ["kmeans", "temporal-kmeans"]
+        assert view.panel.notice.visible == (not has_cigan)
+        if not has_cigan:
+            assert "No pretrained Causal InfoGAN" in view.panel.notice.content
+        lay = view.layout
+        for i in range(2):  # every view drawn: cluster maps on each layer, graph, latent cloud and nodes
+            v = view.views[i]
+            assert len(v.cluster_images) == len(lay.layers) and len(v.latent.points) > 0 and len(v.latent.nodes)
+            assert view.client.scene.get_handle_by_name(f"/latent{i}/nodes") is not None
+            assert view.client.scene.get_handle_by_name(f"/map{i}/layer0/clusters") is not None
+        d = view.domain
+        rng = np.random.default_rng(0)
+        start, goal = d.sample_starts(2, rng)
+        top = len(lay.layers) - 1
+        obs = [np.concatenate([q, [0.0]]) if d.key is not None else q for q in (start, goal)]
+        for q in obs:  # door-key: the lower ("no key") layer, clicked from below
+            w = lay.to_world(0, q)[0]
+            below = lay.layer_of(q)[0] != top
+            fc.send(click_message(w + np.array([0, 0, -3.0 if below else 3.0]), w))
+        assert view.plans_drawn.wait(20), view.state.message
+        assert len(view.state.plans) == 2
+        assert all(q.headline in ("feasible", "infeasible", "no plan") for q in view.state.plans)
+        fc.close()
+    finally:
+        app.stop()
+
+
+def test_the_explorer_and_the_baselines_import_without_scikit_learn():
+    """scikit-learn (~1 s) is imported only to fit a baseline; loading a shipped or cached fit needs none."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nimport explorer.app, cigan.baselines, cigan.evaluation.methods\n"
+            "from explorer import fitcache\nfrom cigan.domains import make_domain\n"
+            "fitcache.make(make_domain('tunnels'), 'kmeans', 8, 0)\n"
+            "assert 'sklearn' not in sys.modules, 'sklearn'\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_the_shipped_data_samples_match_the_generated_data(tmp_path):
+    """The views draw a sample of the training data, shipped in assets/baselines so that start-up generates no
+    data; it must be exactly what the data generator makes (else: `python -m explorer.fitcache --no-fits`)."""
+    from cigan.data import Dataset
+    from explorer.derived import DATA_POINTS, sample_data
+
+    reg = ModelRegistry(n_clusters=K, cache_dir=tmp_path)
+    checked = 0
+    for name in reg.domain_names:
+        domain = reg.domain(name)
+        shipped = fitcache.load_sample(fitcache.SHIPPED, domain, 0, DATA_POINTS)
+        if shipped is None:
+            continue
+        np.testing.assert_array_equal(shipped, sample_data(Dataset.generate(domain, 0).observations), err_msg=name)
+        checked += 1
+    assert checked >= 1
+    fresh = ModelRegistry(n_clusters=K, cache_dir=tmp_path / "empty")
+    assert fresh.sample("tunnels").shape == (DATA_POINTS, 2) and "tunnels" not in fresh._data  # no generation
