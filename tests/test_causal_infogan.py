@@ -177,3 +177,14 @@ def test_restarts_keep_the_best_on_dev(domain, data):
     assert model.model_.config.seed in (0, 1000)
     with pytest.raises(CiganError, match="restarts"):
         CausalInfoGAN(domain, restarts=0)
+
+
+def test_routes_follow_the_walks_forward_only(domain):
+    """A route through a state's real observations may take a walk's move only in its direction (on door-key the
+    reverse of a key pick-up would drop the key); links shorter than route_radius go both ways."""
+    m = CausalInfoGAN(domain, route_radius=0.005, progress=False)
+    walk = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.2, 0.003]])  # the last link is shorter than the radius
+    m.tables_ = {"route_points": walk, "route_labels": np.zeros(4), "route_length": np.array([4.0])}
+    np.testing.assert_array_equal(np.array(m._route_in_state(0, walk[0], walk[2])), walk[:3])
+    assert m._route_in_state(0, walk[2], walk[0]) == []  # backwards along the walk: no route
+    np.testing.assert_array_equal(np.array(m._route_in_state(0, walk[3], walk[2])), walk[[3, 2]])
