@@ -2,6 +2,7 @@
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/rope_data.py              # 10k frames (the issue's floor: <= 60 s)
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/rope_data.py --frames 2000 --save
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/rope_data.py --frames 7000 --check-tasks 20   # validate the check
 
 Phases: simulating the pokes (numpy, all runs at once), rendering the camera frames (one cv2.polylines per frame) and
 background subtraction (OpenCV filters on frames stacked as channels); `generate` runs all three. `--save` also times
@@ -34,6 +35,13 @@ class Args:
     """Data seed."""
     save: bool = False
     """Also time writing the folder to a temporary directory."""
+    check_tasks: int = 0
+    """If > 0: validate the exact check (cigan.rope.check) on this many held-out tasks: share of real paths, pixel
+    crossfades and stay-then-jump plans it passes (a valid check passes real paths and rejects the controls)."""
+    calib_pairs: int = 150
+    """Real hits (and half as many misses) that calibrate the check."""
+    min_distance: float = 0.25
+    """Least curve distance between a task's start and goal."""
 
 
 def main(args: Args) -> None:
@@ -110,6 +118,42 @@ def main(args: Args) -> None:
           f"{np.median(ious):.3f} / {ious.min():.3f} |")
     print(f"| no-op filter (pairs(moved_only)): hits kept / misses kept | "
           f"{moved_hit.sum() / hit.sum():.3f} / {(~moved_hit).sum() / max((~hit).sum(), 1):.3f} |")
+    if args.check_tasks > 0:
+        validate_check(data, args)
+
+
+def validate_check(data: dataset.RopeData, args: Args) -> None:
+    import torch
+
+    from cigan.rope import check
+
+    torch.set_num_threads(1)
+    held = check.held_out_runs(data)
+    t = time.perf_counter()
+    cal = check.calibrate(data, runs=held, n_pairs=args.calib_pairs, seed=args.seed)
+    t_cal = time.perf_counter() - t
+    tk = check.tasks(data, n=args.check_tasks, runs=held, min_distance=args.min_distance, seed=args.seed)
+    reference = data.subset(np.setdiff1d(data.runs(), held))
+    kinds = {"real path": lambda i, j: check.real_path(data, i, j)[0],
+             "crossfade": lambda i, j: check.crossfade(data.frames[i], data.frames[j]),
+             "stay then jump": lambda i, j: check.stay_then_jump(data.frames[i], data.frames[j])}
+    plans = [make(i, j) for make in kinds.values() for i, j in tk]
+    starts = np.concatenate([data.nodes[tk[:, 0]]] * len(kinds))
+    goals = np.concatenate([data.nodes[tk[:, 1]]] * len(kinds))
+    t = time.perf_counter()
+    verdicts = check.check_plans(plans, starts, goals, reference, cal)
+    t_check = time.perf_counter() - t
+    n = len(tk)
+    print(f"\n### Exact check on {n} held-out tasks (start/goal 5–9 hits and ≥ {args.min_distance} apart), T = 10\n")
+    print(f"calibrated on {cal.stats['n_hits']} hits + {cal.stats['n_misses']} misses in {t_cal:.0f} s: "
+          f"gate {cal.gate:.3f}, one poke {cal.one_poke:.3f}, stay {cal.stay:.4f}; "
+          f"checking {len(plans)} plans took {t_check:.0f} s ({t_check / len(plans):.2f} s/plan)\n")
+    print("| plan | feasible | off the gate | with a jump | mean stays |")
+    print("|---|---|---|---|---|")
+    for k, name in enumerate(kinds):
+        sm = check.summary(verdicts[k * n:(k + 1) * n])
+        print(f"| {name} | {sm['feasible']:.0%} | {sm['off_gate']:.0%} | "
+              f"{np.mean([v.n_jumps > 0 for v in verdicts[k * n:(k + 1) * n]]):.0%} | {sm['stays']:.1f} |")
 
 
 if __name__ == "__main__":
