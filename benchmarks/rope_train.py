@@ -202,6 +202,9 @@ def main(args: Args) -> dict:
                                "final": {k: v[-1] for k, v in model.history.items() if v}}
         print(f"trained {done} iterations in {wall:.0f} s: {wall / max(done, 1):.3f} s/iteration", flush=True)
         ab = RopeAbstraction.from_model(model, progress=False)
+        ab.save(run_dir / "checkpoint")  # now, and again with the encoder: a slow tail never leaves nothing
+        write_json(run_dir / "summary.json", _jsonable({**summary, "partial": "GAN trained; encoder, classifier and "
+                                                                              "evaluation not done yet"}))
         if args.encoder_iterations > 0:
             t0 = time.perf_counter()
             ab.fit_encoder(data.frames, iterations=args.encoder_iterations)
