@@ -16,7 +16,9 @@ Decoders:
   * decoder="edges": for each planned edge s→s', the means of the real o and o' of the training pairs
     whose Q labels are (s, s') — the "exit" and "entry" points of the edge. Waypoints: start, exit₁, entry₁, …,
     goal. (97.25% in the experiment; one mean per state cuts corners, 82.8%.)
-  * decoder="routes" (default; ours): the "edges" waypoints, and between the entry and the exit of each state a route
+  * decoder="routes" (default; ours): the "edges" waypoints — but each edge's exit and entry are one real one-step
+    move of the walks from s into s' (`_crossings`; a mean can lie inside a thin wall) — and between the entry and
+    the exit of each state a route
     through the real observations of that state: Dijkstra over the one-step moves of the training walks (wall-free
     by construction of the data) plus links between observations of the state closer than `route_radius`. Added
     because the states are not convex: on tunnels a state wraps around the end of a thin wall (entered above it,
@@ -201,9 +203,11 @@ class CausalInfoGAN(Abstraction):
         np.add.at(state_sum, lab_obs, obs)
         sc = state_counts[:, None]
         state_means = np.divide(state_sum, sc, out=np.full_like(state_sum, np.nan), where=sc > 0)
+        crossings, crossing_entries = _crossings(lab_obs, obs, data.trajectories.shape[1], n_states)
         tables = {"pair_counts": counts_all, "exits": exits, "entries": entries, "state_means": state_means,
                   "state_counts": state_counts, "route_points": obs, "route_labels": lab_obs.astype(np.float64),
-                  "route_length": np.array([float(data.trajectories.shape[1])])}
+                  "route_length": np.array([float(data.trajectories.shape[1])]),
+                  "crossings": crossings, "crossing_entries": crossing_entries}
         # rounded to float32 as `save` stores them, so a loaded model plans exactly like the fitted one
         return {k: v.astype(np.float32).astype(np.float64) for k, v in tables.items()}
 
@@ -298,12 +302,17 @@ class CausalInfoGAN(Abstraction):
             out.append(np.concatenate([starts[i:i + 1], mid, goals[i:i + 1]]))
         return out
 
-    def _edge_waypoints(self, path: list[int]) -> np.ndarray:
-        """Exit and entry points of every edge; state means (then the generator) where an edge has no data."""
+    def _edge_waypoints(self, path: list[int], crossings: bool = False) -> np.ndarray:
+        """Exit and entry points of every edge; state means (then the generator) where an edge has no data.
+        `crossings`: a real one-step move of the walks from s to s' where there is one (see `_crossings`)."""
         t = self.tables_
+        use = crossings and "crossings" in t
         pts = []
         for s, s_next in zip(path[:-1], path[1:]):
-            for table, state in ((t["exits"], s), (t["entries"], s_next)):
+            exits, entries = t["exits"], t["entries"]
+            if use and not np.isnan(t["crossings"][s, s_next]).any():
+                exits, entries = t["crossings"], t["crossing_entries"]
+            for table, state in ((exits, s), (entries, s_next)):
                 q = table[s, s_next]
                 if np.isnan(q).any():
                     q = t["state_means"][state]
@@ -315,7 +324,7 @@ class CausalInfoGAN(Abstraction):
 
     def _routed_waypoints(self, path: list[int], start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """"edges" waypoints with a route through the state's real observations between entry and exit."""
-        edge_pts = self._edge_waypoints(path) if len(path) > 1 else np.zeros((0, len(start)))
+        edge_pts = self._edge_waypoints(path, crossings=True) if len(path) > 1 else np.zeros((0, len(start)))
         ends = np.concatenate([start[None], edge_pts, goal[None]])  # start, exit1, entry1, ..., goal
         pts: list[np.ndarray] = []
         for j, s in enumerate(path):
@@ -351,7 +360,7 @@ class CausalInfoGAN(Abstraction):
 
     def _state_graph(self, s: int | None, radius: float):
         """(points, KD-tree, sparse graph) over the real observations of state s (None: all of them): the walks'
-        one-step moves inside the set (directed) plus links shorter than `radius` (both ways)."""
+        one-step moves inside the set plus links shorter than `radius` (see the comments for direction)."""
         from scipy.sparse import coo_matrix
         from scipy.spatial import cKDTree
         cache = self.__dict__.setdefault("_route_cache", {})
@@ -375,14 +384,27 @@ class CausalInfoGAN(Abstraction):
         i1, j1 = local[step], local[step + 1]
         tree = cKDTree(pts)
         near = tree.query_pairs(radius, output_type="ndarray")
-        # walk moves are directed (on door-key a walk never drops the key: the reverse of a pick-up is no
-        # move); the short links go both ways
-        i = np.concatenate([i1, near[:, 0], near[:, 1]])
-        j = np.concatenate([j1, near[:, 1], near[:, 0]])
+        # A walk's move is taken backwards too, unless it changes a dimension that only ever changes one way in
+        # the data (door-key's key: never dropped, so the reverse of a pick-up is no move); a short link that
+        # changes such a dimension is dropped. Mazes and tunnels have none: every move goes both ways.
+        one_way = self._one_way_dims()
+        moved_one_way = np.abs(pts[j1] - pts[i1])[:, one_way].max(1, initial=0.0) > 0
+        near = near[~(np.abs(pts[near[:, 1]] - pts[near[:, 0]])[:, one_way].max(1, initial=0.0) > 0)]
+        back = ~moved_one_way
+        i = np.concatenate([i1, j1[back], near[:, 0], near[:, 1]])
+        j = np.concatenate([j1, i1[back], near[:, 1], near[:, 0]])
         w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
         graph = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
         cache[(s, radius)] = (pts, tree, graph)
         return cache[(s, radius)]
+
+    def _one_way_dims(self) -> np.ndarray:
+        """Dimensions (bool mask) that change in only one direction over all the walks' moves, e.g. a key flag."""
+        t = self.tables_
+        pts, length = t["route_points"], int(t["route_length"].ravel()[0])
+        walks = pts.reshape(-1, length, pts.shape[1])
+        delta = np.diff(walks, axis=1).reshape(-1, pts.shape[1])
+        return ((delta > 0).any(0) != (delta < 0).any(0))
 
     @torch.no_grad()
     def _generate(self, codes: torch.Tensor, gen: torch.Generator) -> np.ndarray:
@@ -408,6 +430,32 @@ class CausalInfoGAN(Abstraction):
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
         """`straddling_share` of the Q labels of `obs` against their region ids (discrete latents)."""
         return straddling_share(self.encode(obs), regions)
+
+
+def _crossings(labels: np.ndarray, obs: np.ndarray, length: int, n_states: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every edge s → s', one real one-step move of the walks that leaves s into s': the one whose start is
+    nearest the mean start of all such moves. (S, S, d) exits and entries, NaN where no walk crosses.
+
+    Why not the means themselves (decoder "edges"): the mean of points on both sides of a thin wall can lie inside
+    it — on a maze seed that was every failing plan (a 0.003 hop into a 0.02 wall). A real move is wall-free."""
+    d = obs.shape[1]
+    i = np.flatnonzero((np.arange(len(labels)) % length != length - 1))
+    i = i[labels[i] != labels[i + 1]]
+    a, b = labels[i], labels[i + 1]
+    exits, entries = np.full((n_states, n_states, d), np.nan), np.full((n_states, n_states, d), np.nan)
+    if len(i) == 0:
+        return exits, entries
+    total, count = np.zeros((n_states, n_states, d)), np.zeros((n_states, n_states))
+    np.add.at(total, (a, b), obs[i])
+    np.add.at(count, (a, b), 1.0)
+    mean = total / np.maximum(count, 1.0)[..., None]
+    dist = np.linalg.norm(obs[i] - mean[a, b], axis=1)
+    edge = a * n_states + b
+    order = np.lexsort((dist, edge))  # by edge, then nearest first
+    first = order[np.r_[True, edge[order][1:] != edge[order][:-1]]]
+    exits[a[first], b[first]] = obs[i[first]]
+    entries[a[first], b[first]] = obs[i[first] + 1]
+    return exits, entries
 
 
 def _config_kwargs(config: TrainConfig) -> dict:

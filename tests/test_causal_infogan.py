@@ -179,12 +179,16 @@ def test_restarts_keep_the_best_on_dev(domain, data):
         CausalInfoGAN(domain, restarts=0)
 
 
-def test_routes_follow_the_walks_forward_only(domain):
-    """A route through a state's real observations may take a walk's move only in its direction (on door-key the
-    reverse of a key pick-up would drop the key); links shorter than route_radius go both ways."""
+def test_routes_take_moves_backwards_unless_they_change_a_one_way_dimension(domain):
+    """A route through the real observations may take a walk's move backwards, except a move that changes a
+    dimension that only ever changes one way in the walks (door-key's key: the reverse of a pick-up would drop it)."""
     m = CausalInfoGAN(domain, route_radius=0.005, progress=False)
-    walk = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.2, 0.003]])  # the last link is shorter than the radius
-    m.tables_ = {"route_points": walk, "route_labels": np.zeros(4), "route_length": np.array([4.0])}
-    np.testing.assert_array_equal(np.array(m._route_in_state(0, walk[0], walk[2])), walk[:3])
-    assert m._route_in_state(0, walk[2], walk[0]) == []  # backwards along the walk: no route
-    np.testing.assert_array_equal(np.array(m._route_in_state(0, walk[3], walk[2])), walk[[3, 2]])
+    walks = np.array([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 1.0], [0.3, 0.0, 1.0]],   # picks up the key
+                      [[0.3, 0.5, 0.0], [0.2, 0.5, 0.0], [0.1, 0.5, 0.0], [0.0, 0.5, 0.0]]])  # x goes both ways
+    m.tables_ = {"route_points": walks.reshape(-1, 3), "route_labels": np.zeros(8), "route_length": np.array([4.0])}
+    a = walks[0]
+    np.testing.assert_array_equal(m._one_way_dims(), [False, False, True])
+    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[0], a[3])), a)
+    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[1], a[0])), a[[1, 0]])  # backwards: allowed
+    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[3], a[2])), a[[3, 2]])  # with the key: allowed
+    assert m._route_in_state(0, a[3], a[0]) == []  # would drop the key: no route
