@@ -174,7 +174,7 @@ class Explore:
     """Open the 3D explorer in the browser: cluster maps, latent view, transition graph, click to plan."""
 
     domain: str = "tunnels"
-    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    """tunnels, door-key, rescaled-door-key, maze:PATH, or rope:CHECKPOINT (a rope image model's folder)."""
     host: str = "127.0.0.1"
     """Interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network."""
     port: int = 8080
@@ -187,11 +187,17 @@ class Explore:
     """Method on the right map (default: kmeans, or temporal-kmeans beside kmeans)."""
     n_clusters: int | None = None
     """Clusters of the baselines (default: the value chosen on dev in benchmarks/results, else 64)."""
+    rope_data: Path | None = None
+    """rope:CHECKPOINT only: a rope data folder to show (default: the data the checkpoint's training run saved or
+    recorded, else 40 generated runs)."""
 
     def run(self) -> None:
         # The explorer is the only part that imports viser; the library never does.
         from explorer.app import main as explore
 
+        if self.domain.startswith("rope:"):
+            explore(self.domain, host=self.host, port=self.port, rope_data=self.rope_data)
+            return
         explore(self.domain, host=self.host, port=self.port, runs=self.runs, left=self.left, right=self.right,
                 n_clusters=self.n_clusters)
 

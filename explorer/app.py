@@ -122,19 +122,26 @@ class Explorer:
 
 
 def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, runs: Path | None = None,
-         left: str | None = None, right: str | None = None, n_clusters: int | None = None) -> None:
+         left: str | None = None, right: str | None = None, n_clusters: int | None = None,
+         rope_data: Path | None = None) -> None:
     """Open the explorer and serve until Ctrl-C.
 
     Args:
         domain: tunnels, door-key, rescaled-door-key, or maze:PATH (shipped: maze:serpentine, maze:four-rooms,
-            maze:spiral).
+            maze:spiral); or rope:CHECKPOINT, a rope image model's folder (explorer.rope_view).
         host: interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network.
         port: port to serve on (the next free one is taken if busy).
         runs: a folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors).
         left: method on the left map (default: Causal InfoGAN if a checkpoint exists, else kmeans).
         right: method on the right map (default: kmeans, or temporal-kmeans beside kmeans).
         n_clusters: clusters of the baselines (default: the value chosen on dev in benchmarks/results, else 64).
+        rope_data: rope:CHECKPOINT only: a rope data folder to show (default: the data the checkpoint's training
+            run saved or recorded, else 40 generated runs).
     """
+    if domain.startswith("rope:"):
+        from explorer.rope_view import main as rope_main
+
+        return rope_main(Path(domain[len("rope:"):]), data=rope_data, host=host, port=port)
     app = Explorer(domain, host=host, port=port, runs=runs, left=left, right=right, n_clusters=n_clusters)
     print(f"cigan explorer on {app.url()} — loading {', '.join(app.methods)} on {domain} …", flush=True)
     print(f"ready in {app.wait_ready():.1f} s: click a start, then a goal", flush=True)

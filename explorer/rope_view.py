@@ -1,0 +1,326 @@
+"""The explorer on an image (rope) model: `cigan explore --domain rope:CHECKPOINT [--rope-data DIR]`.
+
+Features: the 3D PCA of the encoded data frames as a point cloud coloured by run or by step, with frame thumbnails
+among the points; click a frame (a point or a thumbnail) for the start, another for the goal, and the model plans
+between them — the latent path drawn through the PCA of the plan's codes, with billboards (scene images) of the
+generated frames along it; the panel shows the start and goal frames, the generated strip, the verdict (the exact
+check, or the causal classifier's score) and how long the plan took. Each tab has its own selection and scene.
+
+The logic lives in `explorer.rope_state` (no viser); this module draws it. The model loads before the server
+starts (a bad checkpoint fails at once); the data and the encoded sample are prepared in the background, and a tab
+shows "loading" until they are ready.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from cigan.errors import CiganError
+from explorer import pointer
+from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, RopeTab, RopeWorld, Sources, find_classifier, find_data,
+                                 strip, to_uint8, upright)
+from explorer.session import SessionStore
+
+THUMB = 0.1
+"""Side of a data thumbnail in the latent view."""
+BILLBOARD = 0.16
+"""Side of a generated frame along the plan."""
+LIFT = 0.13
+"""Generated frames float this far above their point of the path."""
+START_COLOUR, GOAL_COLOUR, PATH_COLOUR = (40, 170, 60), (210, 40, 40), (240, 120, 20)
+CAMERA = ((0.35, -3.0, 1.1), (0.35, 0.0, 0.0), (0.0, 0.0, 1.0))
+"""Position, look-at, up: from the front (-y), the side the thumbnails face; a little right (the panel's side)."""
+_BLANK = np.full((8, 8, 3), 200, np.uint8)
+
+
+def load_world(checkpoint: Path, data_dir: Path | None = None, **world) -> RopeWorld:
+    """The model (with a classifier found beside it), its data, and the encoded sample."""
+    from cigan.rope.model import RopeAbstraction
+
+    classifier, clf_note = find_classifier(checkpoint)
+    model = RopeAbstraction.load(checkpoint, classifier=classifier)
+    data, data_note = find_data(checkpoint, data_dir)
+    return RopeWorld(model, data, sources=Sources(data_note, clf_note), **world)
+
+
+class RopeExplorer:
+    """The server and the shared `RopeWorld`; one `RopeTabView` per browser tab."""
+
+    def __init__(self, checkpoint: str | Path | None = None, *, data_dir: Path | None = None,
+                 world: RopeWorld | None = None, host: str = "127.0.0.1", port: int = 8080, **world_options) -> None:
+        self.t_launch = time.perf_counter()
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rope-prepare")
+        if world is not None:
+            self.checkpoint = None
+            self.ready: Future = Future()
+            self.ready.set_result(world)
+        else:
+            self.checkpoint = Path(checkpoint)
+            if not (self.checkpoint / "config.json").is_file():
+                raise CiganError(f"rope:{str(checkpoint)!r} is not a rope checkpoint folder (no config.json): give "
+                                 "the folder RopeAbstraction.save wrote, e.g. runs/rope/causal_w16_s0/checkpoint")
+            if data_dir is not None and not Path(data_dir).is_dir():
+                raise CiganError(f"--rope-data {str(data_dir)!r} is not a folder")
+            self.ready = self._pool.submit(load_world, self.checkpoint, data_dir, **world_options)
+        self.sessions = SessionStore()
+        self.tabs: dict[int, RopeTabView] = {}
+        self._lock = threading.Lock()
+        self.server = viser.ViserServer(host=host, port=port, label="cigan explorer — rope", verbose=False)
+        pos, look, up = CAMERA
+        self.server.initial_camera.position = pos
+        self.server.initial_camera.look_at = look
+        self.server.initial_camera.up = up
+        pointer.on_scene_click(self.server, self._on_ray)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self.ready.add_done_callback(self._on_ready)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.port}"
+
+    @property
+    def world(self) -> RopeWorld | None:
+        return self.ready.result() if self.ready.done() and self.ready.exception() is None else None
+
+    def wait_ready(self, timeout: float | None = None) -> float:
+        """Block until the data is encoded (raises what loading raised); returns seconds since launch."""
+        self.ready.result(timeout)
+        return time.perf_counter() - self.t_launch
+
+    def _on_ready(self, fut: Future) -> None:
+        with self._lock:
+            views = list(self.tabs.values())
+        for v in views:
+            v.world_ready()
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        state = self.sessions.get(client.client_id, RopeTab)
+        view = RopeTabView(self, client, state)
+        with self._lock:
+            self.tabs[client.client_id] = view
+        if self.ready.done():
+            view.world_ready()
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            view = self.tabs.pop(client.client_id, None)
+        if view is not None:
+            view.closed = True
+        self.sessions.drop(client.client_id)
+
+    def _on_ray(self, ray: pointer.Ray) -> None:
+        with self._lock:
+            view = self.tabs.get(ray.client_id)
+        if view is not None:
+            view.on_ray(ray)
+
+    def stop(self) -> None:
+        with self._lock:
+            for v in self.tabs.values():
+                v.closed = True
+        self.server.stop()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        w = self.world
+        if w is not None:
+            w.close()
+
+
+class RopeTabView:
+    """One tab: its panel (client.gui) and its scene (client.scene), glued to its `RopeTab`."""
+
+    def __init__(self, app: RopeExplorer, client: viser.ClientHandle, state: RopeTab) -> None:
+        self.app, self.client, self.state = app, client, state
+        self.closed = False
+        self.plan_drawn = threading.Event()
+        """Set when a plan's strip and billboards are drawn (tests wait on it)."""
+        self.judged = threading.Event()
+        """Set when the verdict of the drawn plan is in the panel."""
+        self.last_plan_ms: float | None = None
+        """Server time from the goal pick to the drawn strip (encode, interpolate, decode best of K, draw)."""
+        self._drawn = False
+        self._draw_lock = threading.Lock()
+        self.cloud = None
+        self.thumbs: list = []
+        gui = client.gui
+        self.header = gui.add_markdown("**Rope model**: loading the data and encoding it …")
+        self.message = gui.add_markdown(state.message)
+        self.pair_title = gui.add_markdown("**Start → goal** (real frames)", visible=False)
+        self.pair = gui.add_image(_BLANK, format="png", visible=False)
+        self.strip_title = gui.add_markdown("**Generated walkthrough**", visible=False)
+        self.strip = gui.add_image(_BLANK, format="png", visible=False)
+        self.verdict = gui.add_markdown("")
+        self.timing = gui.add_markdown("")
+        with gui.add_folder("View"):
+            self.colour_by = gui.add_dropdown("Colour by", options=COLOUR_BY, initial_value=state.colour_by)
+            self.show_thumbs = gui.add_checkbox("Frame thumbnails", initial_value=state.show_thumbnails)
+            self.clear_button = gui.add_button("Clear start and goal", icon=viser.Icon.ERASER)
+            self.camera_button = gui.add_button("Reset camera", icon=viser.Icon.CHART_DOTS_3)
+        self.colour_by.on_update(lambda _: self._recolour())
+        self.show_thumbs.on_update(lambda _: self._toggle_thumbs())
+        self.clear_button.on_click(lambda _: self._clear())
+        self.camera_button.on_click(lambda _: self._reset_camera())
+
+    # ------------------------------------------------------------------ drawing the world
+    def world_ready(self) -> None:
+        with self._draw_lock:
+            if self._drawn or self.closed:
+                return
+            self._drawn = True
+        if self.app.ready.exception() is not None:
+            self.header.content = f"**Rope model could not be loaded**: {self.app.ready.exception()}"
+            return
+        w = self.app.world
+        self.header.content = self._header(w)
+        sc = self.client.scene
+        with self.client.atomic():
+            self.cloud = sc.add_point_cloud("/rope/cloud", points=w.points, colors=w.colours(self.state.colour_by),
+                                            point_size=0.018, point_shape="circle", precision="float32")
+            self.thumbs = [sc.add_image(f"/rope/thumbs/{k}", image=upright(w.thumbnail(int(w.index[r]))),
+                                        render_width=THUMB, render_height=THUMB, format="png", wxyz=BILLBOARD_WXYZ,
+                                        position=tuple(map(float, w.points[r])), visible=self.state.show_thumbnails)
+                           for k, r in enumerate(w.thumb_rows)]
+        self._draw_selection()
+
+    def _header(self, w: RopeWorld) -> str:
+        m = w.model
+        cfg = m.model_.config
+        ev = ", ".join(f"{100 * v:.0f}%" for v in w.explained)
+        return "  \n".join([
+            f"**Rope model**: {cfg.variant}, DCGAN width {cfg.width}, {cfg.code_dim}-d code; plans of {m.n_frames} "
+            f"frames, encoder {m.encoder}, best of {m.n_samples if m.classifier is not None else 1} noise samples",
+            f"**Data**: {w.sources.data}; {len(w.index)} frames of {len(np.unique(w.data.run[w.index]))} runs shown",
+            f"**Latent view**: PCA of the codes ({w.encoding} encoding, {w.encode_seconds:.1f} s), variance kept {ev}",
+            f"**Classifier**: {w.sources.classifier}",
+            f"**Verdict**: {w.check_note}"])
+
+    def _recolour(self) -> None:
+        self.state.colour_by = self.colour_by.value
+        w = self.app.world
+        if w is not None and self.cloud is not None:
+            self.cloud.colors = w.colours(self.state.colour_by)
+
+    def _toggle_thumbs(self) -> None:
+        self.state.show_thumbnails = bool(self.show_thumbs.value)
+        for t in self.thumbs:
+            t.visible = self.state.show_thumbnails
+
+    def _reset_camera(self) -> None:
+        pos, look, up = CAMERA
+        with self.client.atomic():
+            self.client.camera.position = pos
+            self.client.camera.look_at = look  # after position: moving position shifts look_at
+            self.client.camera.up_direction = up
+
+    # ------------------------------------------------------------------ picking and planning
+    def on_ray(self, ray: pointer.Ray) -> None:
+        w = self.app.world
+        if w is None or self.closed:
+            return
+        i = w.pick_ray(ray.origin, ray.direction, thumb_half=THUMB / 2 if self.state.show_thumbnails else None)
+        self.select(i)
+
+    def select(self, i: int | None) -> str:
+        """Pick data frame i (the start, or the goal, which plans); returns what the pick did."""
+        w = self.app.world
+        t0 = time.perf_counter()
+        what = self.state.pick(w, i)
+        if what == "ignored":
+            return what
+        self.plan_drawn.clear()
+        self.judged.clear()
+        self._draw_selection()
+        if what == "goal":
+            try:
+                plan = self.state.plan_now(w, judge=False)
+            except Exception as e:  # never take the tab down: say what went wrong
+                self.message.content = f"Planning failed: {type(e).__name__}: {e}"
+                return what
+            if plan is None or self.closed:
+                return what
+            self._draw_plan(plan)
+            self.last_plan_ms = 1000 * (time.perf_counter() - t0)
+            self.timing.content = f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} ms_"
+            self.plan_drawn.set()
+            w.judge(plan)
+            if self.state.plan is plan and not self.closed:
+                self.verdict.content = f"**Verdict**: {plan.verdict}"
+                self.timing.content = (f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} "
+                                       f"ms_")
+                self.judged.set()
+        return what
+
+    def _clear(self) -> None:
+        self.state.clear()
+        self._draw_selection()
+
+    def _draw_selection(self) -> None:
+        """Markers of the start and goal, the real frames in the panel; removes a stale plan."""
+        w, s = self.app.world, self.state
+        if w is None or self.closed:
+            return
+        sc = self.client.scene
+        self.message.content = s.message
+        with self.client.atomic():
+            sc.remove_by_name("/rope/plan")
+            for name, i, colour in (("start", s.start, START_COLOUR), ("goal", s.goal, GOAL_COLOUR)):
+                if i is None:
+                    sc.remove_by_name(f"/rope/{name}")
+                    continue
+                row = int(np.searchsorted(w.index, i))
+                sc.add_icosphere(f"/rope/{name}", radius=0.03, color=colour, position=tuple(map(float, w.points[row])))
+            if s.start is not None:
+                frames = [w.data.frames[s.start]] + ([w.data.frames[s.goal]] if s.goal is not None else [])
+                self.pair.image = strip(np.stack(frames), per_row=2, scale=2)
+                self.pair.visible = self.pair_title.visible = True
+            else:
+                self.pair.visible = self.pair_title.visible = False
+            if s.plan is None:
+                self.strip.visible = self.strip_title.visible = False
+                self.verdict.content = ""
+                if s.goal is None:
+                    self.timing.content = ""
+
+    def _draw_plan(self, plan) -> None:
+        sc = self.client.scene
+        p = plan.points
+        T = len(p)
+        with self.client.atomic():
+            sc.remove_by_name("/rope/plan")
+            sc.add_line_segments("/rope/plan/path", points=np.stack([p[:-1], p[1:]], axis=1), colors=PATH_COLOUR,
+                                 thickness=4.0, thickness_units="screen")
+            lifted = p + np.array([0.0, 0.0, LIFT], np.float32)
+            sc.add_line_segments("/rope/plan/stems", points=np.stack([p, lifted - [0, 0, BILLBOARD / 2]], axis=1),
+                                 colors=(150, 150, 150), thickness=1.0, thickness_units="screen")
+            tiles = to_uint8(plan.frames, 2)
+            for t in range(T):
+                sc.add_image(f"/rope/plan/frame{t:02d}", image=upright(tiles[t]), render_width=BILLBOARD,
+                             render_height=BILLBOARD, format="png", wxyz=BILLBOARD_WXYZ,
+                             position=tuple(map(float, lifted[t])))
+            self.strip.image = strip(plan.frames, per_row=5, scale=2)
+            self.strip_title.content = (f"**Generated walkthrough**: {T} frames (the model's own start and goal at "
+                                        f"the ends)")
+            self.strip.visible = self.strip_title.visible = True
+            self.verdict.content = "**Verdict**: judging …"
+
+
+def main(checkpoint: Path, data: Path | None = None, host: str = "127.0.0.1", port: int = 8080) -> None:
+    """Open the rope explorer on a RopeAbstraction checkpoint folder and serve until Ctrl-C."""
+    app = RopeExplorer(checkpoint, data_dir=data, host=host, port=port)
+    print(f"cigan explorer (rope) on {app.url()} — loading {checkpoint} and its data …", flush=True)
+    print(f"ready in {app.wait_ready():.1f} s: click a start frame, then a goal frame", flush=True)
+    try:
+        app.server.sleep_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()

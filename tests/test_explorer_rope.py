@@ -1,0 +1,148 @@
+"""The explorer on a rope image model (explorer.rope_state, explorer.rope_view): where the data comes from, the
+PCA latent view, picking frames by a click ray, a plan between two data frames with its exact-check verdict, and
+the real server driven by a programmatic websocket client (explorer.testing.FakeClient), which must show the
+generated strip in the panel and billboards along the latent path. A tiny model trained in seconds on a tiny
+generated data set; one torch thread."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from cigan.errors import CiganError
+from cigan.rope import dataset
+from cigan.rope.model import RopeAbstraction
+from explorer.rope_state import (BILLBOARD_WXYZ, RopeTab, find_data, hit_thumbnail, strip, to_uint8, upright)
+
+N_FRAMES = 6
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A training run's folder as benchmarks/rope_train.py writes it: checkpoint/ and data/ side by side."""
+    root = tmp_path_factory.mktemp("rope_run")
+    data = dataset.generate(5, pokes_per_run=8, seed=3)
+    torch.manual_seed(0)
+    ab = RopeAbstraction("causal", width=4, batch=8, iterations=4, log_every=2, restarts=2, steps=3, hybrid_steps=2,
+                         hybrid_restarts=2, encoder_iterations=3, n_samples=2, n_frames=N_FRAMES, progress=False)
+    ab.fit(data).save(root / "checkpoint")
+    dataset.save(data, root / "data")
+    return root
+
+
+@pytest.fixture(scope="module")
+def world(run_dir):
+    from explorer.rope_view import load_world
+
+    # a short rope fit (the check's default is 80 Adam steps): this tests the wiring, not the check's accuracy
+    w = load_world(run_dir / "checkpoint", max_points=30, n_thumbs=5, calib_pairs=6, fit={"iters": 15})
+    yield w
+    w.close()
+
+
+def test_images_are_rgb_uint8():
+    f = np.linspace(-1, 1, 3 * 64 * 64, dtype=np.float32).reshape(3, 64, 64)
+    t = to_uint8(f, 2)
+    assert t.shape == (3, 128, 128, 3) and t.dtype == np.uint8 and t.min() == 0 and t.max() == 255
+    s = strip(f, per_row=2, scale=2, gap=2)
+    assert s.shape == (2 * 130 + 2, 2 * 130 + 2, 3) and s.dtype == np.uint8
+    assert np.array_equal(upright(t[0])[0], t[0][-1])
+    assert np.isclose(np.linalg.norm(BILLBOARD_WXYZ), 1.0)
+
+
+def test_a_ray_through_a_thumbnail_hits_it():
+    centres = np.array([[0.0, 0.0, 0.0], [0.0, -0.5, 0.0], [1.0, 0.0, 0.0]])
+    o = np.array([0.02, -3.0, 0.01])
+    assert hit_thumbnail(o, [0.0, 1.0, 0.0], centres, 0.05) == 1  # the nearer of the two in line
+    assert hit_thumbnail(o, [0.0, -1.0, 0.0], centres, 0.05) is None  # behind the camera
+    assert hit_thumbnail(np.array([0.5, -3, 0]), [0.0, 1.0, 0.0], centres, 0.05) is None
+
+
+def test_data_comes_from_the_flag_the_saved_run_or_the_recorded_seed(run_dir, tmp_path):
+    ck = run_dir / "checkpoint"
+    d, note = find_data(ck)
+    assert "saved data" in note and len(d) == 5 * 9 and d.nodes is not None
+    d, note = find_data(ck, run_dir / "data")
+    assert "--rope-data" in note
+    with pytest.raises(CiganError, match="not a folder"):
+        find_data(ck, tmp_path / "nowhere")
+    lone = tmp_path / "lone"
+    shutil.copytree(ck, lone / "checkpoint")
+    (lone / "summary.json").write_text(json.dumps({"args": {"data": None, "n_runs": 300, "pokes_per_run": 4,
+                                                            "data_seed": 7}}))
+    d, note = find_data(lone / "checkpoint", default_runs=2)
+    assert "recorded data seed 7" in note and len(d) == 2 * 5
+
+
+def test_a_pick_pair_plans_and_is_judged(world):
+    w = world
+    assert w.points.shape == (len(w.index), 3) and np.abs(w.points).max() <= 0.9 + 1e-5
+    assert len(w.index) <= 30 and len(w.thumb_rows) == 5
+    assert w.colours("run").shape == w.colours("step").shape == (len(w.index), 3)
+    tab = RopeTab()
+    a, b = int(w.index[0]), int(w.index[-1])
+    # a click ray from the camera straight through a sampled point picks a frame there
+    cam = np.array([0.35, -3.0, 1.1])
+    i = w.pick_ray(cam, w.points[0] - cam)
+    assert i is not None and np.linalg.norm(w.points[np.searchsorted(w.index, i)] - w.points[0]) < 0.2
+    assert w.pick_ray(cam, -(w.points[0] - cam)) is None  # away from the cloud
+    assert tab.pick(w, a) == "start" and tab.pick(w, None) == "ignored" and tab.pick(w, b) == "goal"
+    plan = tab.plan_now(w, timeout=120)
+    assert plan is tab.plan and (plan.i_start, plan.i_goal) == (a, b)
+    assert plan.frames.shape == (N_FRAMES, 64, 64) and plan.codes.shape == (N_FRAMES, 7)
+    assert plan.points.shape == (N_FRAMES, 3) and np.isfinite(plan.frames).all()
+    assert plan.feasible in (True, False)  # the exact check ran (generated data: ground-truth states)
+    assert plan.verdict.startswith("feasible" if plan.feasible else "infeasible")
+    assert {"encode", "decode", "check"} <= set(plan.timing) and "ms" in plan.timing_text()
+    assert tab.pick(w, a) == "start" and tab.plan is None  # a third pick starts over
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_server_draws_the_strip_and_billboards_per_tab(world):
+    from explorer.rope_view import CAMERA, RopeExplorer
+    from explorer.testing import FakeClient, camera_message, click_message
+
+    app = RopeExplorer(world=world, port=0)
+    try:
+        a, b = FakeClient(app.port), FakeClient(app.port)
+        a.send(camera_message(CAMERA[0], CAMERA[1]))
+        b.send(camera_message(CAMERA[0], CAMERA[1]))
+        deadline = time.time() + 20
+        while len(app.tabs) < 2 and time.time() < deadline:
+            time.sleep(0.05)
+        (_, va), (_, vb) = sorted(app.tabs.items())
+        cam = np.array(CAMERA[0])
+        targets = [world.points[0], world.points[-1]]
+        expected = [world.pick_ray(cam, t - cam, thumb_half=0.05) for t in targets]
+        for t in targets:
+            a.send(click_message(cam, t))
+            time.sleep(0.3)  # clicks are handled on a thread pool: keep them in order
+        assert va.plan_drawn.wait(60), va.message.content
+        assert (va.state.start, va.state.goal) == tuple(expected)
+        assert va.strip.visible and va.pair.visible and va.strip.image.shape[2] == 3
+        assert "Generated walkthrough" in va.strip_title.content and "pick → strip" in va.timing.content
+        assert va.judged.wait(120)
+        assert va.verdict.content.startswith("**Verdict**: ") and "feasible" in va.verdict.content
+        time.sleep(0.3)
+        drawn = {m.get("name") for m in a.received}
+        assert {"/rope/cloud", "/rope/plan/path", "/rope/plan/frame00", f"/rope/plan/frame{N_FRAMES - 1:02d}",
+                "/rope/start", "/rope/goal"} <= drawn
+        assert "/rope/plan/path" not in {m.get("name") for m in b.received} and vb.state.start is None
+        assert "/rope/cloud" in {m.get("name") for m in b.received}
+        a.close()
+        b.close()
+    finally:
+        app.stop()
