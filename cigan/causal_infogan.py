@@ -52,6 +52,10 @@ from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
 
 GRAPHS = ("data", "model")
+LINK_PENALTY = 3.0
+"""Routes: a short link between two observations costs this many times its length (walk moves cost their length).
+Shortest routes hug wall corners, and a short link there can clip the corner: on tunnels seed 0 (dev) every
+failure was a 0.004 link across the end of a wall; penalty 1: 95.25%, 3: 100%, 10: 100% with longer plans."""
 RESTART_SEED_STEP = 1000
 """Restart k trains with seed + k · RESTART_SEED_STEP (far from the next seeds of a 5-seed benchmark)."""
 DECODERS = ("edges", "routes", "generator", "sequential")
@@ -394,6 +398,7 @@ class CausalInfoGAN(Abstraction):
         i = np.concatenate([i1, j1[back], near[:, 0], near[:, 1]])
         j = np.concatenate([j1, i1[back], near[:, 1], near[:, 0]])
         w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
+        w[len(i1) + int(back.sum()):] *= LINK_PENALTY
         graph = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
         cache[(s, radius)] = (pts, tree, graph)
         return cache[(s, radius)]
