@@ -188,8 +188,7 @@ class Explore:
     n_clusters: int | None = None
     """Clusters of the baselines (default: the value chosen on dev in benchmarks/results, else 64)."""
     rope_data: Path | None = None
-    """rope:CHECKPOINT only: a rope data folder to show (default: the data the checkpoint's training run saved or
-    recorded, else 40 generated runs)."""
+    """rope:CHECKPOINT only: a rope data folder to show (default: the training run's data, else 40 generated runs)."""
 
     def run(self) -> None:
         # The explorer is the only part that imports viser; the library never does.

@@ -235,7 +235,8 @@ class RopeWorld:
                            + ("the causal classifier's score stands in" if model.classifier is not None
                               else "and no classifier: no verdict"))
         if data.nodes is not None and data.actions is not None and calibrate:
-            self.check_note = f"exact check (cigan.rope.check), thresholds calibrated on {calib_pairs} real pairs"
+            self.check_note = (f"exact check (cigan.rope.check), thresholds calibrated on up to {calib_pairs} real "
+                               f"pokes of the last 20% of the runs")
             self.calibration = self._pool.submit(self._calibrate, calib_pairs)
 
     # ------------------------------------------------------------------ the latent view

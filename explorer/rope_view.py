@@ -34,7 +34,7 @@ BILLBOARD = 0.16
 LIFT = 0.13
 """Generated frames float this far above their point of the path."""
 START_COLOUR, GOAL_COLOUR, PATH_COLOUR = (40, 170, 60), (210, 40, 40), (240, 120, 20)
-CAMERA = ((0.35, -3.0, 1.1), (0.35, 0.0, 0.0), (0.0, 0.0, 1.0))
+CAMERA = ((0.3, -2.0, 0.75), (0.3, 0.0, 0.0), (0.0, 0.0, 1.0))
 """Position, look-at, up: from the front (-y), the side the thumbnails face; a little right (the panel's side)."""
 _BLANK = np.full((8, 8, 3), 200, np.uint8)
 
@@ -63,7 +63,7 @@ class RopeExplorer:
         else:
             self.checkpoint = Path(checkpoint)
             if not (self.checkpoint / "config.json").is_file():
-                raise CiganError(f"rope:{str(checkpoint)!r} is not a rope checkpoint folder (no config.json): give "
+                raise CiganError(f"rope:{checkpoint} is not a rope checkpoint folder (no config.json): give "
                                  "the folder RopeAbstraction.save wrote, e.g. runs/rope/causal_w16_s0/checkpoint")
             if data_dir is not None and not Path(data_dir).is_dir():
                 raise CiganError(f"--rope-data {str(data_dir)!r} is not a folder")

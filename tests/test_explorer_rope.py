@@ -95,7 +95,7 @@ def test_a_pick_pair_plans_and_is_judged(world):
     tab = RopeTab()
     a, b = int(w.index[0]), int(w.index[-1])
     # a click ray from the camera straight through a sampled point picks a frame there
-    cam = np.array([0.35, -3.0, 1.1])
+    cam = np.array([0.3, -2.0, 0.75])
     i = w.pick_ray(cam, w.points[0] - cam)
     assert i is not None and np.linalg.norm(w.points[np.searchsorted(w.index, i)] - w.points[0]) < 0.2
     assert w.pick_ray(cam, -(w.points[0] - cam)) is None  # away from the cloud
