@@ -37,6 +37,9 @@ DEFAULT_RUNS = 40
 """Runs generated when the checkpoint records no data."""
 DEFAULT_SEED = 0
 COLOUR_BY = ("run", "step")
+ENCODE_WITH = ("model's own", "cloud codes")
+"""How a plan's start and goal frames become codes: the model's own encoder (its `encode`), or the codes of the
+sample the latent view shows (computed once; the path then starts and ends exactly at the picked points)."""
 
 
 # ----------------------------------------------------------------------------------------------- images
@@ -304,11 +307,16 @@ class RopeWorld:
         return f"frame {i} (run {int(self.data.run[i])}, step {int(self.data.step[i])})"
 
     # ------------------------------------------------------------------ plan and judge
-    def plan(self, i_start: int, i_goal: int) -> RopePlan:
-        """Encode the two data frames with the model's own encoder, interpolate, decode the best of K."""
+    def plan(self, i_start: int, i_goal: int, encode_with: str = ENCODE_WITH[0]) -> RopePlan:
+        """Encode the two data frames (`ENCODE_WITH`), interpolate the codes, decode the best of K."""
         m = self.model
         t0 = time.perf_counter()
-        codes = m.encode(self.data.frames[[i_start, i_goal]])
+        if encode_with == ENCODE_WITH[1]:
+            codes = self.codes[np.searchsorted(self.index, [i_start, i_goal])]
+        elif encode_with == ENCODE_WITH[0]:
+            codes = m.encode(self.data.frames[[i_start, i_goal]])
+        else:
+            raise CiganError(f"encode_with must be one of {', '.join(ENCODE_WITH)}, got {encode_with!r}")
         path = m.plan(codes[:1], codes[1:])[0]
         t1 = time.perf_counter()
         frames, scores = m.decode_scored([path])
@@ -364,6 +372,7 @@ class RopeTab:
 
     colour_by: str = "run"
     show_thumbnails: bool = True
+    encode_with: str = ENCODE_WITH[0]
     start: int | None = None
     goal: int | None = None
     plan: RopePlan | None = None
@@ -397,10 +406,10 @@ class RopeTab:
         """Plan the current start → goal (outside the lock: it takes a while) and keep it unless a newer pick
         came meanwhile; then judge it. Returns the plan kept, or None."""
         with self.lock:
-            gen, a, b = self.generation, self.start, self.goal
+            gen, a, b, how = self.generation, self.start, self.goal, self.encode_with
         if a is None or b is None:
             return None
-        p = world.plan(a, b)
+        p = world.plan(a, b, how)
         with self.lock:
             if gen != self.generation:
                 return None

@@ -23,7 +23,7 @@ import viser
 
 from cigan.errors import CiganError
 from explorer import pointer
-from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, RopeTab, RopeWorld, Sources, find_classifier, find_data,
+from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data,
                                  strip, to_uint8, upright)
 from explorer.session import SessionStore
 
@@ -149,6 +149,8 @@ class RopeTabView:
         """Server time from the goal pick to the drawn strip (encode, interpolate, decode best of K, draw)."""
         self._drawn = False
         self._draw_lock = threading.Lock()
+        self._scene_lock = threading.RLock()
+        """Clicks run on viser's thread pool: two draws of the same node names at once race inside viser."""
         self.cloud = None
         self.thumbs: list = []
         gui = client.gui
@@ -163,10 +165,15 @@ class RopeTabView:
         with gui.add_folder("View"):
             self.colour_by = gui.add_dropdown("Colour by", options=COLOUR_BY, initial_value=state.colour_by)
             self.show_thumbs = gui.add_checkbox("Frame thumbnails", initial_value=state.show_thumbnails)
+            self.encode_with = gui.add_dropdown(
+                "Encode start/goal", options=ENCODE_WITH, initial_value=state.encode_with,
+                hint="model's own: the checkpoint's encoder (hybrid: the amortised encoder refined by latent "
+                     "search; the paper: latent search); cloud codes: the codes of the points shown (instant).")
             self.clear_button = gui.add_button("Clear start and goal", icon=viser.Icon.ERASER)
             self.camera_button = gui.add_button("Reset camera", icon=viser.Icon.CHART_DOTS_3)
         self.colour_by.on_update(lambda _: self._recolour())
         self.show_thumbs.on_update(lambda _: self._toggle_thumbs())
+        self.encode_with.on_update(lambda _: setattr(self.state, "encode_with", self.encode_with.value))
         self.clear_button.on_click(lambda _: self._clear())
         self.camera_button.on_click(lambda _: self._reset_camera())
 
@@ -182,7 +189,7 @@ class RopeTabView:
         w = self.app.world
         self.header.content = self._header(w)
         sc = self.client.scene
-        with self.client.atomic():
+        with self._scene_lock, self.client.atomic():
             self.cloud = sc.add_point_cloud("/rope/cloud", points=w.points, colors=w.colours(self.state.colour_by),
                                             point_size=0.018, point_shape="circle", precision="float32")
             self.thumbs = [sc.add_image(f"/rope/thumbs/{k}", image=upright(w.thumbnail(int(w.index[r]))),
@@ -248,6 +255,7 @@ class RopeTabView:
             if plan is None or self.closed:
                 return what
             self._draw_plan(plan)
+            self.message.content = self.state.message
             self.last_plan_ms = 1000 * (time.perf_counter() - t0)
             self.timing.content = f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} ms_"
             self.plan_drawn.set()
@@ -264,6 +272,10 @@ class RopeTabView:
         self._draw_selection()
 
     def _draw_selection(self) -> None:
+        with self._scene_lock:
+            self._draw_selection_locked()
+
+    def _draw_selection_locked(self) -> None:
         """Markers of the start and goal, the real frames in the panel; removes a stale plan."""
         w, s = self.app.world, self.state
         if w is None or self.closed:
@@ -291,6 +303,11 @@ class RopeTabView:
                     self.timing.content = ""
 
     def _draw_plan(self, plan) -> None:
+        with self._scene_lock:
+            if self.state.plan is plan:  # not superseded by a newer pick meanwhile
+                self._draw_plan_locked(plan)
+
+    def _draw_plan_locked(self, plan) -> None:
         sc = self.client.scene
         p = plan.points
         T = len(p)
@@ -298,6 +315,11 @@ class RopeTabView:
             sc.remove_by_name("/rope/plan")
             sc.add_line_segments("/rope/plan/path", points=np.stack([p[:-1], p[1:]], axis=1), colors=PATH_COLOUR,
                                  thickness=4.0, thickness_units="screen")
+            w, s = self.app.world, self.state
+            picked = w.points[np.searchsorted(w.index, [plan.i_start, plan.i_goal])]
+            # the plan's ends are the model's encoding of the picked frames: show how far that lands from the cloud
+            sc.add_line_segments("/rope/plan/ends", points=np.stack([picked, p[[0, -1]]], axis=1),
+                                 colors=(120, 120, 120), thickness=1.5, thickness_units="screen")
             lifted = p + np.array([0.0, 0.0, LIFT], np.float32)
             sc.add_line_segments("/rope/plan/stems", points=np.stack([p, lifted - [0, 0, BILLBOARD / 2]], axis=1),
                                  colors=(150, 150, 150), thickness=1.0, thickness_units="screen")

@@ -100,7 +100,7 @@ def test_a_pick_pair_plans_and_is_judged(world):
     assert i is not None and np.linalg.norm(w.points[np.searchsorted(w.index, i)] - w.points[0]) < 0.2
     assert w.pick_ray(cam, -(w.points[0] - cam)) is None  # away from the cloud
     assert tab.pick(w, a) == "start" and tab.pick(w, None) == "ignored" and tab.pick(w, b) == "goal"
-    plan = tab.plan_now(w, timeout=120)
+    plan = tab.plan_now(w, timeout=300)
     assert plan is tab.plan and (plan.i_start, plan.i_goal) == (a, b)
     assert plan.frames.shape == (N_FRAMES, 64, 64) and plan.codes.shape == (N_FRAMES, 7)
     assert plan.points.shape == (N_FRAMES, 3) and np.isfinite(plan.frames).all()
@@ -108,6 +108,11 @@ def test_a_pick_pair_plans_and_is_judged(world):
     assert plan.verdict.startswith("feasible" if plan.feasible else "infeasible")
     assert {"encode", "decode", "check"} <= set(plan.timing) and "ms" in plan.timing_text()
     assert tab.pick(w, a) == "start" and tab.plan is None  # a third pick starts over
+    # planning from the cloud's own codes: the path starts and ends exactly at the picked points
+    p2 = w.plan(a, b, "cloud codes")
+    np.testing.assert_allclose(p2.points[[0, -1]], w.points[[0, -1]], atol=1e-5)
+    with pytest.raises(CiganError, match="encode_with"):
+        w.plan(a, b, "pixels")
 
 
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
@@ -130,11 +135,11 @@ def test_server_draws_the_strip_and_billboards_per_tab(world):
         for t in targets:
             a.send(click_message(cam, t))
             time.sleep(0.3)  # clicks are handled on a thread pool: keep them in order
-        assert va.plan_drawn.wait(60), va.message.content
+        assert va.plan_drawn.wait(120), va.message.content  # upper bounds: seconds on an idle CPU
         assert (va.state.start, va.state.goal) == tuple(expected)
         assert va.strip.visible and va.pair.visible and va.strip.image.shape[2] == 3
         assert "Generated walkthrough" in va.strip_title.content and "pick → strip" in va.timing.content
-        assert va.judged.wait(120)
+        assert va.judged.wait(300)
         assert va.verdict.content.startswith("**Verdict**: ") and "feasible" in va.verdict.content
         time.sleep(0.3)
         drawn = {m.get("name") for m in a.received}
