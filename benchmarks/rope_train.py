@@ -75,6 +75,8 @@ class Args:
     """torch CPU threads."""
     batch: int = 64
     """Minibatch size."""
+    mi_weight: float | None = None
+    """Override rope_config's mutual-information weight (0.1)."""
     encoder_iterations: int = 1500
     """Iterations of the amortised encoder after training (0: none); not counted in --minutes."""
     classifier: bool = False
@@ -176,7 +178,8 @@ def main(args: Args) -> dict:
     ab = None
     if args.iterations > 0:
         config = rope_config(args.variant, width=args.width, seed=args.seed, iterations=args.iterations,
-                             log_every=args.log_every, batch=args.batch, num_threads=args.threads)
+                             log_every=args.log_every, batch=args.batch, num_threads=args.threads,
+                             **({} if args.mi_weight is None else {"mi_weight": args.mi_weight}))
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
         t_cb = [0.0]
