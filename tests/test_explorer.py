@@ -245,7 +245,10 @@ def test_checkpoint_folders_are_discovered_and_bad_ones_refused(tmp_path):
     reg = ModelRegistry(runs=tmp_path / "runs", n_clusters=K, cache_dir=None)
     method = next(m for m in reg.methods("tunnels") if m.startswith("cigan:") and str(tmp_path) in m)
     assert reg.default_pair("tunnels")[0].startswith("cigan:") and reg.default_pair("tunnels")[1] == "kmeans"
-    assert reg.methods("rescaled-door-key")[0] == "kmeans"  # no checkpoint shipped for it
+    assert reg.methods("rescaled-door-key")[0] == "cigan:assets/models/rescaled-door-key-cigan"  # shipped
+    maze = tmp_path / "mine.txt"
+    maze.write_text("\n".join(["." * 20] * 9 + ["#" * 15 + "." * 5] + ["." * 20] * 10))
+    assert reg.methods(f"maze:{maze}")[0] == "kmeans"  # a user's maze: no checkpoint for it
     with pytest.raises(CiganError):
         reg.get("tunnels", method)
 
