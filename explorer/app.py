@@ -31,10 +31,11 @@ from explorer.derived import ViewCache
 from explorer.layout import MapLayout
 from explorer.registry import ModelRegistry
 from explorer.session import SessionStore, TabState
+from explorer.tabs import TabHost
 from explorer.view import ClientView
 
 
-class Explorer:
+class Explorer(TabHost):
     """The server and what all tabs share (models, derived views); one `ClientView` per tab."""
 
     def __init__(self, domain: str = "tunnels", *, host: str = "127.0.0.1", port: int = 8080,
@@ -99,24 +100,8 @@ class Explorer:
         with self._lock:
             self.tabs[client.client_id] = view
 
-    def _on_disconnect(self, client: viser.ClientHandle) -> None:
-        with self._lock:
-            view = self.tabs.pop(client.client_id, None)
-        if view is not None:
-            view.closed = True
-        self.sessions.drop(client.client_id)
-
-    def _on_ray(self, ray: pointer.Ray) -> None:
-        with self._lock:
-            view = self.tabs.get(ray.client_id)
-        if view is not None:
-            view.on_ray(ray)
-
     def stop(self) -> None:
-        with self._lock:
-            for view in self.tabs.values():
-                view.closed = True  # late model-ready callbacks draw nothing
-        self.server.stop()
+        self._close_tabs()
         self._prep.shutdown(wait=False, cancel_futures=True)
         self.registry.close()
 

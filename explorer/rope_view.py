@@ -26,6 +26,7 @@ from explorer import pointer
 from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data,
                                  strip, to_uint8, upright)
 from explorer.session import SessionStore
+from explorer.tabs import TabHost
 
 THUMB = 0.1
 """Side of a data thumbnail in the latent view."""
@@ -49,7 +50,7 @@ def load_world(checkpoint: Path, data_dir: Path | None = None, **world) -> RopeW
     return RopeWorld(model, data, sources=Sources(data_note, clf_note), **world)
 
 
-class RopeExplorer:
+class RopeExplorer(TabHost):
     """The server and the shared `RopeWorld`; one `RopeTabView` per browser tab."""
 
     def __init__(self, checkpoint: str | Path | None = None, *, data_dir: Path | None = None,
@@ -111,24 +112,8 @@ class RopeExplorer:
         if self.ready.done():
             view.world_ready()
 
-    def _on_disconnect(self, client: viser.ClientHandle) -> None:
-        with self._lock:
-            view = self.tabs.pop(client.client_id, None)
-        if view is not None:
-            view.closed = True
-        self.sessions.drop(client.client_id)
-
-    def _on_ray(self, ray: pointer.Ray) -> None:
-        with self._lock:
-            view = self.tabs.get(ray.client_id)
-        if view is not None:
-            view.on_ray(ray)
-
     def stop(self) -> None:
-        with self._lock:
-            for v in self.tabs.values():
-                v.closed = True
-        self.server.stop()
+        self._close_tabs()
         self._pool.shutdown(wait=False, cancel_futures=True)
         w = self.world
         if w is not None:

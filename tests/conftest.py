@@ -1,5 +1,5 @@
-"""Shared test set-up: a Hypothesis profile, and session-wide domains (each caches its horizon and visibility
-graphs, so each is built once per test session)."""
+"""Shared test set-up: a Hypothesis profile, session-wide domains (each caches its horizon and visibility
+graphs, so each is built once per test session), and a one-thread torch fixture."""
 
 from __future__ import annotations
 
@@ -45,3 +45,14 @@ def rescaled_door_key():
 @pytest.fixture(scope="session")
 def serpentine():
     return _domain("maze:serpentine")
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """torch on one CPU thread for a module (the image models' tests: timings stay comparable on 2 cores)."""
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)

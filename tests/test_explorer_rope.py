@@ -22,12 +22,7 @@ from explorer.rope_state import (BILLBOARD_WXYZ, RopeTab, find_data, hit_thumbna
 N_FRAMES = 6
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -63,12 +63,7 @@ def fake_rope(n_runs: int = 6, steps: int = 12, seed: int = 0, *, spread: bool =
     return FakeRopeData(np.stack(frames), np.array(run, np.int64), np.array(step, np.int64))
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
