@@ -116,12 +116,14 @@ def test_live_training_in_a_real_browser(tmp_path):
     """Start a short training from the panel: the progress bar and the loss plot render, the left map shows the
     in-progress model, Stop ends it and the saved model takes the map; screenshot assets/screenshots/training.png."""
     _require_browser()
+    from playwright.sync_api import Error as PlaywrightError
     from playwright.sync_api import sync_playwright
 
     from explorer.app import Explorer
     from explorer.screenshots import open_tab
 
     app = Explorer("tunnels", port=0, n_clusters=16, cache_dir=tmp_path, runs=tmp_path)
+    view = None
     try:
         app.wait_ready(60)
         SHOTS.mkdir(parents=True, exist_ok=True)
@@ -140,7 +142,12 @@ def test_live_training_in_a_real_browser(tmp_path):
                 page.get_by_text("Training (binary latent on tunnels): iteration", exact=False).first.wait_for(
                     timeout=10000)
                 dismiss_notifications(page)
-                page.locator(".uplot").first.scroll_into_view_if_needed()  # the panel shows the loss plot
+                for attempt in range(10):  # the panel shows the loss plot; it is redrawn as losses arrive
+                    try:
+                        page.locator(".uplot").first.scroll_into_view_if_needed(timeout=5000)
+                        break
+                    except PlaywrightError:  # replaced between finding and scrolling: find it again
+                        time.sleep(0.3)
                 time.sleep(2.0)
                 page.screenshot(path=str(SHOTS / "training.png"))
                 page.get_by_role("button", name="Stop").click()
@@ -152,6 +159,9 @@ def test_live_training_in_a_real_browser(tmp_path):
             finally:
                 browser.close()
     finally:
+        if view is not None and view.train_job is not None:  # a failed assertion must not leave the training thread running
+            view.train_job.stop()
+            view.train_job.done.wait(60)
         app.stop()
 
 
