@@ -108,7 +108,7 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
             data=(np.zeros(0),) * (len(LOSSES) + 1),
             series=(viser.uplot.Series(label="iteration"),
                     *(viser.uplot.Series(label=k[5:], stroke=c, width=1.5) for k, c in zip(LOSSES, LOSS_COLOURS))),
-            title="losses", aspect=1.6, visible=False)
+            scales={"x": {"time": False}}, title="losses", aspect=1.6, visible=False)  # x: iterations, not dates
         train_status = gui.add_markdown("")
     return Panel(status, notice, results, dom, pickers, eps, decoder, best_of_k, colour_by, legend, show_clusters,
                  show_graph, show_data, show_key, click_layer, cam_top, cam_obl, cam_lat, clear, export_json,

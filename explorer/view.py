@@ -328,8 +328,7 @@ class ClientView:
             p.train_stop.disabled = False
             p.train_progress.value = 0.0
             p.train_progress.visible = True
-            p.train_losses.data = job.curves()
-            p.train_losses.visible = True
+            p.train_losses.visible = False  # shown with its first points: a uPlot first drawn empty never recovers
             p.train_status.content = job.describe()
         return job
 
@@ -347,7 +346,10 @@ class ClientView:
         p = self.panel
         with self.client.atomic():
             p.train_progress.value = round(100.0 * job.fraction, 2)
-            p.train_losses.data = job.curves()
+            curves = job.curves()
+            if len(curves[0]) >= 2:
+                p.train_losses.data = curves
+                p.train_losses.visible = True
             p.train_status.content = job.describe()
 
     def _train_snapshot(self, job: TrainJob) -> None:

@@ -148,10 +148,10 @@ def test_live_training_in_a_real_browser(tmp_path):
                         break
                     except PlaywrightError:  # replaced between finding and scrolling: find it again
                         time.sleep(0.3)
-                time.sleep(2.0)
-                page.screenshot(path=str(SHOTS / "training.png"))
                 page.get_by_role("button", name="Stop").click()
                 assert job.done.wait(60), job.describe()
+                time.sleep(2.0)  # the loss plot is redrawn on every update: shoot it once updates have stopped
+                page.screenshot(path=str(SHOTS / "training.png"))
                 assert job.status == "stopped" and job.method in app.registry.methods("tunnels")
                 _wait(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60,
                       "the saved model to take the left map")
