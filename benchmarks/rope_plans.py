@@ -41,7 +41,7 @@ import numpy as np
 import torch
 import tyro
 
-from cigan.io import write_json
+from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.model import RopeAbstraction
@@ -390,7 +390,7 @@ def main(args: Args) -> dict:
                                **({"feasible": [x.feasible for x in verdicts[m]],
                                    "reason": [x.reason for x in verdicts[m]]} if verdicts else {})}
                            for m in methods}}
-    write_json(args.out / "results.json", _jsonable(result))
+    write_json(args.out / "results.json", jsonable(result))
     passes = {m: rows[m]["exact"]["feasible"] for m in methods} if verdicts else None
     title = f"rope: {len(tk)} tasks, best of K={args.samples}, {T} frames"
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
@@ -485,20 +485,6 @@ def _fmt(x) -> str:
     if x is None or (isinstance(x, float) and not np.isfinite(x)):
         return "–"
     return f"{x:.3g}" if abs(x) < 1 else f"{x:.1f}"
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
 
 
 if __name__ == "__main__":

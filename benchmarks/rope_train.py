@@ -32,7 +32,7 @@ import numpy as np
 import torch
 import tyro
 
-from cigan.io import write_json
+from cigan.io import jsonable, write_json
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
 from cigan.rope.model import RopeAbstraction, rope_config, train_rope
 
@@ -206,7 +206,7 @@ def main(args: Args) -> dict:
         print(f"trained {done} iterations in {wall:.0f} s: {wall / max(done, 1):.3f} s/iteration", flush=True)
         ab = RopeAbstraction.from_model(model, progress=False)
         ab.save(run_dir / "checkpoint")  # now, and again with the encoder: a slow tail never leaves nothing
-        write_json(run_dir / "summary.json", _jsonable({**summary, "partial": "GAN trained; encoder, classifier and "
+        write_json(run_dir / "summary.json", jsonable({**summary, "partial": "GAN trained; encoder, classifier and "
                                                                               "evaluation not done yet"}))
         if args.encoder_iterations > 0:
             t0 = time.perf_counter()
@@ -231,7 +231,7 @@ def main(args: Args) -> dict:
 
     if ab is not None and args.eval_images > 0:
         summary["encoding"] = evaluate(ab, full.subset(held) if len(held) else data, clf, args, run_dir)
-    write_json(run_dir / "summary.json", _jsonable(summary))
+    write_json(run_dir / "summary.json", jsonable(summary))
     print(f"wrote {run_dir}", flush=True)
     return summary
 
@@ -274,18 +274,6 @@ def evaluate(ab: RopeAbstraction, data, clf: CausalClassifier | None, args: Args
         out["control_scores"] = {"crossfade": clf.trajectory_scores(cross).tolist(),
                                  "stay_then_jump": clf.trajectory_scores(static).tolist()}
     return out
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
 
 
 if __name__ == "__main__":

@@ -144,8 +144,7 @@ class CausalInfoGAN(Abstraction):
         self.restart_dev_ = []
         for k in range(self.restarts):
             config = replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
-            log_dir = None if self.log_dir is None else Path(self.log_dir) / f"restart{k}" if self.restarts > 1 \
-                else self.log_dir
+            log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             model = train(self.domain, data, config, log_dir=log_dir, progress=self.progress, callback=callback)
             self._attach(model, self._tables(model, data))
             if self.restarts == 1:

@@ -7,6 +7,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from cigan.errors import CiganError
 
 
@@ -32,3 +34,19 @@ def write_atomic(path: str | Path, data: bytes) -> None:
 
 def write_json(path: str | Path, obj: object) -> None:
     write_atomic(path, (json.dumps(obj, indent=1, allow_nan=False) + "\n").encode())
+
+
+def jsonable(x):
+    """`x` with numpy arrays and scalars turned into lists and Python numbers, non-finite floats into None
+    (JSON has no NaN), and dict keys into strings — for `write_json` of benchmark summaries."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x

@@ -26,7 +26,7 @@ from pathlib import Path
 import viser
 
 from cigan.errors import CiganError
-from explorer import fitcache, pointer
+from explorer import fitcache
 from explorer.derived import ViewCache
 from explorer.layout import MapLayout
 from explorer.registry import ModelRegistry
@@ -67,19 +67,7 @@ class Explorer(TabHost):
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label="cigan explorer", verbose=False)
         cam = MapLayout(d).default_camera()
-        self.server.initial_camera.position = cam.position
-        self.server.initial_camera.look_at = cam.look_at
-        self.server.initial_camera.up = cam.up
-        pointer.on_scene_click(self.server, self._on_ray)
-        self.server.on_client_connect(self._on_connect)
-        self.server.on_client_disconnect(self._on_disconnect)
-
-    @property
-    def port(self) -> int:
-        return self.server.get_port()
-
-    def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.port}"
+        self._listen(cam.position, cam.look_at, cam.up)
 
     def wait_ready(self, timeout: float | None = None) -> float:
         """Block until the default models are loaded and the oracle is warm; returns seconds since launch."""

@@ -73,21 +73,8 @@ class RopeExplorer(TabHost):
         self.tabs: dict[int, RopeTabView] = {}
         self._lock = threading.Lock()
         self.server = viser.ViserServer(host=host, port=port, label="cigan explorer — rope", verbose=False)
-        pos, look, up = CAMERA
-        self.server.initial_camera.position = pos
-        self.server.initial_camera.look_at = look
-        self.server.initial_camera.up = up
-        pointer.on_scene_click(self.server, self._on_ray)
-        self.server.on_client_connect(self._on_connect)
-        self.server.on_client_disconnect(self._on_disconnect)
+        self._listen(*CAMERA)
         self.ready.add_done_callback(self._on_ready)
-
-    @property
-    def port(self) -> int:
-        return self.server.get_port()
-
-    def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.port}"
 
     @property
     def world(self) -> RopeWorld | None:

@@ -18,6 +18,21 @@ class TabHost:
     tabs: dict
     _lock: threading.Lock
 
+    def _listen(self, position, look_at, up) -> None:
+        """The initial camera, and the connect / disconnect / scene-click handlers (the host has `_on_connect`)."""
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = position, look_at, up
+        pointer.on_scene_click(self.server, self._on_ray)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.port}"
+
     def _on_disconnect(self, client) -> None:
         with self._lock:
             view = self.tabs.pop(client.client_id, None)
