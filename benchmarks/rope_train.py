@@ -1,6 +1,6 @@
 """Train a rope image model (Causal InfoGAN / InfoGAN / DCGAN, Appendix B.2) and, optionally, the causal classifier.
 
-    nice -n 10 .venv/bin/python benchmarks/rope_train.py --minutes 55                     # the small default, 2 CPUs
+    .venv/bin/python benchmarks/rope_train.py                                # the small default (4,000 iterations)
     .venv/bin/python benchmarks/rope_train.py --variant infogan --iterations 300 --n-runs 40
     .venv/bin/python benchmarks/rope_train.py --classifier --iterations 0                    # classifier only
     .venv/bin/python benchmarks/rope_train.py --data runs/rope-data --width 32 --seed 1 --out runs/rope
@@ -43,8 +43,9 @@ class Args:
     """causal | infogan | gan."""
     width: int = 16
     """DCGAN width w (the paper: 64)."""
-    iterations: int = 20000
-    """Training iterations (an upper bound when --minutes is given). 0: no GAN training."""
+    iterations: int | None = None
+    """Training iterations (an upper bound when --minutes is given); None: rope_config's (4,000). 0: no GAN
+    training."""
     minutes: float | None = None
     """Stop the GAN training after this many minutes of wall time (checked every --log-every iterations; the
     encoder, the classifier and the evaluation come on top)."""
@@ -77,6 +78,14 @@ class Args:
     """Minibatch size."""
     mi_weight: float | None = None
     """Override rope_config's mutual-information weight (0.1)."""
+    posterior_log_var: str | None = None
+    """Override rope_config's fixed log σ² of Q ("learned": Q's own output, the released code)."""
+    instance_noise: float | None = None
+    """Override rope_config's instance noise (std on D's inputs, annealed to 0)."""
+    instance_noise_iterations: int | None = None
+    """Override the iterations over which the instance noise falls to 0."""
+    real_label: float | None = None
+    """Override D's target for real pairs (one-sided label smoothing)."""
     encoder_iterations: int = 1500
     """Iterations of the amortised encoder after training (0: none); not counted in --minutes."""
     classifier: bool = False
@@ -153,6 +162,8 @@ def sample_grid(model, real_o: np.ndarray, real_o_next: np.ndarray, cols: int = 
 
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
+    if args.iterations is None:
+        args.iterations = rope_config(args.variant).iterations
     run_dir = args.out / (f"{args.variant}_w{args.width}_s{args.seed}" if args.iterations > 0
                           else f"classifier_w{args.classifier_width}_s{args.seed}")
     (run_dir / "grids").mkdir(parents=True, exist_ok=True)
@@ -179,7 +190,11 @@ def main(args: Args) -> dict:
     if args.iterations > 0:
         config = rope_config(args.variant, width=args.width, seed=args.seed, iterations=args.iterations,
                              log_every=args.log_every, batch=args.batch, num_threads=args.threads,
-                             **({} if args.mi_weight is None else {"mi_weight": args.mi_weight}))
+                             **({} if args.mi_weight is None else {"mi_weight": args.mi_weight}),
+                             **({} if args.posterior_log_var is None else {"posterior_log_var": (
+                                 None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
+                             **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
+                                                              "real_label") if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
         t_cb = [0.0]

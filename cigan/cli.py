@@ -174,7 +174,8 @@ class Explore:
     """Open the 3D explorer in the browser: cluster maps, latent view, transition graph, click to plan."""
 
     domain: str = "tunnels"
-    """tunnels, door-key, rescaled-door-key, maze:PATH, or rope:CHECKPOINT (a rope image model's folder)."""
+    """tunnels, door-key, rescaled-door-key, maze:PATH, rope (the shipped rope model) or rope:CHECKPOINT (a rope
+    image model's folder)."""
     host: str = "127.0.0.1"
     """Interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network."""
     port: int = 8080
@@ -194,7 +195,7 @@ class Explore:
         # The explorer is the only part that imports viser; the library never does.
         from explorer.app import main as explore
 
-        if self.domain.startswith("rope:"):
+        if self.domain == "rope" or self.domain.startswith("rope:"):
             explore(self.domain, host=self.host, port=self.port, rope_data=self.rope_data)
             return
         explore(self.domain, host=self.host, port=self.port, runs=self.runs, left=self.left, right=self.right,

@@ -101,7 +101,8 @@ def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, run
 
     Args:
         domain: tunnels, door-key, rescaled-door-key, or maze:PATH (shipped: maze:serpentine, maze:four-rooms,
-            maze:spiral); or rope:CHECKPOINT, a rope image model's folder (explorer.rope_view).
+            maze:spiral); or rope:CHECKPOINT, a rope image model's folder (explorer.rope_view), or rope for the
+            shipped one (assets/models/rope-cigan/checkpoint).
         host: interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network.
         port: port to serve on (the next free one is taken if busy).
         runs: a folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors).
@@ -111,10 +112,12 @@ def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, run
         rope_data: rope:CHECKPOINT only: a rope data folder to show (default: the data the checkpoint's training
             run saved or recorded, else 40 generated runs).
     """
-    if domain.startswith("rope:"):
+    if domain == "rope" or domain.startswith("rope:"):
+        from explorer.registry import ASSETS
         from explorer.rope_view import main as rope_main
 
-        return rope_main(Path(domain[len("rope:"):]), data=rope_data, host=host, port=port)
+        path = ASSETS / "models" / "rope-cigan" / "checkpoint" if domain == "rope" else Path(domain[len("rope:"):])
+        return rope_main(path, data=rope_data, host=host, port=port)
     app = Explorer(domain, host=host, port=port, runs=runs, left=left, right=right, n_clusters=n_clusters)
     print(f"cigan explorer on {app.url()} — loading {', '.join(app.methods)} on {domain} …", flush=True)
     print(f"ready in {app.wait_ready():.1f} s: click a start, then a goal", flush=True)

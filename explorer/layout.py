@@ -159,3 +159,20 @@ def world_to_pixel(x: float, y: float, z: float, camera_position, fov: float, as
     th = np.tan(fov / 2)
     return ((0.5 + (x - camera_position[0]) / (h * th * aspect) / 2) * width,
             (0.5 - (y - camera_position[1]) / (h * th) / 2) * height)
+
+
+def project_to_pixel(point, camera_position, look_at, up, fov: float, aspect: float, width: int,
+                     height: int) -> tuple[float, float]:
+    """Pixel of a world point for any pinhole camera (position, look-at point, up direction, vertical fov in
+    radians), as three.js draws it; used by the tests."""
+    eye, p = np.asarray(camera_position, float), np.asarray(point, float)
+    forward = np.asarray(look_at, float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up, float))
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    v = p - eye
+    depth = v @ forward
+    th = np.tan(fov / 2)
+    return ((0.5 + (v @ right) / (depth * th * aspect) / 2) * width,
+            (0.5 - (v @ true_up) / (depth * th) / 2) * height)

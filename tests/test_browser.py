@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from explorer.layout import world_to_pixel
+from explorer.layout import project_to_pixel, world_to_pixel
 from explorer.screenshots import ARGS, CHROMIUM, SHOTS, dismiss_notifications, scene_has
 
 W, H = 1280, 720
@@ -162,6 +162,52 @@ def test_live_training_in_a_real_browser(tmp_path):
         if view is not None and view.train_job is not None:  # a failed assertion must not leave the training thread running
             view.train_job.stop()
             view.train_job.done.wait(60)
+        app.stop()
+
+
+def test_rope_explorer_in_a_real_browser():
+    """The shipped rope model (assets/models/rope-cigan): the PCA view of encoded frames with thumbnails draws in
+    the browser, a click on two data frames plans between them, the generated strip and the billboards along the
+    latent path appear; screenshot assets/screenshots/rope.png."""
+    _require_browser()
+    from playwright.sync_api import sync_playwright
+
+    from explorer.registry import ASSETS
+    from explorer.rope_view import RopeExplorer
+
+    app = RopeExplorer(ASSETS / "models" / "rope-cigan" / "checkpoint", port=0)
+    try:
+        app.wait_ready(180)
+        world = app.world
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+            try:
+                page = browser.new_page(viewport={"width": W, "height": H})
+                page.goto(app.url())
+                page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=20000)
+                _wait(lambda: len(app.tabs) == 1, 20, "the tab to connect (needs WebGL)")
+                view = next(iter(app.tabs.values()))
+                page.wait_for_function(scene_has("/rope/cloud"), timeout=30000)
+                cam = view.client.camera
+                # two far-apart frames of the cloud, clicked where the browser draws them
+                d = np.linalg.norm(world.points[:, None] - world.points[None], axis=-1)
+                a, b = np.unravel_index(np.argmax(d), d.shape)
+                for i, attr in ((a, "start"), (b, "goal")):
+                    page.mouse.click(*project_to_pixel(world.points[i], cam.position, cam.look_at, cam.up_direction,
+                                                       cam.fov, cam.aspect, W, H))
+                    _wait(lambda: getattr(view.state, attr) is not None, 10, f"the {attr} click to reach the server")
+                assert view.plan_drawn.wait(120), view.message.content
+                page.wait_for_function(scene_has("/rope/plan/path"), timeout=20000)
+                page.wait_for_function(scene_has("/rope/plan/frame00"), timeout=20000)
+                page.get_by_text("Generated walkthrough", exact=False).first.wait_for(timeout=10000)
+                assert view.strip.visible and view.strip.image.shape[2] == 3
+                dismiss_notifications(page)
+                time.sleep(2.5)  # let software WebGL finish fading the new nodes in
+                page.screenshot(path=str(SHOTS / "rope.png"))
+            finally:
+                browser.close()
+    finally:
         app.stop()
 
 

@@ -26,14 +26,15 @@ def random_pairs(n: int = 32, seed: int = 0):
     return lambda idx, gen: (o[idx], o_next[idx])
 
 
-def test_shapes_and_ranges():
+@pytest.mark.parametrize("frame", [True, False])
+def test_shapes_and_ranges(frame):
     torch.manual_seed(0)
-    G, D, Q = DCGANGenerator(2, 7, 8), DCGANDiscriminator(8), DCGANPosterior(14, 8)
+    G, D, Q = DCGANGenerator(2, 7, 8, frame=frame).eval(), DCGANDiscriminator(8), DCGANPosterior(14, 8)
     z, s, s2 = torch.randn(5, 2), torch.rand(5, 7) * 2 - 1, torch.rand(5, 7) * 2 - 1
     o, o_next = G(z, s, s2)
     assert o.shape == o_next.shape == (5, 1, 64, 64)
     assert o.abs().max() <= 1 and o_next.abs().max() <= 1
-    assert torch.equal(G.first(z, s, s2), o)
+    assert torch.allclose(G.first(z, s, s2), o, atol=1e-6)
     assert D(o, o_next).shape == (5,)
     assert Q(o).shape == (5, 14)
     # (n, 64, 64) and flattened (n, 4096) images are accepted too, with the same result
@@ -41,9 +42,25 @@ def test_shapes_and_ranges():
     assert torch.allclose(Q(o[:, 0]), Q(o))
 
 
-def test_decode_path_uses_consecutive_pairs():
+def test_frame_generator_renders_each_code_alone():
+    # g(z, s): o depends on s only and o' on s' only, so equal codes give the same frame (a real pair's near copy)
     torch.manual_seed(0)
     G = DCGANGenerator(2, 3, 4).eval()
+    z, s, s2, s3 = torch.randn(4, 2), torch.rand(4, 3), torch.rand(4, 3), torch.rand(4, 3)
+    o, o_next = G(z, s, s2)
+    assert torch.allclose(G(z, s, s3)[0], o, atol=1e-6)
+    assert torch.allclose(G(z, s2, s3)[0], o_next, atol=1e-6)
+    o_same, o_same_next = G(z, s, s)
+    assert torch.allclose(o_same, o_same_next, atol=1e-6)
+    frames = G.decode_path(z, torch.stack([s, s2, s3], 1))
+    assert torch.allclose(frames[:, 2], G.frames(z, s3)[:, 0], atol=1e-6)
+    with pytest.raises(CiganError, match="frame generator"):
+        DCGANGenerator(2, 3, 4, frame=False).frames(z, s)
+
+
+def test_decode_path_uses_consecutive_pairs():
+    torch.manual_seed(0)
+    G = DCGANGenerator(2, 3, 4, frame=False).eval()
     z, codes = torch.randn(2, 2), torch.rand(2, 5, 3)
     frames = G.decode_path(z, codes)
     assert frames.shape == (2, 5, 64, 64)
@@ -125,3 +142,41 @@ def test_discriminator_sees_pure_batches():
                                                                bool((args[0] <= 1).all()))))
     fit_pairs(model, lambda idx, gen: (real[idx], real[idx]), 32, cfg, progress=False)
     assert seen and all(n == cfg.batch and (is_real or is_fake) for n, is_real, is_fake in seen), seen
+
+
+def test_single_frame_baselines_show_d_copies_of_one_frame():
+    """InfoGAN / DCGAN on images with a frame generator: D sees (o, o) for real and generated frames alike."""
+    cfg = tiny_config(variant="infogan", iterations=2)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    seen = []
+    model.discriminator.register_forward_pre_hook(lambda mod, args: seen.append(torch.equal(args[0], args[1])))
+    fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    assert seen and all(seen)
+    seen.clear()  # Causal InfoGAN keeps real pairs (o, o') and generated pairs (g(z, s), g(z, s'))
+    causal = tiny_config(iterations=2)
+    model = CausalInfoGANModel(causal, domain_name="rope", obs_dim=64 * 64)
+    model.discriminator.register_forward_pre_hook(lambda mod, args: seen.append(torch.equal(args[0], args[1])))
+    fit_pairs(model, random_pairs(), 32, causal, progress=False)
+    assert seen and not any(seen)
+
+
+def test_output_bias_starts_g_at_the_data_brightness():
+    torch.manual_seed(0)
+    G = DCGANGenerator(2, 3, 8)
+    G.init_output_bias(-0.92)
+    o = G.frames(torch.randn(64, 2), torch.rand(64, 3) * 2 - 1)
+    assert abs(float(o.mean()) + 0.92) < 0.05
+
+
+def test_instance_noise_reaches_d_and_anneals_to_zero():
+    cfg = tiny_config(iterations=3, instance_noise=0.5, instance_noise_iterations=2)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    real = torch.full((32, 1, 64, 64), 0.25)
+    stds = []
+    model.discriminator.register_forward_pre_hook(lambda mod, args: stds.append(float(args[0].std())))
+    fit_pairs(model, lambda idx, gen: (real[idx], real[idx]), 32, cfg, progress=False)
+    real_stds = stds[0::3]  # per iteration: D(real), D(generated) in the D step, D(generated) in the G step
+    assert len(real_stds) == 3
+    assert abs(real_stds[0] - 0.5) < 0.02 and abs(real_stds[1] - 0.25) < 0.02 and real_stds[2] == 0.0

@@ -611,3 +611,13 @@ def test_the_shipped_data_samples_match_the_generated_data(tmp_path):
     assert checked >= 1
     fresh = ModelRegistry(n_clusters=K, cache_dir=tmp_path / "empty")
     assert fresh.sample("tunnels").shape == (DATA_POINTS, 2) and "tunnels" not in fresh._data  # no generation
+
+
+def test_general_projection_matches_the_top_down_one():
+    from explorer.layout import project_to_pixel, world_to_pixel
+
+    cam, fov, aspect = (0.2, -0.1, 3.0), 0.9, 16 / 9
+    for x, y, z in [(0.0, 0.0, 0.0), (0.5, -0.3, 0.2), (-1.0, 0.7, -0.4)]:
+        expected = world_to_pixel(x, y, z, cam, fov, aspect, 1280, 720)
+        got = project_to_pixel((x, y, z), cam, (0.2, -0.1, 0.0), (0.0, 1.0, 0.0), fov, aspect, 1280, 720)
+        np.testing.assert_allclose(got, expected, atol=1e-6)

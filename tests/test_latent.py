@@ -176,6 +176,10 @@ def test_continuous_log_prob_matches_torch_normal() -> None:
     expected_q = torch.distributions.Normal(mean, (0.5 * log_var).exp()).log_prob(s).sum(-1)
     torch.testing.assert_close(system.posterior_log_prob(params, s), expected_q)
     torch.testing.assert_close(system.posterior_hard(params), mean)
+    # a fixed posterior variance ignores Q's log-variance output (InfoGAN's fixed-std posterior)
+    fixed = ContinuousLatent(dim=7, posterior_log_var=math.log(0.1))
+    expected_fixed = torch.distributions.Normal(mean, math.sqrt(0.1)).log_prob(s).sum(-1)
+    torch.testing.assert_close(fixed.posterior_log_prob(params, s), expected_fixed)
 
 
 def test_continuous_prior_and_regulariser() -> None:

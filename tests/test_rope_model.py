@@ -122,12 +122,12 @@ def test_rope_pairs_checks_shapes(data):
     assert o.shape == o2.shape == (2, 1, 64, 64)
 
 
-def sharp_model(code_dim: int = 3) -> "CausalInfoGANModel":
+def sharp_model(code_dim: int = 3, **config) -> "CausalInfoGANModel":
     """A random width-4 Causal InfoGAN whose images depend strongly on the codes (larger output weights, BN running
     statistics set from 256 samples), in eval mode: a stand-in for a trained G."""
     from cigan.model.train import CausalInfoGANModel
 
-    cfg = rope_config(width=4, code_dim=code_dim)
+    cfg = rope_config(width=4, code_dim=code_dim, **config)
     torch.manual_seed(0)
     model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
     G = model.generator
@@ -160,11 +160,13 @@ def test_latent_search_recovers_a_generated_code():
         latent_search(model, target, restarts=0)
 
 
-def test_latent_search_infogan_searches_a_free_next_code():
-    model = sharp_model()
-    model.config.variant = "infogan"
+def test_latent_search_two_channel_infogan_searches_a_free_next_code():
+    model = sharp_model(variant="infogan", image_generator="two-channel")
     out = latent_search(model, np.zeros((2, 64, 64), np.float32), restarts=2, steps=3)
     assert out["s_next"].shape == (2, 3)
+    # a frame generator renders o from s alone: there is no s' to search, whatever the variant
+    out = latent_search(sharp_model(variant="infogan"), np.zeros((2, 64, 64), np.float32), restarts=2, steps=3)
+    assert "s_next" not in out
 
 
 def test_amortised_encoder_learns_the_inverse_of_g():

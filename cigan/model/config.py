@@ -13,9 +13,10 @@ from cigan.errors import CiganError
 LATENTS = ("binary", "onehot", "continuous")
 VARIANTS = ("causal", "infogan", "gan")
 NETWORKS = ("mlp", "dcgan")
+IMAGE_GENERATORS = ("frame", "two-channel")
 OBS_SCALINGS = ("range", "std", "none")
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS"]
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS"]
 
 
 @dataclass
@@ -112,11 +113,33 @@ class TrainConfig:
     """DCGAN networks: channels of the first (discriminator) / last (generator) conv layer; the others are 2×, 4×,
     8× that. The paper and the released code use 64 (a GPU); 16 trains on 2 CPU cores (≈0.3 s per iteration in
     the rope experiment). Ignored by the MLP networks."""
+    image_generator: str = "frame"
+    """DCGAN networks: "frame" (ours): one network g(z, s) renders ONE frame and G(z, s, s') = (g(z, s), g(z, s'));
+    "two-channel": the released code's G(z, s, s') → a 2-channel image (o, o'). Why: with the two-channel G the
+    two frames of a generated pair come from different output filters and look unrelated at initialisation, while
+    real pairs are near copies, so D separates them at once; on the rope (w = 16, CPU) D won within 1,000
+    iterations and G stayed mode-collapsed for 4,650 (loss_d 0.003, diversity 0.08–0.11 of the real frames'; MI
+    weight 0.01). With "frame" a pair of close codes is a near copy by construction (at 1,000 iterations, MI weight
+    0.1: diversity 0.64; D still ahead, see `instance_noise`). The image baselines (InfoGAN, DCGAN) are then
+    single-frame models, as in the paper: D sees (o, o) for real and (g(z, s), g(z, s)) for generated frames."""
     min_log_var: float | None = None
     """Continuous latent: lower bound of log σ²_θ(s) of the transition (None: unbounded). See ContinuousLatent:
     a learned σ² drifts to wherever the losses balance, so the rope model bounds it deliberately."""
     max_log_var: float | None = None
     """Continuous latent: upper bound of log σ²_θ(s) (min == max fixes σ²). None: unbounded."""
+    instance_noise: float = 0.0
+    """Std of Gaussian noise added to every input of D (real and generated alike), annealed linearly to 0 over
+    `instance_noise_iterations` (instance noise, Sønderby et al. 2017). 0: none (the paper)."""
+    instance_noise_iterations: int | None = None
+    """Iterations over which the instance noise falls to 0 (None: the whole run)."""
+    real_label: float = 1.0
+    """D's target for real pairs (one-sided label smoothing below 1; the paper: 1)."""
+    posterior_log_var: float | None = None
+    """Continuous latent: fix log σ² of Q(s|o) (InfoGAN's fixed-std continuous posterior) instead of Q's own
+    log-variance output (None, the released rope code). Tried on the rope (w = 16, no instance noise) because a
+    learned variance lets the information term's pull on G grow as 1/σ²_Q: it did not help — log σ² fixed at 0 or
+    at log 0.1 gave sample diversity 0.22 / 0.24 of the real frames' at 500 iterations, as the learned variance
+    did (0.23); the D win was fixed by `instance_noise` instead. Kept as an option, off by default."""
     cont_squared: bool = False
     """Continuous latent: L_cont as E Σ σ⁴ (the released rope code) instead of E ‖Σ_θ(s)‖₂ (the paper, §4.3.3)."""
     seed: int = 0
@@ -133,6 +156,9 @@ class TrainConfig:
             raise CiganError(f"network must be one of {', '.join(NETWORKS)}, got {self.network!r}")
         if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
             raise CiganError(f"min_log_var {self.min_log_var} > max_log_var {self.max_log_var}")
+        if self.image_generator not in IMAGE_GENERATORS:
+            raise CiganError(f"image_generator must be one of {', '.join(IMAGE_GENERATORS)}, "
+                             f"got {self.image_generator!r}")
         if self.obs_scaling not in OBS_SCALINGS:
             raise CiganError(f"obs_scaling must be one of {', '.join(OBS_SCALINGS)}, got {self.obs_scaling!r}")
         if self.variant not in VARIANTS:
@@ -151,6 +177,12 @@ class TrainConfig:
         for name in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std"):
             if getattr(self, name) < 0:
                 raise CiganError(f"{name} must be ≥ 0, got {getattr(self, name)}")
+        if self.instance_noise < 0:
+            raise CiganError(f"instance_noise must be ≥ 0, got {self.instance_noise}")
+        if self.instance_noise_iterations is not None and self.instance_noise_iterations < 1:
+            raise CiganError(f"instance_noise_iterations must be ≥ 1, got {self.instance_noise_iterations}")
+        if not 0.5 < self.real_label <= 1:
+            raise CiganError(f"real_label must be in (0.5, 1], got {self.real_label}")
         if not 0 <= self.beta1 < 1:
             raise CiganError(f"beta1 must be in [0, 1), got {self.beta1}")
         return self

@@ -1,9 +1,11 @@
 """DCGAN networks for 64×64 grayscale images (Kurutach et al. 2018, Appendix B.2, and the released rope code).
 
-* `DCGANGenerator`: G(z, s, s') → (o, o'). The input [z, s, s'] is a (dim, 1, 1) image; transposed convolutions
-  8w (k4 s1 p0, 1→4 px) → 4w → 2w → w (k4 s2 p1: 8, 16, 32 px), each with batch norm and ReLU (the released
-  code; the paper says leaky ReLU) → a transposed convolution to 2 channels (64 px) + tanh: channel 0 is o,
-  channel 1 is o'. Both frames of a pair come from one network, so they share their "rope" features.
+* `DCGANGenerator`: G(z, s, s') → (o, o'). Transposed convolutions 8w (k4 s1 p0, 1→4 px) → 4w → 2w → w
+  (k4 s2 p1: 8, 16, 32 px), each with batch norm and ReLU (the released code; the paper says leaky ReLU) → a
+  transposed convolution to the output channels (64 px) + tanh. `frame=True` (the default, ours): the input is
+  [z, s] and the output one frame, g(z, s); G(z, s, s') = (g(z, s), g(z, s')) in one batched pass, so a pair of
+  close codes is a near copy — as real pairs are (see TrainConfig.image_generator). `frame=False` (the released
+  code): the input is [z, s, s'] and the output 2 channels, channel 0 = o, channel 1 = o'.
 * `DCGANDiscriminator`: D(o, o') → logits (n,), the pair stacked as 2 channels; convolutions w (no BN), 2w, 4w,
   8w (k4 s2 p1, BN, leaky ReLU 0.2: 64 → 4 px) → a conv 1 (k4) on the 4×4 map. Logits, not probabilities (the
   trainer uses BCE-with-logits). Batch norm makes D's answer depend on the batch: the trainer (`fit_pairs`) calls
@@ -21,6 +23,8 @@ A wrong shape raises CiganError.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import Tensor, nn
@@ -77,32 +81,59 @@ def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, fi
 
 
 class DCGANGenerator(nn.Module):
-    """G(z, s, s') → (o, o'), each (n, 1, 64, 64) in [-1, 1] (channel 0 / 1 of one 2-channel image).
+    """G(z, s, s') → (o, o'), each (n, 1, 64, 64) in [-1, 1].
 
     Args:
         noise_dim: size of z (2 in the released rope code, 4 in the paper).
         code_dim: size of one abstract state s (7 for the rope).
         width: channels of the last hidden layer (w; the others 2w, 4w, 8w). 64 in the paper.
+        frame: one frame per code, g(z, s) (ours), or the released code's 2-channel pair from [z, s, s'].
     """
 
-    def __init__(self, noise_dim: int, code_dim: int, width: int = 64) -> None:
+    def __init__(self, noise_dim: int, code_dim: int, width: int = 64, *, frame: bool = True) -> None:
         super().__init__()
-        self.noise_dim, self.code_dim, self.width = noise_dim, code_dim, width
-        in_dim = noise_dim + 2 * code_dim
+        self.noise_dim, self.code_dim, self.width, self.frame = noise_dim, code_dim, width, frame
+        in_dim = noise_dim + (1 if frame else 2) * code_dim
         layers: list[nn.Module] = [nn.ConvTranspose2d(in_dim, 8 * width, 4, 1, 0, bias=False),
                                    nn.BatchNorm2d(8 * width), nn.ReLU(inplace=True)]
         for mult in (4, 2, 1):
             layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
-        layers += [nn.ConvTranspose2d(width, 2, 4, 2, 1), nn.Tanh()]
+        layers += [nn.ConvTranspose2d(width, 1 if frame else 2, 4, 2, 1), nn.Tanh()]
         self.net = nn.Sequential(*layers)
         init_dcgan(self)
 
+    @torch.no_grad()
+    def init_output_bias(self, mean_pixel: float) -> None:
+        """Start G at the data's mean brightness: the last layer's bias = atanh(mean pixel). Why: the rope frames
+        are 94% background at -1 and a DCGAN-initialised G outputs ≈ 0 (grey); at w = 16 and lr 2e-4 G needed
+        hundreds of iterations to darken its background, D separated real from fake by brightness alone within 50
+        (loss_d 0.004 by 150 iterations, fake mean -0.34 vs real -0.92 at 350) and G never recovered. With the
+        bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
+        self.net[-2].bias.fill_(math.atanh(min(max(float(mean_pixel), -0.99), 0.99)))
+
+    def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
+        if z.dim() != 2 or z.shape[1] != self.noise_dim:
+            raise CiganError(f"z must be shaped (n, {self.noise_dim}), got {tuple(z.shape)}")
+        for name, x in codes:
+            if x.dim() != 2 or x.shape[1] != self.code_dim or x.shape[0] != z.shape[0]:
+                raise CiganError(f"{name} must be shaped (n, {self.code_dim}) with the same n as z, "
+                                 f"got {tuple(x.shape)}")
+
+    def frames(self, z: Tensor, s: Tensor) -> Tensor:
+        """g(z, s) (n, 1, 64, 64): the frame of each code (frame generators only)."""
+        if not self.frame:
+            raise CiganError("frames(z, s) needs a frame generator (frame=True); this one renders pairs")
+        self._check(z, ("s", s))
+        return self.net(torch.cat([z, s], dim=1)[:, :, None, None])
+
     def pair(self, z: Tensor, s: Tensor, s_next: Tensor) -> Tensor:
         """(n, 2, 64, 64): channel 0 = o, channel 1 = o'."""
-        for name, x, d in (("z", z, self.noise_dim), ("s", s, self.code_dim), ("s_next", s_next, self.code_dim)):
-            if x.dim() != 2 or x.shape[1] != d or x.shape[0] != z.shape[0]:
-                raise CiganError(f"{name} must be shaped (n, {d}) with the same n as z, got {tuple(x.shape)}")
+        self._check(z, ("s", s), ("s_next", s_next))
+        if self.frame:  # both frames in one batch (batch norm sees them together, as D's real pairs)
+            n = z.shape[0]
+            out = self.net(torch.cat([torch.cat([z, z]), torch.cat([s, s_next])], dim=1)[:, :, None, None])
+            return torch.cat([out[:n], out[n:]], dim=1)
         return self.net(torch.cat([z, s, s_next], dim=1)[:, :, None, None])
 
     def forward(self, z: Tensor, s: Tensor, s_next: Tensor) -> tuple[Tensor, Tensor]:
@@ -110,19 +141,26 @@ class DCGANGenerator(nn.Module):
         return out[:, :1], out[:, 1:]
 
     def first(self, z: Tensor, s: Tensor, s_next: Tensor) -> Tensor:
-        """o = G(z, s, s')[0] (n, 1, 64, 64): the image of s in the pair (s, s') — what a plan decodes per step."""
+        """o = G(z, s, s')[0] (n, 1, 64, 64): the image of s in the pair (s, s') — what a plan decodes per step
+        (for a frame generator g(z, s), whatever s')."""
+        if self.frame:
+            self._check(z, ("s_next", s_next))
+            return self.frames(z, s)
         return self.pair(z, s, s_next)[:, :1]
 
     def decode_path(self, z: Tensor, codes: Tensor) -> Tensor:
         """Frames of latent paths: z (B, noise_dim), codes (B, T, code_dim), T ≥ 2 → (B, T, 64, 64).
 
-        Frame t < T-1 is o of the pair (s_t, s_{t+1}); the last frame is o' of the pair (s_{T-2}, s_{T-1}) — one
-        z per path, as the paper's planner. All B·(T-1) pairs go through G in one batch."""
+        One z per path, as the paper's planner. Frame generator: frame t = g(z, s_t). Two-channel: frame t < T-1
+        is o of the pair (s_t, s_{t+1}), the last frame o' of (s_{T-2}, s_{T-1}). One batch through G."""
         if codes.dim() != 3 or codes.shape[1] < 2 or codes.shape[2] != self.code_dim:
             raise CiganError(f"codes must be shaped (B, T ≥ 2, {self.code_dim}), got {tuple(codes.shape)}")
         b, t, d = codes.shape
         if z.shape != (b, self.noise_dim):
             raise CiganError(f"z must be shaped ({b}, {self.noise_dim}), got {tuple(z.shape)}")
+        if self.frame:
+            zz = z[:, None].expand(b, t, self.noise_dim).reshape(-1, self.noise_dim)
+            return self.frames(zz, codes.reshape(-1, d)).reshape(b, t, 64, 64)
         zz = z[:, None].expand(b, t - 1, self.noise_dim).reshape(-1, self.noise_dim)
         out = self.pair(zz, codes[:, :-1].reshape(-1, d), codes[:, 1:].reshape(-1, d)).reshape(b, t - 1, 2, 64, 64)
         return torch.cat([out[:, :, 0], out[:, -1:, 1]], dim=1)

@@ -288,11 +288,13 @@ class ContinuousLatent(LatentSystem):
         *,
         min_log_var: float | None = None,
         max_log_var: float | None = None,
+        posterior_log_var: float | None = None,
     ) -> None:
         super().__init__()
         if min_log_var is not None and max_log_var is not None and min_log_var > max_log_var:
             raise ValueError(f"min_log_var {min_log_var} > max_log_var {max_log_var}")
         self.dim = dim
+        self.posterior_log_var = posterior_log_var  # None: Q's own log-variance output; else Q's variance fixed
         self.posterior_param_dim = 2 * dim  # Q outputs mean and log-variance
         self.min_log_var, self.max_log_var = min_log_var, max_log_var
         self.mlp = mlp(dim, hidden, dim)  # 7 -> 64 -> 64 -> 7 in the released rope code
@@ -339,6 +341,8 @@ class ContinuousLatent(LatentSystem):
 
     def posterior_log_prob(self, params: Tensor, s: Tensor) -> Tensor:
         mean, log_var = params.chunk(2, dim=-1)
+        if self.posterior_log_var is not None:  # InfoGAN's fixed-std posterior (see TrainConfig.posterior_log_var)
+            log_var = torch.full_like(mean, self.posterior_log_var)
         return self._gaussian_log_prob(s, mean, log_var)
 
     def posterior_hard(self, params: Tensor) -> Tensor:

@@ -53,11 +53,13 @@ class CausalInfoGANModel(nn.Module):
             self.latent = OneHotLatent(config.n_states)
         else:
             self.latent = ContinuousLatent(config.code_dim, config.transition_hidden, min_log_var=config.min_log_var,
-                                           max_log_var=config.max_log_var)
+                                           max_log_var=config.max_log_var,
+                                           posterior_log_var=config.posterior_log_var)
         if config.network == "dcgan":  # 64×64 grayscale images (Appendix B.2); obs_dim = 64 * 64
             from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior
 
-            self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width)
+            self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width,
+                                            frame=config.image_generator == "frame")
             self.discriminator = DCGANDiscriminator(width=config.width)
             self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width)
         else:
@@ -125,6 +127,10 @@ def build_model(domain: PlanarDomain, config: TrainConfig) -> CausalInfoGANModel
 
 def _bce(logits: Tensor, target: float) -> Tensor:
     return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
+
+
+def _noisy(x: Tensor, std: float, gen: torch.Generator) -> Tensor:
+    return x + std * torch.randn(x.shape, generator=gen, dtype=x.dtype)
 
 
 def _pair_mi_loss(latent: LatentSystem, params: Tensor, params_next: Tensor) -> Tensor:
@@ -197,6 +203,10 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     real_mi_weight = config.real_mi_weight if latent.discrete else 0.0
     cont_weight = config.cont_weight if causal else 0.0
     n = config.batch
+    # Image baselines with a frame generator are single-frame models (the paper's DCGAN / InfoGAN): D sees (o, o)
+    # for a real frame and (g(z, s), g(z, s)) for a generated one. Pairs of unrelated codes would never pass as
+    # real pairs (TrainConfig.image_generator).
+    single_frame = config.network == "dcgan" and config.image_generator == "frame" and not causal
 
     # foreach: one fused update per optimiser instead of a Python loop over parameters (CPU default is off)
     betas = (config.beta1, 0.999)
@@ -224,22 +234,33 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         o_real, o_next_real = sample(torch.randint(n_pairs, (n,), generator=gen), gen)
         s, s_next = model.sample_codes(n, tau, gen)
         z = model.noise(n, gen)
-        o_fake, o_next_fake = G(z, s, s_next)
+        if single_frame:
+            s_next, o_next_real = s, o_real
+            o_fake = o_next_fake = G.frames(z, s)
+        else:
+            o_fake, o_next_fake = G(z, s, s_next)
 
         # ---------------------------------------------------------------- D step: BCE, real → 1, generated → 0
+        d_real, d_real_next, d_fake, d_fake_next = o_real, o_next_real, o_fake, o_next_fake  # what D sees
+        if config.instance_noise > 0:  # the same noise level on real and generated inputs, annealed to 0
+            span = config.instance_noise_iterations or config.iterations
+            std = config.instance_noise * max(0.0, 1.0 - it / span)
+            if std > 0:
+                d_real, d_real_next, d_fake, d_fake_next = (_noisy(x, std, gen) for x in
+                                                            (o_real, o_next_real, o_fake, o_next_fake))
         if config.network == "dcgan":  # batch norm: pure real and generated batches, as DCGAN and the released
             # rope code. One mixed batch here vs a generated-only batch in the G step normalise differently, and D
             # then called every generated-only batch real (loss_d ≈ 0 and loss_gan ≈ 0.01: G got no signal).
-            logits = torch.cat([D(o_real, o_next_real), D(o_fake.detach(), o_next_fake.detach())])
+            logits = torch.cat([D(d_real, d_real_next), D(d_fake.detach(), d_fake_next.detach())])
         else:
-            logits = D(torch.cat([o_real, o_fake.detach()]), torch.cat([o_next_real, o_next_fake.detach()]))
-        loss_d = _bce(logits[:n], 1.0) + _bce(logits[n:], 0.0)
+            logits = D(torch.cat([d_real, d_fake.detach()]), torch.cat([d_real_next, d_fake_next.detach()]))
+        loss_d = _bce(logits[:n], config.real_label) + _bce(logits[n:], 0.0)
         opt_d.zero_grad(set_to_none=True)
         loss_d.backward()
         opt_d.step()
 
         # ---------------------------------------------------------------- G + T step: non-saturating GAN loss
-        loss_gan = _bce(D(o_fake, o_next_fake), 1.0)
+        loss_gan = _bce(D(d_fake, d_fake_next), 1.0)
 
         # ---------------------------------------------------------------- mutual information (variational bound)
         # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).

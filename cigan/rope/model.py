@@ -57,14 +57,22 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
     lr 2e-4 for D and for G+Q+T, β1 0.5 (paper / DCGAN); batch 64 (released: 100; 64 is cheaper on a CPU);
     mi_weight 0.1, cont_weight 0.1 with the released squared form Σσ⁴ (a constant while σ is fixed);
     log σ² fixed at 2·log STEP_SIGMA; self_consistency_weight 0 (the released code has none, and with σ fixed
-    it would train nothing); log every 50 iterations."""
+    it would train nothing); log every 50 iterations.
+
+    Ours, each measured on 300 runs at w = 16 on a shared CPU (train_rope also starts G at the data's brightness,
+    `DCGANGenerator.init_output_bias`): image_generator "frame" (see TrainConfig.image_generator); instance noise
+    0.3 on D's inputs, annealed to 0 over 3,000 iterations — without it the Causal InfoGAN's D won at once (loss_d
+    0.006 and sample diversity 0.23 of the real frames' at 500 iterations, < 0.001 and 0.22 at 1,500), with it
+    loss_d 0.16 and diversity 0.70 at 500 (label smoothing to 0.9 instead: diversity 0.50); 4,000 iterations,
+    the last 1,000 without noise (about 20 minutes alone on one core, 0.3 s / iteration)."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
     base = dict(variant=variant, network="dcgan", width=16, latent="continuous", code_dim=7, noise_dim=2,
                 transition_hidden=64, lr_g=2e-4, lr_d=2e-4, beta1=0.5, batch=64, mi_weight=0.1, cont_weight=0.1,
                 cont_squared=True, min_log_var=log_var, max_log_var=log_var, self_consistency_weight=0.0,
-                real_mi_weight=0.0, temperature_final=None, iterations=3000, log_every=50, num_threads=1)
+                real_mi_weight=0.0, temperature_final=None, instance_noise=0.3,
+                instance_noise_iterations=3000, iterations=4000, log_every=50, num_threads=1)
     base.update(overrides)
     return TrainConfig(**base).validate()
 
@@ -146,6 +154,7 @@ def train_rope(data: RopeData, config: TrainConfig | None = None, *, log_dir: st
 
     torch.manual_seed(config.seed)
     model = CausalInfoGANModel(config, domain_name=DOMAIN, obs_dim=64 * 64)
+    model.generator.init_output_bias(float(sampler.frames.mean()))  # see DCGANGenerator.init_output_bias
     writer = None
     if log_dir is not None:
         from torch.utils.tensorboard import SummaryWriter
@@ -173,9 +182,9 @@ def train_rope(data: RopeData, config: TrainConfig | None = None, *, log_dir: st
 
 # ---------------------------------------------------------------------------------------------- encoding
 def _ties_next(model: CausalInfoGANModel) -> bool:
-    """Causal: an image of s is decoded as G(z, s, s) (s' ≈ s under T). InfoGAN/GAN: s' is an independent,
-    free nuisance code searched alongside s and z."""
-    return model.config.variant == "causal"
+    """True: an image of s is decoded as G(z, s, s) — a frame generator g(z, s) ignores s', and under T s' ≈ s.
+    False (two-channel InfoGAN/GAN): s' is an independent, free nuisance code searched alongside s and z."""
+    return model.config.image_generator == "frame" or model.config.variant == "causal"
 
 
 def _decode_first(model: CausalInfoGANModel, s: Tensor, z: Tensor, s_next: Tensor | None) -> Tensor:
