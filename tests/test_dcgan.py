@@ -165,7 +165,8 @@ def test_output_bias_starts_g_at_the_data_brightness():
     torch.manual_seed(0)
     G = DCGANGenerator(2, 3, 8)
     G.init_output_bias(-0.92)
-    o = G.frames(torch.randn(64, 2), torch.rand(64, 3) * 2 - 1)
+    with torch.no_grad():
+        o = G.frames(torch.randn(64, 2), torch.rand(64, 3) * 2 - 1)
     assert abs(float(o.mean()) + 0.92) < 0.05
 
 
