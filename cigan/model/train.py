@@ -11,7 +11,9 @@ Each iteration has two steps:
    - the self-consistency loss -log T(s*(o')|s*(o)) on real pairs, s* = hard Q labels (Appendix A).
 
 with s ~ P(s) and s' ~ T(s'|s) reparametrised (so the GAN and MI losses train T). Variants: "infogan" draws s'
-from the prior, independent of s (no T); "gan" also drops the MI term.
+from the prior, independent of s (no T); "gan" also drops the MI term. For images with a frame generator the two
+baselines are single-frame models (D sees a frame twice). Options for D (TrainConfig): instance noise on its
+inputs, annealed to 0, and one-sided label smoothing.
 """
 
 from __future__ import annotations
