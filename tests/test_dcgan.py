@@ -176,7 +176,7 @@ def test_instance_noise_reaches_d_and_anneals_to_zero():
     model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
     real = torch.full((32, 1, 64, 64), 0.25)
     stds = []
-    model.discriminator.register_forward_pre_hook(lambda mod, args: stds.append(float(args[0].std())))
+    model.discriminator.register_forward_pre_hook(lambda mod, args: stds.append(float(args[0].detach().std())))
     fit_pairs(model, lambda idx, gen: (real[idx], real[idx]), 32, cfg, progress=False)
     real_stds = stds[0::3]  # per iteration: D(real), D(generated) in the D step, D(generated) in the G step
     assert len(real_stds) == 3
