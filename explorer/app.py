@@ -119,11 +119,4 @@ def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, run
         path = ASSETS / "models" / "rope-cigan" / "checkpoint" if domain == "rope" else Path(domain[len("rope:"):])
         return rope_main(path, data=rope_data, host=host, port=port)
     app = Explorer(domain, host=host, port=port, runs=runs, left=left, right=right, n_clusters=n_clusters)
-    print(f"cigan explorer on {app.url()} — loading {', '.join(app.methods)} on {domain} …", flush=True)
-    print(f"ready in {app.wait_ready():.1f} s: click a start, then a goal", flush=True)
-    try:
-        app.server.sleep_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.stop()
+    app.serve("cigan explorer", f"{', '.join(app.methods)} on {domain}", "click a start, then a goal")

@@ -310,11 +310,4 @@ class RopeTabView:
 def main(checkpoint: Path, data: Path | None = None, host: str = "127.0.0.1", port: int = 8080) -> None:
     """Open the rope explorer on a RopeAbstraction checkpoint folder and serve until Ctrl-C."""
     app = RopeExplorer(checkpoint, data_dir=data, host=host, port=port)
-    print(f"cigan explorer (rope) on {app.url()} — loading {checkpoint} and its data …", flush=True)
-    print(f"ready in {app.wait_ready():.1f} s: click a start frame, then a goal frame", flush=True)
-    try:
-        app.server.sleep_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.stop()
+    app.serve("cigan explorer (rope)", f"{checkpoint} and its data", "click a start frame, then a goal frame")

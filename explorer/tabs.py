@@ -33,6 +33,18 @@ class TabHost:
     def url(self) -> str:
         return f"http://{self.server.get_host()}:{self.port}"
 
+    def serve(self, title: str, loading: str, hint: str) -> None:
+        """Print where the app is and when it is ready, serve until Ctrl-C, then stop (the host has `wait_ready`
+        and `stop`)."""
+        print(f"{title} on {self.url()} — loading {loading} …", flush=True)
+        print(f"ready in {self.wait_ready():.1f} s: {hint}", flush=True)
+        try:
+            self.server.sleep_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()
+
     def _on_disconnect(self, client) -> None:
         with self._lock:
             view = self.tabs.pop(client.client_id, None)

@@ -266,8 +266,12 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
 
         # ---------------------------------------------------------------- mutual information (variational bound)
         # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).
-        q_fake = Q(torch.cat([o_fake, o_next_fake]))
-        loss_mi = -(latent.posterior_log_prob(q_fake[:n], s) + latent.posterior_log_prob(q_fake[n:], s_next)).mean()
+        if single_frame:  # o' = o and s' = s: one pass, the term counted twice
+            loss_mi = -2 * latent.posterior_log_prob(Q(o_fake), s).mean()
+        else:
+            q_fake = Q(torch.cat([o_fake, o_next_fake]))
+            loss_mi = -(latent.posterior_log_prob(q_fake[:n], s)
+                        + latent.posterior_log_prob(q_fake[n:], s_next)).mean()
 
         # ---------------------------------------------------------------- L_cont (continuous latent only)
         if cont_weight > 0 and not latent.discrete:
