@@ -1,0 +1,62 @@
+"""The shipped Causal InfoGAN checkpoints plan exactly as they did when `tests/data/shipped_plans.npz` was written
+(decoders "routes" and "edges", the first 100 dev pairs of each domain): refactoring the planner must not change
+a single waypoint. The file was written by `python tests/test_shipped_plans.py` at commit 7c8fc1f, before the
+routes decoder moved to `cigan.planning.routes`; rerun it only when a change of plans is intended."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REFERENCE = Path(__file__).parent / "data" / "shipped_plans.npz"
+MODELS = Path(__file__).resolve().parents[1] / "assets" / "models"
+CASES = [("tunnels", "tunnels-cigan"), ("door-key", "door-key-cigan"), ("maze:serpentine", "maze-serpentine-cigan")]
+DECODERS = ("routes", "edges")
+N_PAIRS = 100
+
+
+def shipped_plans(domain_name: str, folder: str, decoder: str) -> list[np.ndarray | None]:
+    """Plans of a shipped checkpoint on the first N_PAIRS dev pairs, with `decoder`."""
+    from cigan.causal_infogan import CausalInfoGAN
+    from cigan.domains import make_domain
+    from cigan.evaluation.pairs import evaluation_set
+
+    domain = make_domain(domain_name)
+    dev = evaluation_set(domain, "dev")
+    model = CausalInfoGAN.load(MODELS / folder, domain, decoder=decoder)
+    return model.plan_observations(dev.starts[:N_PAIRS], dev.goals[:N_PAIRS])
+
+
+def pack(plans: list[np.ndarray | None]) -> tuple[np.ndarray, np.ndarray]:
+    """(all waypoints stacked, per plan its number of waypoints or -1 for "no plan")."""
+    sizes = np.array([-1 if p is None else len(p) for p in plans])
+    kept = [p for p in plans if p is not None]
+    return (np.concatenate(kept) if kept else np.zeros((0, 2))), sizes
+
+
+def key(domain_name: str, decoder: str) -> str:
+    return f"{domain_name.replace(':', '-')}_{decoder}"
+
+
+@pytest.mark.parametrize("decoder", DECODERS)
+@pytest.mark.parametrize("domain_name,folder", CASES, ids=[c[0] for c in CASES])
+def test_shipped_checkpoints_plan_as_before(domain_name, folder, decoder):
+    with np.load(REFERENCE) as ref:
+        points, sizes = ref[key(domain_name, decoder) + "_points"], ref[key(domain_name, decoder) + "_sizes"]
+    got_points, got_sizes = pack(shipped_plans(domain_name, folder, decoder))
+    np.testing.assert_array_equal(got_sizes, sizes)
+    np.testing.assert_array_equal(got_points, points)
+
+
+if __name__ == "__main__":
+    arrays = {}
+    for domain_name, folder in CASES:
+        for decoder in DECODERS:
+            points, sizes = pack(shipped_plans(domain_name, folder, decoder))
+            arrays[key(domain_name, decoder) + "_points"], arrays[key(domain_name, decoder) + "_sizes"] = points, sizes
+            print(domain_name, decoder, f"{(sizes < 0).sum()} no plan, {len(points)} waypoints")
+    REFERENCE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(REFERENCE, **arrays)
+    print(f"wrote {REFERENCE}")
