@@ -26,7 +26,7 @@ from pathlib import Path
 import viser
 
 from cigan.errors import CiganError
-from explorer import fitcache
+from explorer import fitcache, security
 from explorer.derived import ViewCache
 from explorer.layout import MapLayout
 from explorer.registry import ModelRegistry
@@ -42,6 +42,7 @@ class Explorer(TabHost):
                  runs: Path | None = None, left: str | None = None, right: str | None = None,
                  n_clusters: int | None = None, cache_dir: Path | None = fitcache.DEFAULT_DIR) -> None:
         self.t_launch = time.perf_counter()
+        security.check_host(host, security.check_port(port))  # before any thread starts
         if runs is not None and not Path(runs).is_dir():
             raise CiganError(f"--runs {str(runs)!r} is not a folder")
         self.registry = ModelRegistry(runs=None if runs is None else Path(runs), n_clusters=n_clusters,
@@ -65,7 +66,7 @@ class Explorer(TabHost):
         self.sessions = SessionStore()
         self.tabs: dict[int, ClientView] = {}
         self._lock = threading.Lock()
-        self.server = viser.ViserServer(host=host, port=port, label="cigan explorer", verbose=False)
+        self._open(host, port, "cigan explorer")
         cam = MapLayout(d).default_camera()
         self._listen(cam.position, cam.look_at, cam.up)
 
@@ -83,8 +84,11 @@ class Explorer(TabHost):
                        self.registry.sample(self.domain_name))
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
+        guard = security.guard_gui(client)  # before any control exists: no value slips past it
         state = self.sessions.get(client.client_id, lambda: TabState(self.domain_name, list(self.methods)))
         view = ClientView(self, client, state)
+        guard.on_reject = view.show_rejected
+        view.gui_guard = guard
         with self._lock:
             self.tabs[client.client_id] = view
 
@@ -103,8 +107,9 @@ def main(domain: str = "tunnels", host: str = "127.0.0.1", port: int = 8080, run
         domain: tunnels, door-key, rescaled-door-key, or maze:PATH (shipped: maze:serpentine, maze:four-rooms,
             maze:spiral); or rope:CHECKPOINT, a rope image model's folder (explorer.rope_view), or rope for the
             shipped one (assets/models/rope-cigan/checkpoint).
-        host: interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network.
-        port: port to serve on (the next free one is taken if busy).
+        host: interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network (then only the
+            printed URL, which carries a per-launch token, can connect).
+        port: port to serve on, 0 … 65535 (the next free one is taken if busy).
         runs: a folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors).
         left: method on the left map (default: Causal InfoGAN if a checkpoint exists, else kmeans).
         right: method on the right map (default: kmeans, or temporal-kmeans beside kmeans).

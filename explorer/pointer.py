@@ -2,16 +2,23 @@
 
 It turns viser click events into two plain dataclasses, `Ray` (a click anywhere in the scene) and `NodeClick`
 (a click on a clickable node, with the batched instance index), and hands them to plain callbacks. Nothing else
-in the explorer imports viser's event types.
+in the explorer imports viser's event types. The numbers come from the client, so they are checked first
+(`explorer.security`): a ray that is not finite and bounded, or an instance index that is not a non-negative
+integer, is dropped (and logged), never used.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import viser
+
+from explorer.security import check_ray, valid_instance
+
+log = logging.getLogger("explorer.security")
 
 
 @dataclass(frozen=True)
@@ -35,8 +42,12 @@ def on_scene_click(server: viser.ViserServer, callback: Callable[[Ray], None]) -
 
     @server.scene.on_click()  # viser 1.1.1: the parentheses are required
     def _(event: viser.SceneClickEvent) -> None:  # sync: runs on viser's thread pool
-        d = np.asarray(event.ray_direction, dtype=np.float64)
-        callback(Ray(int(event.client_id), np.asarray(event.ray_origin, dtype=np.float64), d / np.linalg.norm(d)))
+        ray = check_ray(event.ray_origin, event.ray_direction)
+        if ray is None:
+            log.warning("explorer: client %s: ignored a click with an invalid ray (origin %.80r, direction %.80r)",
+                        event.client_id, event.ray_origin, event.ray_direction)
+            return
+        callback(Ray(int(event.client_id), *ray))
 
 
 def on_node_click(handle, callback: Callable[[NodeClick], None]) -> None:
@@ -45,4 +56,9 @@ def on_node_click(handle, callback: Callable[[NodeClick], None]) -> None:
 
     @handle.on_click
     def _(event) -> None:
-        callback(NodeClick(int(event.client_id), name, event.instance_index))
+        if not valid_instance(event.instance_index):
+            log.warning("explorer: client %s: ignored a click on %s with instance %.80r", event.client_id, name,
+                        event.instance_index)
+            return
+        callback(NodeClick(int(event.client_id), name, None if event.instance_index is None
+                           else int(event.instance_index)))

@@ -22,7 +22,7 @@ import numpy as np
 import viser
 
 from cigan.errors import CiganError
-from explorer import pointer
+from explorer import pointer, security
 from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data,
                                  strip, to_uint8, upright)
 from explorer.session import SessionStore
@@ -56,6 +56,7 @@ class RopeExplorer(TabHost):
     def __init__(self, checkpoint: str | Path | None = None, *, data_dir: Path | None = None,
                  world: RopeWorld | None = None, host: str = "127.0.0.1", port: int = 8080, **world_options) -> None:
         self.t_launch = time.perf_counter()
+        security.check_host(host, security.check_port(port))  # before any thread starts
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rope-prepare")
         if world is not None:
             self.checkpoint = None
@@ -72,7 +73,7 @@ class RopeExplorer(TabHost):
         self.sessions = SessionStore()
         self.tabs: dict[int, RopeTabView] = {}
         self._lock = threading.Lock()
-        self.server = viser.ViserServer(host=host, port=port, label="cigan explorer — rope", verbose=False)
+        self._open(host, port, "cigan explorer — rope")
         self._listen(*CAMERA)
         self.ready.add_done_callback(self._on_ready)
 
@@ -92,8 +93,10 @@ class RopeExplorer(TabHost):
             v.world_ready()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
+        guard = security.guard_gui(client)  # before any control exists: no value slips past it
         state = self.sessions.get(client.client_id, RopeTab)
         view = RopeTabView(self, client, state)
+        guard.on_reject = view.show_rejected
         with self._lock:
             self.tabs[client.client_id] = view
         if self.ready.done():
@@ -181,6 +184,10 @@ class RopeTabView:
             f"**Latent view**: PCA of the codes ({w.encoding} encoding, {w.encode_seconds:.1f} s), variance kept {ev}",
             f"**Classifier**: {w.sources.classifier}",
             f"**Verdict**: {w.check_note}"])
+
+    def show_rejected(self, text: str) -> None:
+        """A value this tab sent was not one the server offered (explorer.security): say so, change nothing."""
+        self.message.content = f"**{text}**"
 
     def _recolour(self) -> None:
         self.state.colour_by = self.colour_by.value

@@ -1,22 +1,29 @@
 """What the 2D explorer (`explorer.app.Explorer`) and the rope explorer (`explorer.rope_view.RopeExplorer`) share:
-the open tabs by client id, guarded by one lock, and what happens when a tab closes or clicks the scene."""
+the open tabs by client id, guarded by one lock, and what happens when a tab closes or clicks the scene; the
+server itself is opened by `explorer.security.open_server` (Origin check, launch token beyond localhost)."""
 
 from __future__ import annotations
 
 import threading
 
-from explorer import pointer
+from explorer import pointer, security
 from explorer.session import SessionStore
 
 
 class TabHost:
-    """Mixin: the host sets `server` (a viser server), `sessions` (a SessionStore), `tabs` ({client id: view},
-    each view with a `closed` flag and `on_ray(ray)`) and `_lock`."""
+    """Mixin: the host calls `_open` (which sets `server`, a viser server, and `access`), sets `sessions` (a
+    SessionStore), `tabs` ({client id: view}, each view with a `closed` flag and `on_ray(ray)`) and `_lock`."""
 
     server: object
+    access: security.ServerAccess
     sessions: SessionStore
     tabs: dict
     _lock: threading.Lock
+
+    def _open(self, host: str, port: int, label: str) -> None:
+        """Start the viser server (a bad port or host is a CiganError before anything starts)."""
+        self.access = security.open_server(host, port, label)
+        self.server = self.access.server
 
     def _listen(self, position, look_at, up) -> None:
         """The initial camera, and the connect / disconnect / scene-click handlers (the host has `_on_connect`)."""
@@ -31,7 +38,8 @@ class TabHost:
         return self.server.get_port()
 
     def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.port}"
+        """The page to open; with `?token=` when the server is bound beyond localhost."""
+        return self.access.url()
 
     def serve(self, title: str, loading: str, hint: str) -> None:
         """Print where the app is and when it is ready, serve until Ctrl-C, then stop (the host has `wait_ready`

@@ -36,10 +36,15 @@ def click_message(origin, target):
 
 
 class FakeClient:
-    """Connects in a daemon thread; `send` queues a message; `received` collects decoded server messages."""
+    """Connects in a daemon thread; `send` queues a message; `received` collects decoded server messages.
 
-    def __init__(self, port: int) -> None:
+    `origin`: the Origin header to send (None: none, as a non-browser client); `query`: appended to the URL
+    (e.g. "token=..."). A refused handshake raises `websockets.exceptions.InvalidStatus` here."""
+
+    def __init__(self, port: int, *, origin: str | None = None, query: str = "") -> None:
         self.port = port
+        self.origin, self.query = origin, query
+        self.error: BaseException | None = None
         self.received: list[dict] = []
         self._loop = asyncio.new_event_loop()
         self._queue: asyncio.Queue | None = None
@@ -48,17 +53,24 @@ class FakeClient:
         self._thread.start()
         if not self._open.wait(10):
             raise RuntimeError(f"could not connect to ws://127.0.0.1:{port}")
+        if self.error is not None:
+            raise self.error
 
     def _run(self) -> None:
         asyncio.set_event_loop(self._loop)
-        self._loop.run_until_complete(self._main())
+        try:
+            self._loop.run_until_complete(self._main())
+        except BaseException as e:  # noqa: BLE001 -- handed to the constructor (a refused handshake)
+            self.error = e
+            self._open.set()
 
     async def _main(self) -> None:
         from websockets.asyncio.client import connect
 
         self._queue = asyncio.Queue()
-        async with connect(f"ws://127.0.0.1:{self.port}", subprotocols=[f"viser-v{viser.__version__}"],
-                           max_size=None) as ws:
+        url = f"ws://127.0.0.1:{self.port}/" + (f"?{self.query}" if self.query else "")
+        async with connect(url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                           origin=self.origin) as ws:
             self._open.set()
 
             async def reader() -> None:

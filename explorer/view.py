@@ -50,6 +50,8 @@ class ClientView:
         """Extra keywords for `explorer.training.start_training` (log_every, snapshot_every, TrainConfig fields)."""
         self.live_draws = 0
         """How many training snapshots this tab has drawn."""
+        self.gui_guard = None
+        """The `explorer.security.GuiGuard` validating this tab's panel values (set by the app)."""
         self._gen = 0
         self._muted = False
         self.closed = False
@@ -98,6 +100,11 @@ class ClientView:
 
     def plan_for(self, i: int):
         return next((p for p in self.state.plans if p.method == self.state.methods[i]), None)
+
+    def show_rejected(self, text: str) -> None:
+        """A value this tab sent was not one the server offered (explorer.security): say so, change nothing.
+        Runs on viser's event loop, so it takes no lock."""
+        self.panel.status.content = f"**{text}**"
 
     def set_camera(self, preset: CameraPreset) -> None:
         with self.client.atomic():
@@ -426,9 +433,11 @@ class ClientView:
         """Render this tab's view in its browser and download it (sync callback: get_render must not run async)."""
         cam = self.client.camera
         try:
-            img = self.client.get_render(height=int(cam.image_height), width=int(cam.image_width),
-                                         transport_format="png", timeout=10.0)
-        except (TimeoutError, RuntimeError) as e:
+            h, w = (int(v) for v in (cam.image_height, cam.image_width))  # the client's numbers: check them
+            if not (1 <= h <= 8192 and 1 <= w <= 8192):
+                raise RuntimeError(f"the tab's canvas size {w}×{h} is not one that can be rendered")
+            img = self.client.get_render(height=h, width=w, transport_format="png", timeout=10.0)
+        except (TimeoutError, RuntimeError, TypeError, ValueError, OverflowError) as e:
             self.client.add_notification("PNG export failed", str(e), color="red", auto_close_seconds=5.0)
             return
         self.last_png = img
