@@ -118,7 +118,7 @@ def main(out: Path = SHIPPED, domains: list[str] | None = None, methods: tuple[s
     data (`--no-fits`: only the data samples). Reuses the user cache where it holds a fit."""
     from explorer.registry import ModelRegistry
 
-    registry = ModelRegistry()
+    registry = ModelRegistry(extra_domains=domains)
     for name in domains or registry.domain_names:
         domain = registry.domain(name)
         for method in methods if fits else ():

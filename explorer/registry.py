@@ -9,6 +9,10 @@ Method ids:
     (`cigan.model.checkpoint`).
 Models are shared by every browser tab; per-tab ε gives a shallow copy with its own planning graph, so no tab
 changes another's model.
+
+Domains and methods are looked up by name among those the registry offers (`domain_names`: the shipped ones and
+those given on the command line; `methods(domain)`): a name a client sends is never parsed as a path, so a tab
+can only open what the server itself listed (see explorer.security).
 """
 
 from __future__ import annotations
@@ -101,6 +105,10 @@ class ModelRegistry:
 
     # ------------------------------------------------------------------ domains and methods
     def domain(self, name: str) -> PlanarDomain:
+        """One of the offered domains (`domain_names`), made once; any other name is refused unopened."""
+        if name not in self.domain_names:
+            raise CiganError(f"domain {str(name)[:200]!r} is not offered by this explorer; expected one of "
+                             f"{', '.join(self.domain_names)}")
         with self._lock:
             if name not in self._domains:
                 self._domains[name] = make_domain(name)
@@ -194,8 +202,19 @@ class ModelRegistry:
             return obs
 
     def request(self, domain_name: str, method: str) -> Future:
-        """Future of the fitted model; the first request starts loading or fitting it in the background."""
+        """Future of the fitted model; the first request starts loading or fitting it in the background. A domain
+        or method the registry does not offer gives a failed future at once (nothing is opened or kept)."""
         key = (domain_name, method)
+        if domain_name not in self.domain_names or method not in self.methods(domain_name):
+            failed: Future = Future()
+            try:
+                self.domain(domain_name)
+                failed.set_exception(CiganError(f"method {str(method)[:200]!r} is not available for "
+                                                f"{domain_name!r}; expected one of "
+                                                f"{', '.join(self.methods(domain_name))}"))
+            except CiganError as e:
+                failed.set_exception(e)
+            return failed
         with self._lock:
             if key not in self._models:
                 self._models[key] = self._pool.submit(self._build, domain_name, method)
