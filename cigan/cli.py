@@ -179,7 +179,7 @@ class Explore:
     host: str = "127.0.0.1"
     """Interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network."""
     port: int = 8080
-    """Port to serve on (the next free one is taken if busy)."""
+    """Port to serve on, 0 to 65535 (the next free one is taken if busy; 0: any free port)."""
     runs: Path | None = None
     """A folder of your own Causal InfoGAN checkpoints (folders with config.json + model.safetensors)."""
     left: str | None = None
@@ -192,6 +192,8 @@ class Explore:
     """rope:CHECKPOINT only: a rope data folder to show (default: the training run's data, else 40 generated runs)."""
 
     def run(self) -> None:
+        if not 0 <= self.port <= 65535:  # viser would die in its server thread and hang
+            raise CiganError(f"--port must be from 0 to 65535 (0: any free port), got {self.port}")
         # The explorer is the only part that imports viser; the library never does.
         from explorer.app import main as explore
 
