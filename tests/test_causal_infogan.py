@@ -179,16 +179,29 @@ def test_restarts_keep_the_best_on_dev(domain, data):
         CausalInfoGAN(domain, restarts=0)
 
 
-def test_routes_take_moves_backwards_unless_they_change_a_one_way_dimension(domain):
-    """A route through the real observations may take a walk's move backwards, except a move that changes a
-    dimension that only ever changes one way in the walks (door-key's key: the reverse of a pick-up would drop it)."""
-    m = CausalInfoGAN(domain, route_radius=0.005, progress=False)
-    walks = np.array([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 1.0], [0.3, 0.0, 1.0]],   # picks up the key
-                      [[0.3, 0.5, 0.0], [0.2, 0.5, 0.0], [0.1, 0.5, 0.0], [0.0, 0.5, 0.0]]])  # x goes both ways
-    m.tables_ = {"route_points": walks.reshape(-1, 3), "route_labels": np.zeros(8), "route_length": np.array([4.0])}
-    a = walks[0]
-    np.testing.assert_array_equal(m._one_way_dims(), [False, False, True])
-    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[0], a[3])), a)
-    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[1], a[0])), a[[1, 0]])  # backwards: allowed
-    np.testing.assert_array_equal(np.array(m._route_in_state(0, a[3], a[2])), a[[3, 2]])  # with the key: allowed
-    assert m._route_in_state(0, a[3], a[0]) == []  # would drop the key: no route
+def test_the_protocol_sets_the_default_graph_and_decoder(domain):
+    data_model = CausalInfoGAN(domain, progress=False)
+    assert (data_model.protocol, data_model.graph, data_model.decoder) == ("data", "data", "routes")
+    imagined = CausalInfoGAN(domain, protocol="imagined", progress=False)
+    assert (imagined.graph, imagined.decoder) == ("model", "generator")
+    assert CausalInfoGAN(domain, protocol="imagined", decoder="sequential").decoder == "sequential"
+    for reads_data in ({"decoder": "routes"}, {"decoder": "edges"}, {"graph": "data"}):
+        with pytest.raises(CiganError, match="imagined"):
+            CausalInfoGAN(domain, protocol="imagined", **reads_data)
+    with pytest.raises(CiganError, match="imagined"):
+        CausalInfoGAN(domain, protocol="imagined", variant="infogan")
+    with pytest.raises(CiganError, match="protocol"):
+        CausalInfoGAN(domain, protocol="dreamt")
+
+
+def test_a_new_protocol_brings_its_own_graph_and_decoder(fitted, queries, tmp_path, domain):
+    imagined = fitted.with_options(protocol="imagined", n_samples=4)
+    assert (imagined.graph, imagined.decoder) == ("model", "generator")
+    starts, goals = queries
+    assert len(imagined.plan_observations(starts, goals)) == len(starts)
+    back = imagined.with_options(protocol="data")
+    assert (back.graph, back.decoder) == ("data", "routes")
+    imagined.save(tmp_path)
+    loaded = CausalInfoGAN.load(tmp_path, domain)
+    assert (loaded.protocol, loaded.graph, loaded.decoder, loaded.n_samples) == ("imagined", "model", "generator", 4)
+    assert CausalInfoGAN.load(tmp_path, domain, protocol="data").decoder == "routes"

@@ -5,6 +5,7 @@ routes decoder moved to `cigan.planning.routes`; rerun it only when a change of 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +18,8 @@ DECODERS = ("routes", "edges")
 N_PAIRS = 100
 
 
-def shipped_plans(domain_name: str, folder: str, decoder: str) -> list[np.ndarray | None]:
-    """Plans of a shipped checkpoint on the first N_PAIRS dev pairs, with `decoder`."""
+def shipped_plans(domain_name: str, folder: str | Path, decoder: str) -> list[np.ndarray | None]:
+    """Plans of a checkpoint (a shipped one's folder name, or a path) on the first N_PAIRS dev pairs."""
     from cigan.causal_infogan import CausalInfoGAN
     from cigan.domains import make_domain
     from cigan.evaluation.pairs import evaluation_set
@@ -27,6 +28,11 @@ def shipped_plans(domain_name: str, folder: str, decoder: str) -> list[np.ndarra
     dev = evaluation_set(domain, "dev")
     model = CausalInfoGAN.load(MODELS / folder, domain, decoder=decoder)
     return model.plan_observations(dev.starts[:N_PAIRS], dev.goals[:N_PAIRS])
+
+
+def reference(domain_name: str, decoder: str) -> tuple[np.ndarray, np.ndarray]:
+    with np.load(REFERENCE) as ref:
+        return ref[key(domain_name, decoder) + "_points"], ref[key(domain_name, decoder) + "_sizes"]
 
 
 def pack(plans: list[np.ndarray | None]) -> tuple[np.ndarray, np.ndarray]:
@@ -43,9 +49,23 @@ def key(domain_name: str, decoder: str) -> str:
 @pytest.mark.parametrize("decoder", DECODERS)
 @pytest.mark.parametrize("domain_name,folder", CASES, ids=[c[0] for c in CASES])
 def test_shipped_checkpoints_plan_as_before(domain_name, folder, decoder):
-    with np.load(REFERENCE) as ref:
-        points, sizes = ref[key(domain_name, decoder) + "_points"], ref[key(domain_name, decoder) + "_sizes"]
+    points, sizes = reference(domain_name, decoder)
     got_points, got_sizes = pack(shipped_plans(domain_name, folder, decoder))
+    np.testing.assert_array_equal(got_sizes, sizes)
+    np.testing.assert_array_equal(got_points, points)
+
+
+def test_a_shipped_checkpoint_resaved_in_the_current_layout_plans_the_same(tmp_path):
+    """The shipped checkpoints hold the first layout of the planning tables; saved again they hold the current one
+    (`PlanningTables.to_arrays`), and the reloaded model plans exactly as the reference."""
+    from cigan.causal_infogan import CausalInfoGAN
+    from cigan.domains import make_domain
+
+    domain_name, folder = CASES[0]
+    CausalInfoGAN.load(MODELS / folder, make_domain(domain_name)).save(tmp_path)
+    assert "routes.walks" in json.loads((tmp_path / "config.json").read_text())["extras"]
+    points, sizes = reference(domain_name, "routes")
+    got_points, got_sizes = pack(shipped_plans(domain_name, tmp_path, "routes"))
     np.testing.assert_array_equal(got_sizes, sizes)
     np.testing.assert_array_equal(got_points, points)
 
