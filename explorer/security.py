@@ -21,6 +21,7 @@ dropdown's value need not be among its options, a number field may go past its m
   set `value`, of an input the explorer shows and has not disabled, to something the server offered (dropdown
   options, slider and number ranges, booleans for checkboxes). Anything else is dropped before viser stores it,
   logged, reported to the tab (`GuiGuard.on_reject`) and the tab is sent the server's value back.
+* viser's share button (a public tunnel to the server) is hidden and its request refused.
 * `check_ray` / `valid_instance`: the click messages' numbers (finite, bounded; a batched mesh's instance index a
   non-negative integer).
 
@@ -265,7 +266,23 @@ def open_server(host: str, port: int, label: str, *, token: bool | None = None) 
         finally:
             websockets.asyncio.server.serve = original
             _pending = None
+    _no_share_url(server)
     return ServerAccess(server, policy)
+
+
+def _no_share_url(server: viser.ViserServer) -> None:
+    """viser's share button asks the server to open a public tunnel (share.viser.studio) to itself, which would
+    put the explorer on the internet past the Origin check and the token: the explorer does not offer it."""
+    ws = getattr(server, "_websock_server", None)
+    if ws is None:  # not a real viser server (tests)
+        return
+    ws.unregister_handler(_messages.ShareUrlRequest)
+
+    def refuse(client_id, _message) -> None:
+        log.warning("explorer: client %s: refused a share-URL request (the explorer does not offer sharing)",
+                    client_id)
+    ws.register_handler(_messages.ShareUrlRequest, refuse)
+    server.gui.configure_theme(show_share_button=False)
 
 
 # ---------------------------------------------------------------------- GUI values

@@ -22,6 +22,9 @@ from cigan.errors import CiganError
 from explorer import security
 from explorer.security import HandshakePolicy, check_ray, valid_instance
 
+# a tab closing while its models finish loading draws into a closed connection (harmless; as in test_explorer)
+pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+
 EVIL = "http://evil.example"
 MAZE = "....\n.##.\n....\n"  # a valid maze file: were it opened, it would load
 
@@ -76,6 +79,20 @@ def test_a_websocket_from_a_foreign_origin_is_refused(app):
     assert any("foreign Origin" in why for why in app.access.policy.refused)
     time.sleep(0.2)
     assert len(app.server.get_clients()) == n_clients  # nothing reached viser
+
+
+def test_a_share_url_request_opens_no_tunnel(app, monkeypatch):
+    from viser import _messages
+
+    from explorer.testing import FakeClient
+
+    asked = []
+    monkeypatch.setattr(type(app.server), "request_share_url", lambda self, *a, **k: asked.append(1))
+    fc = FakeClient(app.port)
+    fc.send(_messages.ShareUrlRequest())
+    time.sleep(0.3)
+    fc.close()
+    assert asked == []
 
 
 def test_the_servers_own_origin_and_non_browsers_connect(app):
