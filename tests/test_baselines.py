@@ -151,3 +151,29 @@ def test_baseline_plans_are_judged_by_the_oracle(tunnels, fitted, pairs):
     verdicts = tunnels.check_plans(starts, goals, plans)
     assert len(verdicts) == len(plans)
     assert all(isinstance(v.feasible, (bool, np.bool_)) and v.reason for v in verdicts)
+
+
+@pytest.mark.parametrize("cls", BASELINES, ids=lambda c: c.__name__)
+def test_routes_decoder_walks_the_same_cluster_plan_through_real_observations(tunnels, data, fitted, pairs, cls):
+    """decoder="routes": the same graph and "no plan" answers as the centroids, waypoints that are (float32) real
+    observations, and at least as many feasible plans."""
+    routed = cls(tunnels, n_clusters=N_CLUSTERS, seed=0, decoder="routes").fit(data)
+    np.testing.assert_array_equal(routed.graph_.transition, fitted[cls].graph_.transition)
+    starts, goals = pairs
+    plans, centroid_plans = routed.plan_observations(starts, goals), fitted[cls].plan_observations(starts, goals)
+    assert [p is None for p in plans] == [p is None for p in centroid_plans]
+    real = {tuple(o) for o in data.observations.astype(np.float32).astype(np.float64)}
+    middle = [tuple(w) for p in plans if p is not None for w in p[1:-1]]
+    assert middle and np.mean([w in real for w in middle]) > 0.95
+    for s, g, p in zip(starts, goals, plans):
+        assert p is None or (np.array_equal(p[0], s) and np.array_equal(p[-1], g))
+    feasible = [sum(v.feasible for v in tunnels.check_plans(starts, goals, ps)) for ps in (plans, centroid_plans)]
+    assert feasible[0] >= feasible[1]
+
+
+def test_unknown_baseline_decoder_is_refused_at_fit(tunnels, data):
+    from cigan.errors import CiganError
+
+    model = KMeansAbstraction(tunnels, n_clusters=4, decoder="generator")  # the constructor only stores it
+    with pytest.raises(CiganError, match="decoder"):
+        model.fit(data)

@@ -9,10 +9,10 @@ from cigan.data import Dataset
 
 
 class KMeansAbstraction(ClusterAbstraction):
-    def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _cluster(self, data: Dataset, rng: np.random.Generator) -> np.ndarray:
         from sklearn.cluster import KMeans  # imported here: scikit-learn costs ~1 s, a loaded fit needs none
 
         km = KMeans(n_clusters=self.n_clusters, n_init=1, random_state=self.seed)
         km.fit(self._subsample(data.observations, rng))
         self.centroids_ = km.cluster_centers_.astype(np.float64)
-        return self.encode(data.o), self.encode(data.o_next)
+        return self._observation_labels(data)

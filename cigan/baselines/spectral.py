@@ -24,7 +24,7 @@ class SpectralAbstraction(ClusterAbstraction):
         self.n_fit = n_fit
         """Observations the spectral embedding is computed on."""
 
-    def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _cluster(self, data: Dataset, rng: np.random.Generator) -> np.ndarray:
         from sklearn.cluster import SpectralClustering  # imported here: scikit-learn costs ~1 s at import
         from sklearn.neighbors import KNeighborsClassifier
 
@@ -39,7 +39,7 @@ class SpectralAbstraction(ClusterAbstraction):
         labels = np.searchsorted(used, labels)
         self.centroids_ = np.stack([fit_points[labels == c].mean(axis=0) for c in range(len(used))])
         self.nn_ = KNeighborsClassifier(n_neighbors=1).fit(fit_points, labels)
-        return self.encode(data.o), self.encode(data.o_next)
+        return self._observation_labels(data)
 
     def encode(self, obs: np.ndarray) -> np.ndarray:
         return self.nn_.predict(np.asarray(obs, dtype=np.float64))

@@ -28,7 +28,7 @@ class TemporalKMeansAbstraction(ClusterAbstraction):
         t = np.clip(np.arange(length)[:, None] + offsets[None, :], 0, length - 1)  # (T, 2w+1)
         return trajectories[:, t, :].reshape(n, length, -1) / np.sqrt(len(offsets))
 
-    def _cluster(self, data: Dataset, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _cluster(self, data: Dataset, rng: np.random.Generator) -> np.ndarray:
         windows = self._windows(data.trajectories)  # (N, T, (2w+1)·d)
         flat = windows.reshape(-1, windows.shape[-1])
         from sklearn.cluster import KMeans  # imported here: scikit-learn costs ~1 s, a loaded fit needs none
@@ -38,6 +38,4 @@ class TemporalKMeansAbstraction(ClusterAbstraction):
         d = data.trajectories.shape[-1]
         centre = km.cluster_centers_.reshape(self.n_clusters, 2 * self.window + 1, d)[:, self.window]
         self.centroids_ = centre * np.sqrt(2 * self.window + 1)
-        labels = km.predict(flat).reshape(windows.shape[:2])
-        i, t, t_next = data.index.T
-        return labels[i, t], labels[i, t_next]
+        return km.predict(flat).reshape(windows.shape[:2])  # training observations: the cluster of their window

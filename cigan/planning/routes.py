@@ -29,7 +29,7 @@ ROUTE_RADIUS = 0.005
 """Links join observations closer than this; it must stay well below the thinnest wall (0.02). Tunnels dev:
 0.005 planned 99.25%, 0.01 92.0% (links cut wall corners), 0.003 96.75% (routes broke up)."""
 
-__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves",
+__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves", "shortest_route",
            "one_way_dims", "route_graph"]
 
 
@@ -42,6 +42,8 @@ class RouteGraph(NamedTuple):
     """scipy.spatial.cKDTree over `points`."""
     edges: object
     """(n, n) scipy.sparse CSR matrix of directed edge weights."""
+    components: np.ndarray
+    """(n,) weakly connected component of each node: nodes in different components have no route."""
 
 
 def one_way_dims(walks: np.ndarray) -> np.ndarray:
@@ -62,6 +64,7 @@ def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None =
     the reverse of a key pick-up would drop the key. A link that changes such a dimension is dropped. Mazes and
     tunnels have no such dimension: every move goes both ways."""
     from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     n, length, d = walks.shape
@@ -87,7 +90,23 @@ def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None =
     w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
     w[len(i1) + int(back.sum()):] *= LINK_PENALTY
     edges = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
-    return RouteGraph(pts, tree, edges)
+    return RouteGraph(pts, tree, edges, connected_components(edges, directed=True, connection="weak")[1])
+
+
+def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
+    """Node indices of a shortest route src → dst in `g` (both included), or None if there is none (found
+    without a search when they lie in different weak components)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    if g.components[src] != g.components[dst]:
+        return None
+    dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True)
+    if not np.isfinite(dist[dst]):
+        return None
+    path = [dst]
+    while path[-1] != src:
+        path.append(int(pred[path[-1]]))
+    return path[::-1]
 
 
 def crossing_moves(labels: np.ndarray, walks: np.ndarray, n_states: int) -> tuple[np.ndarray, np.ndarray]:
@@ -263,8 +282,6 @@ class RoutesDecoder:
         of `state` only; where those leave a and b unconnected (a state can have several pieces), through all
         the observations, at `route_radius` and then at twice it. (Doubling inside the state was measured worse:
         on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
-        from scipy.sparse.csgraph import dijkstra
-
         for s, radius in ((state, self.route_radius), (None, self.route_radius), (None, 2 * self.route_radius)):
             g = self.graph(s, radius)
             if g is None:
@@ -272,12 +289,9 @@ class RoutesDecoder:
             src, dst = int(g.tree.query(a)[1]), int(g.tree.query(b)[1])
             if src == dst:
                 return [g.points[src]]
-            dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True)
-            if np.isfinite(dist[dst]):
-                path = [dst]
-                while path[-1] != src:
-                    path.append(int(pred[path[-1]]))
-                return [g.points[k] for k in reversed(path)]
+            path = shortest_route(g, src, dst)
+            if path is not None:
+                return [g.points[k] for k in path]
         return []
 
     def graph(self, state: int | None, radius: float) -> RouteGraph | None:
