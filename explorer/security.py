@@ -65,7 +65,7 @@ MAX_COORDINATE = 1e6
 def check_port(port: object) -> int:
     """A TCP port the server can bind: an integer in 0 … 65535 (0: any free port)."""
     if isinstance(port, bool) or not isinstance(port, numbers.Integral) or not 0 <= int(port) <= 65535:
-        raise CiganError(f"--port must be an integer from 0 to 65535 (0: any free port), got {port!r}")
+        raise CiganError(f"--port must be from 0 to 65535 (0: any free port), got {port!r}")
     return int(port)
 
 
