@@ -85,6 +85,8 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
     if isinstance(domain, PlanarDomain) and int(info["obs_dim"]) != domain.obs_dim:
         raise CiganError(f"checkpoint {str(directory)!r} has obs_dim {info['obs_dim']}, domain {domain.name!r} "
                          f"has {domain.obs_dim}")
+    if isinstance(info["config"], dict) and "critic_iterations" not in info["config"]:
+        info["config"] = {**info["config"], "critic_iterations": 0}  # saved before the critic existed: none
     try:
         config = TrainConfig.from_dict(info["config"])
     except TypeError as e:

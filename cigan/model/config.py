@@ -78,6 +78,17 @@ class TrainConfig:
     with it + graph="data" + decoder="routes" 99.5/100/100%; without it, same planner, 28.5/72.3/52.5%; with it
     and the old planner (model graph, edges) 69.8/74.3/69.3%; old defaults 72.0/73.5/74.3%. Cost: ~10–15% more
     time per iteration (one extra Q pass over 16 states; not measured cleanly, the machine was shared)."""
+    coverage_weight: float = 0.0
+    """Ours (MLP networks, discrete latents): weight of a mode-covering term (implicit maximum likelihood, Li &
+    Malik 2018): each real pair (o, o') pulls the nearest of `coverage_samples` generated pairs
+    G(z, s*(o), s*(o')) towards itself (L2 distance in network units). 0: the paper's pure GAN. Why: the planner
+    of the imagined protocol plans through G's samples, and a GAN drops low-density regions (the tunnels) and
+    leaves gaps between the states (docs/decisions.md)."""
+    critic_iterations: int = 1500
+    """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
+    the GAN; the imagined protocol plans with it. 0: no critic (MLP networks only)."""
+    coverage_samples: int = 8
+    """Generated candidates per real pair for `coverage_weight`."""
     cont_weight: float = 0.1
     """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
     temperature: float = 1.0
@@ -164,7 +175,8 @@ class TrainConfig:
         if self.variant not in VARIANTS:
             raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
         for name in ("n_bits", "n_action_bits", "n_states", "code_dim", "noise_dim", "hidden",
-                     "transition_hidden", "batch", "iterations", "num_threads", "log_every", "width"):
+                     "transition_hidden", "batch", "iterations", "num_threads", "log_every", "width",
+                     "coverage_samples"):
             if int(getattr(self, name)) < 1:
                 raise CiganError(f"{name} must be ≥ 1, got {getattr(self, name)}")
         if self.latent == "onehot" and self.n_states < 2:
@@ -174,9 +186,12 @@ class TrainConfig:
                 raise CiganError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.temperature_final is not None and not self.temperature_final > 0:
             raise CiganError(f"temperature_final must be > 0, got {self.temperature_final}")
-        for name in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std"):
+        for name in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std",
+                     "coverage_weight"):
             if getattr(self, name) < 0:
                 raise CiganError(f"{name} must be ≥ 0, got {getattr(self, name)}")
+        if self.critic_iterations < 0:
+            raise CiganError(f"critic_iterations must be ≥ 0, got {self.critic_iterations}")
         if self.instance_noise < 0:
             raise CiganError(f"instance_noise must be ≥ 0, got {self.instance_noise}")
         if self.instance_noise_iterations is not None and self.instance_noise_iterations < 1:

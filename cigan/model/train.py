@@ -32,6 +32,7 @@ from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.model.config import TrainConfig
+from cigan.model.critic import CriticConfig, ReachabilityCritic, fit_critic
 from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, OneHotLatent
 from cigan.model.networks import Discriminator, Generator, Posterior
 
@@ -72,6 +73,11 @@ class CausalInfoGANModel(nn.Module):
         if config.network == "mlp":  # per-dimension scaling (config.obs_scaling), identity until fitted
             self.register_buffer("obs_shift", torch.zeros(obs_dim))
             self.register_buffer("obs_scale", torch.ones(obs_dim))
+        self.critic: ReachabilityCritic | None = None
+        """The reachability critic C(o, o') of the imagined protocol (`cigan.model.critic`), trained after the GAN."""
+        if config.network == "mlp" and config.critic_iterations > 0:
+            self.critic = ReachabilityCritic(obs_dim, CriticConfig(iterations=config.critic_iterations),
+                                             seed=config.seed)
         self.history: dict[str, list[float]] = {}
         """Losses recorded every `config.log_every` iterations (key "iteration" holds the x axis)."""
         self.train_time_s: float | None = None
@@ -178,8 +184,16 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
             o_next[:, 2] += key_std * torch.randn(len(idx), generator=gen)
         return model.to_net(o), model.to_net(o_next)
 
-    return fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
-                     desc=f"cigan {config.latent} on {domain.name}")
+    model = fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
+                      desc=f"cigan {config.latent} on {domain.name}")
+    if model.critic is not None:  # the reachability critic, on the walks' one-step moves (its own short loop)
+        t0 = time.perf_counter()
+        trained = fit_critic(data.trajectories, model.obs_scale, CriticConfig(iterations=config.critic_iterations),
+                             seed=config.seed)
+        model.critic.load_state_dict(trained.state_dict())
+        model.critic.eval()
+        model.train_time_s = (model.train_time_s or 0.0) + time.perf_counter() - t0
+    return model
 
 
 def fit_pairs(model: CausalInfoGANModel, sample: Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]],
@@ -204,6 +218,7 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     sc_weight = config.self_consistency_weight if causal else 0.0
     real_mi_weight = config.real_mi_weight if latent.discrete else 0.0
     cont_weight = config.cont_weight if causal else 0.0
+    coverage_weight = config.coverage_weight if latent.discrete and config.network == "mlp" else 0.0
     n = config.batch
     # Image baselines with a frame generator are single-frame models (the paper's DCGAN / InfoGAN): D sees (o, o)
     # for a real frame and (g(z, s), g(z, s)) for a generated one. Pairs of unrelated codes would never pass as
@@ -221,7 +236,7 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         from torch.utils.tensorboard import SummaryWriter
         writer = SummaryWriter(str(log_dir))
 
-    names = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont")
+    names = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
     history: dict[str, list[float]] = {k: [] for k in ("iteration", *names, "temperature")}
     acc = torch.zeros(len(names))
     n_acc = 0
@@ -280,7 +295,8 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
             loss_cont = o_fake.new_zeros(())
 
         # ---------------------------------------------------------------- Q on the real pairs
-        q_real = Q(torch.cat([o_real, o_next_real])) if (sc_weight > 0 or real_mi_weight > 0) else None
+        q_real = (Q(torch.cat([o_real, o_next_real]))
+                  if (sc_weight > 0 or real_mi_weight > 0 or coverage_weight > 0) else None)
 
         # ---------------------------------------------------------------- self-consistency on real pairs
         # -log T(s*(o')|s*(o)), s* = hard Q labels of the real observations (trains T, not Q).
@@ -299,14 +315,27 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         else:
             loss_real_mi = o_fake.new_zeros(())
 
+        # ---------------------------------------------------------------- coverage (IMLE) on real pairs
+        # each real pair pulls the nearest of K pairs generated for its own states s*(o), s*(o')
+        if coverage_weight > 0:
+            k = config.coverage_samples
+            s_star = latent.posterior_hard(q_real.detach())
+            z_k = model.noise(n * k, gen)
+            c_o, c_next = G(z_k, s_star[:n].repeat_interleave(k, 0), s_star[n:].repeat_interleave(k, 0))
+            real_pair = torch.cat([o_real, o_next_real], 1).repeat_interleave(k, 0)
+            dist = (torch.cat([c_o, c_next], 1) - real_pair).norm(dim=1).view(n, k)
+            loss_cover = dist.min(1).values.mean()
+        else:
+            loss_cover = o_fake.new_zeros(())
+
         loss_g = (loss_gan + mi_weight * loss_mi + cont_weight * loss_cont + sc_weight * loss_sc
-                  + real_mi_weight * loss_real_mi)
+                  + real_mi_weight * loss_real_mi + coverage_weight * loss_cover)
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
 
         # ---------------------------------------------------------------- logging
-        acc += torch.stack([loss_d, loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont]).detach()
+        acc += torch.stack([loss_d, loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont, loss_cover]).detach()
         n_acc += 1
         if (it + 1) % config.log_every == 0 or it + 1 == config.iterations:
             means = dict(zip(names, (acc / n_acc).tolist()))

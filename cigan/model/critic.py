@@ -1,0 +1,181 @@
+"""The reachability critic C(o, o'): is the straight move o → o' one the data's dynamics could make?
+
+It is what lets the model plan on its own (the `imagined` protocol, `cigan.planning.imagined`): the generator
+hallucinates observations, and the critic says which hops between them are possible. In the spirit of the
+authors' follow-up (Hallucinative Topological Memory, Liu et al. 2020), whose edges are scored by a learned
+energy model; here the critic is trained once, after the GAN, on the real one-step moves of the walks.
+
+Training is contrastive against a proposal: positives are real moves (o_t, o_{t+1}) (taken both ways unless they
+change a one-way dimension such as door-key's key), negatives are o_t + δ with δ the displacement of another,
+random move. Where a proposed move is possible, real and proposed moves are about equally likely (the classifier
+sits near 0.5); where it would cross a wall, real moves never occur (it goes to 0). So the critic learns the
+walls from the data alone.
+
+Its form makes thin walls learnable: a point field g(p) (an MLP on random Fourier features of the position, so
+that it can change within the 0.02 width of a wall) is evaluated at points along the segment, and the logit is a
+soft minimum over them — a move is as good as its worst point. Because g is point-wise, segments longer than
+the training moves can be checked by sampling more points (`spacing`). A move that changes a one-way dimension
+(picking up the key) also has to pass a head h(o') that learns where such changes happen.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+__all__ = ["CriticConfig", "ReachabilityCritic", "fit_critic"]
+
+SOFTMIN_SHARPNESS = 4.0
+"""logit = -logsumexp(-k g) / k over the segment's points: close to the minimum, with gradient to every point."""
+
+
+@dataclass
+class CriticConfig:
+    """Training of the reachability critic (`fit_critic`)."""
+
+    iterations: int = 1500
+    """Adam steps (0: no critic; the imagined protocol then cannot plan)."""
+    batch: int = 1024
+    """Positive moves per step (and as many negatives)."""
+    lr: float = 2e-3
+    """Adam learning rate; divided by 4 for the last third of the steps."""
+    n_features: int = 96
+    """Random Fourier features of the position (split evenly over `scales`)."""
+    scales: tuple[float, ...] = (4.0, 16.0, 64.0)
+    """Standard deviations of the Fourier frequencies: 64 resolves a 0.02-wide wall on the [-1, 1]² map."""
+    hidden: int = 96
+    """Width of the point field's two hidden layers."""
+    points: int = 8
+    """Points per segment during training (one-step moves); at plan time the spacing decides."""
+    hop_quantile: float = 0.9
+    """The planner's hop radius: this quantile of the real one-step move lengths."""
+
+
+class ReachabilityCritic(nn.Module):
+    """C(o, o') as a logit; see the module docstring. Observations in data units; `scale` maps them to the
+    networks' units (the same per-dimension scale as the GAN's)."""
+
+    def __init__(self, obs_dim: int, config: CriticConfig | None = None, *, seed: int = 0) -> None:
+        super().__init__()
+        config = config or CriticConfig()
+        self.obs_dim = obs_dim
+        per = max(1, config.n_features // len(config.scales))
+        gen = torch.Generator().manual_seed(seed + 17)
+        freqs = torch.cat([torch.randn(2, per, generator=gen) * s for s in config.scales], 1)
+        self.register_buffer("freqs", freqs)
+        self.register_buffer("scale", torch.ones(obs_dim))
+        self.register_buffer("one_way", torch.zeros(obs_dim, dtype=torch.bool))
+        """Dimensions the data only ever changes in one direction (door-key's key)."""
+        self.register_buffer("hop", torch.tensor(0.1))
+        """The hop radius for planning (CriticConfig.hop_quantile of the real move lengths)."""
+        self.register_buffer("low", -torch.ones(obs_dim))
+        self.register_buffer("high", torch.ones(obs_dim))
+        """The data's extent per dimension (a flag is off at 0 and on at `high`)."""
+        h = config.hidden
+        self.field = nn.Sequential(nn.Linear(2 * freqs.shape[1] + obs_dim, h), nn.ReLU(), nn.Linear(h, h),
+                                   nn.ReLU(), nn.Linear(h, 1))
+        self.change = nn.Sequential(nn.Linear(obs_dim, 32), nn.ReLU(), nn.Linear(32, 1))
+
+    def point(self, x: Tensor) -> Tensor:
+        """g(p) for points (..., obs_dim) in network units."""
+        p = x[..., :2] @ self.freqs
+        return self.field(torch.cat([p.sin(), p.cos(), x], -1)).squeeze(-1)
+
+    def forward(self, a: Tensor, b: Tensor, n_points: int) -> Tensor:
+        """Logits (n,) for moves a → b (n, obs_dim), data units, with `n_points` points along each segment."""
+        a, b = a / self.scale, b / self.scale
+        w = torch.linspace(0.0, 1.0, n_points, dtype=a.dtype, device=a.device)[None, :, None]
+        pts = a[:, None] * (1 - w) + b[:, None] * w
+        # every dimension but x, y is a flag, not a place: a's value on the first half, b's on the second
+        first = (w[..., 0] <= 0.5)[..., None]
+        flags = torch.where(first, a[:, None, 2:], b[:, None, 2:])
+        pts = torch.cat([pts[..., :2], flags], -1)
+        logit = -torch.logsumexp(-SOFTMIN_SHARPNESS * self.point(pts), 1) / SOFTMIN_SHARPNESS
+        if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h(b)
+            changed = ((b - a).abs()[:, self.one_way] > 1e-6).any(1)
+            h = self.change(b).squeeze(-1)
+            both = torch.stack([logit, h], 1)
+            logit = torch.where(changed, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS, logit)
+        return logit
+
+    @torch.no_grad()
+    def probability(self, a: np.ndarray, b: np.ndarray, *, spacing: float = 0.01, chunk: int = 4096
+                    ) -> np.ndarray:
+        """C(a, b) ∈ (0, 1) for moves a → b (n, obs_dim), with points along each segment at most `spacing`
+        apart in x, y (and at least the training number). Batched; no gradient."""
+        a = torch.as_tensor(np.asarray(a, dtype=np.float32)).reshape(-1, self.obs_dim)
+        b = torch.as_tensor(np.asarray(b, dtype=np.float32)).reshape(-1, self.obs_dim)
+        out = np.empty(len(a), dtype=np.float64)
+        if len(a) == 0:
+            return out
+        length = (b[:, :2] - a[:, :2]).norm(dim=1)
+        n_pts = torch.clamp((length / spacing).ceil().long() + 1, min=8)
+        # group segments by their number of points (powers of two) so that each group is one batched call
+        bucket = torch.clamp(torch.log2(n_pts.double()).ceil().long(), min=3)
+        for k in bucket.unique().tolist():
+            idx = torch.nonzero(bucket == k).squeeze(1)
+            for s in range(0, len(idx), chunk):
+                j = idx[s:s + chunk]
+                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k)).double().numpy()
+        return out
+
+
+def _one_step_moves(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(starts, ends, one_way mask) of the real one-step moves, each taken both ways unless it changes a
+    dimension that the data only ever changes in one direction."""
+    d = trajectories.shape[-1]
+    a = trajectories[:, :-1].reshape(-1, d)
+    b = trajectories[:, 1:].reshape(-1, d)
+    delta = b - a
+    one_way = (delta > 0).any(0) != (delta < 0).any(0)
+    one_way[:2] = False  # positions always move both ways
+    back = ~(np.abs(delta[:, one_way]) > 0).any(1)
+    return np.concatenate([a, b[back]]), np.concatenate([b, a[back]]), one_way
+
+
+def fit_critic(trajectories: np.ndarray, scale: np.ndarray | Tensor, config: CriticConfig | None = None, *,
+               seed: int = 0) -> ReachabilityCritic:
+    """Train a critic on the one-step moves of `trajectories` (N, T, obs_dim); `scale` (obs_dim,) is the
+    per-dimension scale of the networks (CausalInfoGANModel.obs_scale). Seeded; returns it in eval mode."""
+    config = config or CriticConfig()
+    trajectories = np.asarray(trajectories, dtype=np.float32)
+    d = trajectories.shape[-1]
+    critic = ReachabilityCritic(d, config, seed=seed)
+    a, b, one_way = _one_step_moves(trajectories)
+    critic.scale.copy_(torch.as_tensor(np.asarray(scale, dtype=np.float32)).reshape(d))
+    critic.one_way.copy_(torch.as_tensor(one_way))
+    hop = float(np.quantile(np.linalg.norm((b - a)[:, :2], axis=1), config.hop_quantile))
+    critic.hop.fill_(hop)
+    critic.low.copy_(torch.as_tensor(trajectories.reshape(-1, d).min(0)))
+    critic.high.copy_(torch.as_tensor(trajectories.reshape(-1, d).max(0)))
+    if config.iterations == 0:
+        return critic.eval()
+    A, B = torch.as_tensor(a), torch.as_tensor(b)
+    gen = torch.Generator().manual_seed(seed + 23)
+    opt = torch.optim.Adam(critic.parameters(), lr=config.lr)
+    n = config.batch
+    target = torch.cat([torch.ones(n), torch.zeros(n)])
+    critic.train()
+    t0 = time.perf_counter()
+    for it in range(config.iterations):
+        if it == math.ceil(2 * config.iterations / 3):
+            for group in opt.param_groups:
+                group["lr"] = config.lr / 4
+        i = torch.randint(len(A), (n,), generator=gen)
+        j = torch.randint(len(A), (n,), generator=gen)
+        o, o_next = A[i], B[i]
+        proposal = o + (B[j] - A[j])
+        proposal[:, 2:] = o_next[:, 2:]  # flags as the real move's, so flag changes are as frequent in both
+        logits = critic(torch.cat([o, o]), torch.cat([o_next, proposal]), config.points)
+        loss = F.binary_cross_entropy_with_logits(logits, target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    critic.train_time_s = time.perf_counter() - t0
+    return critic.eval()

@@ -1,0 +1,153 @@
+"""Planning in imagination: a graph over observations the generator hallucinates, edges scored by the critic.
+
+The `imagined` protocol: at plan time only trained networks are used — no training observation, count table or
+route. The nodes are samples of the generator G(z, s, s') for every abstract state s (s' from T, or from the
+prior for InfoGAN); two nodes are linked when they are at most one hop apart (the critic's hop radius, learned
+from the data's move lengths) and the reachability critic C (`cigan.model.critic`) accepts the straight move
+between them. A plan is the shortest path from the start to the goal through the nodes (start and goal linked
+in the same way), so every waypoint between the real start and goal is an observation G generated, and a goal
+that no chain of accepted hops reaches is answered "no plan".
+
+This follows the authors' follow-up, Hallucinative Topological Memory (Liu et al. 2020): nodes hallucinated by
+a generative model, edges scored by a learned model, shortest path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+__all__ = ["ImaginedConfig", "HallucinatedGraph"]
+
+
+@dataclass(frozen=True)
+class ImaginedConfig:
+    """How the hallucinated graph is built and searched."""
+
+    n_nodes: int = 8000
+    """Generated observations (half G1's o, half G2's o'), the states cycled in turn."""
+    threshold: float = 0.4
+    """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0)."""
+    radius: float = 1.0
+    """Nodes are linked up to this many hop radii apart."""
+    spacing: float = 0.005
+    """The critic checks points along a hop at most this far apart (a quarter of the thinnest wall)."""
+    uniform_transitions: bool = False
+    """Discrete Causal InfoGAN: generate nodes for every pair (s, s') with T(s'|s) > `min_transition` in equal
+    numbers instead of s' ~ T(s'|s). Measured on tunnels (dev, seed 0): the same 75% as s' ~ T, but the rare
+    pairs' nodes made hops the critic wrongly accepted (infeasible plans instead of "no plan")."""
+    min_transition: float = 1e-3
+    """See `uniform_transitions`."""
+    noise_scale: float = 1.0
+    """The noise z of the hallucinated nodes is drawn from N(0, noise_scale²): above 1 it reaches the edges of
+    each state's region, which a GAN's samples leave thin."""
+    chain_steps: int = 0
+    """Also add the observations of this many further steps of the sequential generator from each o,
+    o_{t+1} = G2(z, o_t, s, s') (§4.4), as nodes."""
+    seed: int = 0
+    """Seeds the noise z and the codes of the hallucinated nodes (plans are deterministic)."""
+
+
+class HallucinatedGraph:
+    """The nodes and accepted hops for one trained model; `plan` answers start/goal batches."""
+
+    def __init__(self, model, config: ImaginedConfig = ImaginedConfig()) -> None:
+        critic = getattr(model, "critic", None)
+        if critic is None:
+            from cigan.errors import CiganError
+            raise CiganError("the imagined protocol needs a reachability critic: this checkpoint has none "
+                             "(retrain with a critic, or use protocol 'data')")
+        self.model, self.critic, self.config = model, critic, config
+        self.radius = float(critic.hop) * config.radius
+        self.nodes = self._hallucinate()
+        self.tree = cKDTree(self.nodes[:, :2])
+        pairs = self.tree.query_pairs(self.radius, output_type="ndarray")
+        pairs = np.concatenate([pairs, pairs[:, ::-1]])
+        ok = self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
+        self.edges = pairs[ok]
+        n = len(self.nodes)
+        length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
+        self._length = length + 1e-9
+        self._graph = coo_matrix((self._length, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
+
+    @torch.no_grad()
+    def _hallucinate(self) -> np.ndarray:
+        model, cfg = self.model, self.config
+        gen = torch.Generator().manual_seed(cfg.seed)
+        half = cfg.n_nodes // 2
+        latent = model.latent
+        if latent.discrete and model.config.variant == "causal" and cfg.uniform_transitions:
+            # every transition T allows, in equal numbers: a rare transition (through a tunnel) is as well
+            # represented as a common one, where sampling s' ~ T(s'|s) would almost never draw it
+            allowed = torch.nonzero(latent.transition_matrix() > cfg.min_transition)
+            pick = allowed[torch.arange(half) % len(allowed)]
+            codes = latent.state_codes()
+            s, s_next = codes[pick[:, 0]], codes[pick[:, 1]]
+        elif latent.discrete:
+            s = latent.state_codes()[torch.arange(half) % latent.num_states]
+            s_next = (latent.sample_next(s, 1e-2, generator=gen) if model.config.variant == "causal"
+                      else latent.sample_prior(half, gen))
+        else:
+            s, s_next = latent.sample_prior(half, gen), latent.sample_prior(half, gen)
+        z = cfg.noise_scale * model.noise(half, gen)
+        o, o_next = model.generator(z, s, s_next)
+        out = [o, o_next]
+        for _ in range(cfg.chain_steps):
+            out.append(model.generator.step(z, out[-1], s, s_next))
+        nodes = torch.cat([model.from_net(x) for x in out]).double().numpy()
+        flags = self.critic.one_way.numpy()
+        if flags.any():  # a one-way flag (the key) is off or on: G's value rounded to the nearer of the two
+            high = self.critic.high.double().numpy()
+            nodes[:, flags] = np.where(nodes[:, flags] > high[flags] / 2, high[flags], 0.0)
+        lo, hi = self.critic.low.double().numpy(), self.critic.high.double().numpy()
+        inside = np.all((nodes[:, :2] >= lo[:2]) & (nodes[:, :2] <= hi[:2]), axis=1)  # the data's extent
+        return nodes[inside]
+
+    def _accept(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.critic.probability(a, b, spacing=self.config.spacing) > self.config.threshold
+
+    def _links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
+        near = self.tree.query_ball_point(points[:, :2], self.radius)
+        p = np.repeat(np.arange(len(points)), [len(x) for x in near])
+        q = np.fromiter((k for x in near for k in x), dtype=np.int64, count=len(p))
+        a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
+        ok = self._accept(a, b)
+        p, q = p[ok], q[ok]
+        return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
+
+    def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
+        """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
+        starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
+        goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
+        n, q = len(self.nodes), len(starts)
+        direct = (np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius) & self._accept(starts, goals)
+        # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
+        sp, sn, sl = self._links(starts, outgoing=True)
+        gp, gn, gl = self._links(goals, outgoing=False)
+        rows = np.concatenate([self.edges[:, 0], n + sp, gn])
+        cols = np.concatenate([self.edges[:, 1], sn, n + q + gp])
+        w = np.concatenate([self._length, sl, gl])
+        graph = coo_matrix((w, (rows, cols)), shape=(n + 2 * q, n + 2 * q)).tocsr()
+        todo = np.flatnonzero(~direct)
+        plans: list[np.ndarray | None] = [None] * q
+        for i in np.flatnonzero(direct):
+            plans[i] = np.stack([starts[i], goals[i]])
+        if len(todo) == 0:
+            return plans
+        dist, pred = dijkstra(graph, directed=True, indices=n + todo, return_predecessors=True)
+        for row, i in enumerate(todo):
+            target = n + q + i
+            if not np.isfinite(dist[row, target]):
+                continue
+            path, k = [], int(pred[row, target])
+            while k != n + i:
+                path.append(k)
+                k = int(pred[row, k])
+            plans[i] = np.concatenate([starts[i:i + 1], self.nodes[path[::-1]], goals[i:i + 1]])
+        return plans
