@@ -1,7 +1,7 @@
 """Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
 
-Protocols (`protocol`, see `protocol_options`): "imagined" plans with the trained networks only; "data" may also
-read the training data (the data graph, the routes and edges decoders). A protocol sets the default graph and
+Protocols (`protocol`, `cigan.protocols`; defaults in `protocol_options`): "imagined" plans with the trained
+networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol sets the default graph and
 decoder; any option given explicitly overrides it, and the imagined protocol refuses options that read data.
 
 Planning graph (discrete latents):
@@ -38,10 +38,10 @@ from cigan.model.config import TrainConfig
 from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder, RouteTables
+from cigan.protocols import PROTOCOLS, check_protocol
 
 GRAPHS = ("data", "model")
 DECODERS = ("edges", "routes", "generator", "sequential")
-PROTOCOLS = ("imagined", "data")
 DATA_GRAPHS = ("data",)
 DATA_DECODERS = ("routes", "edges")
 """The graph and decoders that read the training data, refused by the imagined protocol."""
@@ -55,11 +55,8 @@ __all__ = ["CausalInfoGAN", "PlanningTables", "protocol_options", "straddling_sh
 def protocol_options(protocol: str) -> dict[str, str]:
     """The planning options a protocol plans with unless given: "data" → the Q-label data graph and the routes
     decoder; "imagined" → T's graph and generated waypoints."""
-    if protocol == "data":
-        return {"graph": "data", "decoder": "routes"}
-    if protocol == "imagined":
-        return {"graph": "model", "decoder": "generator"}
-    raise CiganError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    return {"data": {"graph": "data", "decoder": "routes"},
+            "imagined": {"graph": "model", "decoder": "generator"}}[check_protocol(protocol)]
 
 
 def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:

@@ -36,9 +36,13 @@ class Evaluate:
     """tunnels, door-key, rescaled-door-key, or maze:PATH."""
     method: str
     """cigan (Causal InfoGAN, best of 3 restarts on dev), cigan-paper (the paper's recipe as written), infogan,
-    kmeans, temporal-kmeans, spectral, or a reference: no-plan, straight, reachable-straight."""
+    kmeans, temporal-kmeans, spectral, replay-graph (Dijkstra over the training observations, no learning), or a
+    reference: no-plan, straight, reachable-straight."""
     seeds: int = 3
     """Number of training seeds (0 .. seeds-1); each seed has its own training data."""
+    protocol: str = "data"
+    """imagined (plans from the model alone: Causal InfoGAN's T and G, the baselines' centroids) or data (may read
+    the training data: data graph, routes through real observations, the replay graph)."""
     out: Path | None = None
     """Write the results as JSON here."""
     save_plans: bool = False
@@ -46,15 +50,15 @@ class Evaluate:
 
     def run(self) -> None:
         from cigan.domains import make_domain
-        from cigan.evaluation import evaluate, format_table, method_spec
+        from cigan.evaluation import evaluate, format_table, method_options
 
         domain = make_domain(self.domain)
-        method_spec(self.method)
+        method_options(self.method, self.protocol)
         if self.seeds < 1:
             raise CiganError(f"--seeds must be at least 1, got {self.seeds}")
         if self.out is not None and not self.out.parent.is_dir():
             raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
-        result = evaluate(domain, self.method, self.seeds, save_plans=self.save_plans)
+        result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
         print(format_table(result))
         if self.out is not None:
             from cigan.io import write_json
@@ -70,7 +74,8 @@ class Plan:
     domain: str
     """tunnels, door-key, rescaled-door-key, or maze:PATH."""
     method: str
-    """kmeans, temporal-kmeans, spectral, or a reference (no-plan, straight, reachable-straight)."""
+    """cigan, kmeans, temporal-kmeans, spectral, replay-graph, or a reference (no-plan, straight,
+    reachable-straight)."""
     start: str
     """X,Y (or X,Y,KEY on door-key domains; KEY is 0 or the key scale)."""
     goal: str
@@ -81,17 +86,20 @@ class Plan:
     """Clusters for the clustering baselines; by default the value chosen on dev for this seed."""
     checkpoint: Path | None = None
     """Causal InfoGAN checkpoint folder (default: assets/models/DOMAIN-cigan if shipped, else train one)."""
+    protocol: str = "data"
+    """imagined or data (see `cigan evaluate --help`)."""
     json: bool = False
-    """Print JSON: {"plan": [[x, y(, key)], ...] | null, "feasible": bool, "reason": str}."""
+    """Print JSON: {"plan": [[x, y(, key)], ...] | null, "feasible": bool, "reason": str, "protocol": str}."""
 
     def run(self) -> None:
         from cigan.data import Dataset
         from cigan.domains import make_domain
-        from cigan.evaluation import evaluation_set, method_spec
+        from cigan.evaluation import evaluation_set, method_options, method_spec
         from cigan.evaluation.metrics import score
 
         domain = make_domain(self.domain)
         spec = method_spec(self.method)
+        options = method_options(self.method, self.protocol)
         start = domain.check_observation(parse_point(self.start, "--start"), "start")
         goal = domain.check_observation(parse_point(self.goal, "--goal"), "goal")
         data = Dataset.generate(domain, self.seed)
@@ -101,7 +109,8 @@ class Plan:
 
             shipped = ASSETS / "models" / f"{domain.name.replace('maze:', '')}-cigan"
             ckpt = self.checkpoint or (shipped if (shipped / "config.json").exists() else None)
-            model = CausalInfoGAN.load(ckpt, domain) if ckpt else CausalInfoGAN(domain, seed=self.seed).fit(data)
+            model = CausalInfoGAN.load(ckpt, domain, **options) if ckpt else \
+                CausalInfoGAN(domain, seed=self.seed, **options).fit(data)
             self._report(domain, model, start, goal, {"checkpoint": str(ckpt) if ckpt else None})
             return
         candidates = spec.grid
@@ -109,7 +118,7 @@ class Plan:
             if self.n_clusters < 1:
                 raise CiganError(f"--n-clusters must be at least 1, got {self.n_clusters}")
             candidates = [{"n_clusters": self.n_clusters}] if "n_clusters" in spec.grid[0] else spec.grid
-        models = [spec.make(domain, seed=self.seed, **p).fit(data) for p in candidates]
+        models = [spec.make(domain, seed=self.seed, **p, **options).fit(data) for p in candidates]
         if len(models) > 1:
             dev = evaluation_set(domain, "dev")
             scores = [score(domain, dev, m.plan_observations(dev.starts, dev.goals))[0]["feasibility"] for m in models]
@@ -122,11 +131,13 @@ class Plan:
         plan = model.plan_observations(start[None], goal[None])[0]
         verdict = domain.check_plans(start[None], goal[None], [plan])[0]
         out = {"plan": None if plan is None else plan.tolist(), "feasible": bool(verdict.feasible),
-               "reason": verdict.reason, "length": None if plan is None else verdict.length, "params": params}
+               "reason": verdict.reason, "length": None if plan is None else verdict.length, "params": params,
+               "protocol": self.protocol}
         if self.json:
             print(json.dumps(out))
         else:
-            print(f"{self.method} ({params or 'no hyper-parameters'}) from {start.tolist()} to {goal.tolist()}:")
+            print(f"{self.method} ({params or 'no hyper-parameters'}, {self.protocol} protocol) from {start.tolist()} "
+                  f"to {goal.tolist()}:")
             print("  no plan" if plan is None else "  " + " → ".join(
                 "(" + ", ".join(f"{v:.3f}" for v in w) + ")" for w in plan))
             print(f"  oracle: {verdict.reason}")

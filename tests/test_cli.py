@@ -202,3 +202,41 @@ def test_plan_with_a_checkpoint_of_another_domain_is_a_user_error(capsys, tmp_pa
     capsys.readouterr()
     assert_user_error(capsys, ["plan", "--domain", "door-key", "--method", "cigan", "--checkpoint", str(out),
                                "--start", "0.5,0.5,0", "--goal", "0.5,0.6,0"], "tunnels")
+
+
+# ============================================================================ protocols
+def test_evaluate_records_the_protocol(capsys, tmp_path):
+    path = tmp_path / "r.json"
+    assert main(["evaluate", "--domain", "tunnels", "--method", "no-plan", "--seeds", "1", "--protocol", "imagined",
+                 "--out", str(path)]) == 0
+    assert "imagined protocol" in capsys.readouterr().out
+    assert json.loads(path.read_text())["protocol"] == "imagined"
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["evaluate", "--domain", "tunnels", "--method", "replay-graph", "--protocol", "imagined"],
+     ["replay-graph", "imagined", "--protocol data"]),
+    (["evaluate", "--domain", "tunnels", "--method", "kmeans", "--protocol", "dreamt"], ["protocol", "dreamt"]),
+    (PLAN + ["--start", "0.5,0.5", "--goal", "0.6,0.6", "--protocol", "dreamt"], ["protocol", "dreamt"]),
+])
+def test_an_unknown_or_impossible_protocol_exits_2(capsys, argv, words):
+    assert_user_error(capsys, argv, *words)
+
+
+def test_plan_with_the_replay_graph(capsys):
+    out = run_plan_json(capsys, ["plan", "--domain", "tunnels", "--method", "replay-graph", "--start", "0.5,0.5",
+                                 "--goal", "-0.5,0.5"])
+    assert out["protocol"] == "data" and out["feasible"] is True and out["plan"][0] == [0.5, 0.5]
+    out = run_plan_json(capsys, ["plan", "--domain", "tunnels", "--method", "replay-graph", "--start", "0.5,0.5",
+                                 "--goal", "0.5,-0.5"])
+    assert out["plan"] is None and out["feasible"] is True  # the other room: "no plan" is right
+
+
+def test_what_each_protocol_means_per_method():
+    from cigan.evaluation import method_options
+
+    assert method_options("kmeans", "imagined") == {"decoder": "centroids"}
+    assert method_options("spectral", "data") == {"decoder": "routes"}
+    assert method_options("cigan", "imagined") == {"protocol": "imagined"}
+    assert method_options("infogan", "data") == {"protocol": "data"}
+    assert method_options("reachable-straight", "imagined") == {} == method_options("no-plan", "data")

@@ -9,7 +9,7 @@ from tqdm import tqdm
 
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
-from cigan.evaluation.methods import method_spec
+from cigan.evaluation.methods import method_options, method_spec
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 
@@ -19,11 +19,13 @@ def _mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
     return (float(np.mean(v)), float(np.std(v))) if v else (None, None)
 
 
-def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: bool = False,
+def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str = "data", save_plans: bool = False,
              progress: bool = True) -> dict:
-    """Fit `method` once per (seed, candidate), pick the candidate with the best mean dev feasibility, and
-    score every seed's model of that candidate on the test pairs. Returns a JSON-ready dict."""
+    """Fit `method` once per (seed, candidate) under `protocol` ("imagined" or "data", see `cigan.protocols`),
+    pick the candidate with the best mean dev feasibility, and score every seed's model of that candidate on the
+    test pairs. Returns a JSON-ready dict."""
     spec = method_spec(method)
+    options = method_options(method, protocol)
     dev, test = evaluation_set(domain, "dev"), evaluation_set(domain, "test")
     seed_list = list(range(seeds)) if spec.seeded else [0]
     models, fit_time, dev_scores = {}, {}, {}
@@ -33,7 +35,7 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: b
         data = Dataset.generate(domain, seed)
         for c, params in enumerate(spec.grid):
             t0 = time.perf_counter()
-            model = spec.make(domain, seed=seed, **params).fit(data)
+            model = spec.make(domain, seed=seed, **params, **options).fit(data)
             fit_time[seed, c] = time.perf_counter() - t0
             models[seed, c] = model
             dev_scores[seed, c] = score(domain, dev, model.plan_observations(dev.starts, dev.goals))[0]["feasibility"]
@@ -59,8 +61,8 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: b
                                "feasible": v.feasible, "reason": v.reason}
                               for s, g, p, v in zip(test.starts, test.goals, plans, verdicts)]
         per_seed.append(entry)
-    result = {"domain": domain.name, "method": method, "split": "test", "selected": spec.grid[best],
-              "selected_on": "dev", "n_seeds": len(seed_list), "dev_sweep": dev_sweep}
+    result = {"domain": domain.name, "method": method, "protocol": protocol, "split": "test",
+              "selected": spec.grid[best], "selected_on": "dev", "n_seeds": len(seed_list), "dev_sweep": dev_sweep}
     for key in ("feasibility", "reach_rate", "no_plan_correct", "unreachable_detected", "path_length_ratio"):
         result[f"{key}_mean"], result[f"{key}_std"] = _mean_std([e[key] for e in per_seed])
     result["seeds"] = per_seed
@@ -68,18 +70,21 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, save_plans: b
 
 
 def format_table(result: dict) -> str:
-    """The table `cigan evaluate` prints: every seed, then mean ± std, then the dev sweep."""
+    """The table `cigan evaluate` prints: every seed (with its fit time and the time of its 400 test plans), then
+    mean ± std, then the dev sweep."""
 
     def pct(x):
         return "   -  " if x is None else f"{100 * x:5.1f}%"
 
-    lines = [f"{result['method']} on {result['domain']} — test split, {result['n_seeds']} seed(s), "
-             f"selected on dev: {result['selected'] or 'no hyper-parameters'}",
-             f"{'seed':>6} {'feasible':>9} {'reach':>7} {'no-plan ok':>11} {'unreach→∅':>10} {'len ratio':>10}"]
+    lines = [f"{result['method']} on {result['domain']} — {result['protocol']} protocol, test split, "
+             f"{result['n_seeds']} seed(s), selected on dev: {result['selected'] or 'no hyper-parameters'}",
+             f"{'seed':>6} {'feasible':>9} {'reach':>7} {'no-plan ok':>11} {'unreach→∅':>10} {'len ratio':>10} "
+             f"{'fit s':>8} {'plan s':>8}"]
     for e in result["seeds"]:
         ratio = "-" if e["path_length_ratio"] is None else f"{e['path_length_ratio']:.3f}"
         lines.append(f"{e['seed']:>6} {pct(e['feasibility']):>9} {pct(e['reach_rate']):>7} "
-                     f"{pct(e['no_plan_correct']):>11} {pct(e['unreachable_detected']):>10} {ratio:>10}")
+                     f"{pct(e['no_plan_correct']):>11} {pct(e['unreachable_detected']):>10} {ratio:>10} "
+                     f"{e['fit_time_s']:>8.1f} {e['plan_time_s']:>8.1f}")
     m, s = result["feasibility_mean"], result["feasibility_std"]
     lines.append(f"{'mean':>6} {100 * m:5.1f}% ± {100 * s:.1f}")
     if len(result["dev_sweep"]) > 1:

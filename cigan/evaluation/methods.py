@@ -1,13 +1,15 @@
-"""The methods `cigan evaluate` and `cigan plan` know, with the hyper-parameter grid each is tuned over on dev."""
+"""The methods `cigan evaluate` and `cigan plan` know: the hyper-parameter grid each is tuned over on dev, and the
+constructor options each runs with under each planning protocol (`cigan.protocols`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Callable
 
-from cigan.baselines import KMeansAbstraction, SpectralAbstraction, TemporalKMeansAbstraction
+from cigan.baselines import KMeansAbstraction, ReplayGraph, SpectralAbstraction, TemporalKMeansAbstraction
 from cigan.errors import CiganError
 from cigan.evaluation.references import NoPlan, ReachableStraight, Straight
+from cigan.protocols import PROTOCOLS, check_protocol
 
 CLUSTER_COUNTS = [8, 16, 32, 64, 128, 256]
 
@@ -20,6 +22,9 @@ class MethodSpec:
     """Candidate hyper-parameters, chosen on dev."""
     seeded: bool = True
     """False for deterministic references: one run stands for every seed."""
+    protocols: dict[str, dict] | None = None
+    """Constructor options per protocol; a protocol missing here is one the method cannot plan in. None: the
+    method reads nothing at plan time that a protocol governs (the trivial references), so any protocol."""
 
 
 def _causal_infogan(domain, seed: int = 0, **params):
@@ -51,19 +56,34 @@ def _infogan(domain, seed: int = 0, **params):
     return _causal_infogan(domain, seed=seed, **{"variant": "infogan", **params})
 
 
+def _replay_graph(domain, seed: int = 0, **params):
+    """The replay graph; it learns nothing, so the seed only chooses its data."""
+    return ReplayGraph(domain, **params)
+
+
+GENERATIVE_PROTOCOLS = {p: {"protocol": p} for p in PROTOCOLS}
+"""Causal InfoGAN and InfoGAN take the protocol itself (CausalInfoGAN(protocol=...))."""
+CLUSTER_PROTOCOLS = {"imagined": {"decoder": "centroids"}, "data": {"decoder": "routes"}}
+"""The clustering baselines: centroid plans in the imagined protocol (their abstract graph is counted from the
+data at fit time), routes through the training observations in the data protocol."""
+CLUSTER_GRID = [{"n_clusters": k} for k in CLUSTER_COUNTS]
+
 METHODS: dict[str, MethodSpec] = {
-    "cigan": MethodSpec(_causal_infogan),
-    "cigan-paper": MethodSpec(_paper_faithful),
-    "infogan": MethodSpec(_infogan),
-    "kmeans": MethodSpec(KMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
-    "temporal-kmeans": MethodSpec(TemporalKMeansAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
-    "spectral": MethodSpec(SpectralAbstraction, [{"n_clusters": k} for k in CLUSTER_COUNTS]),
+    "cigan": MethodSpec(_causal_infogan, protocols=GENERATIVE_PROTOCOLS),
+    "cigan-paper": MethodSpec(_paper_faithful, protocols=GENERATIVE_PROTOCOLS),
+    "infogan": MethodSpec(_infogan, protocols=GENERATIVE_PROTOCOLS),
+    "kmeans": MethodSpec(KMeansAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),
+    "temporal-kmeans": MethodSpec(TemporalKMeansAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),
+    "spectral": MethodSpec(SpectralAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),
+    "replay-graph": MethodSpec(_replay_graph, protocols={"data": {}}),
     "no-plan": MethodSpec(NoPlan, seeded=False),
     "straight": MethodSpec(Straight, seeded=False),
     "reachable-straight": MethodSpec(ReachableStraight, seeded=False),
 }
 BASELINES = ("kmeans", "temporal-kmeans", "spectral")
 GENERATIVE = ("cigan", "cigan-paper", "infogan")
+DATA_REFERENCES = ("replay-graph",)
+"""References that plan over the training data itself (data protocol only)."""
 REFERENCES = ("no-plan", "straight", "reachable-straight")
 
 
@@ -71,3 +91,15 @@ def method_spec(name: str) -> MethodSpec:
     if name not in METHODS:
         raise CiganError(f"unknown method {name!r}, expected one of {', '.join(METHODS)}")
     return METHODS[name]
+
+
+def method_options(name: str, protocol: str) -> dict:
+    """The constructor options method `name` runs with under `protocol`; CiganError if it cannot plan in it."""
+    spec = method_spec(name)
+    check_protocol(protocol)
+    if spec.protocols is None:
+        return {}
+    if protocol not in spec.protocols:
+        raise CiganError(f"method {name!r} has no {protocol!r} protocol: it plans over the training data (use "
+                         f"--protocol {' or '.join(spec.protocols)})")
+    return dict(spec.protocols[protocol])
