@@ -36,7 +36,12 @@ from explorer.scores import REPO, Score, load_scores
 
 ASSETS = REPO / "assets"
 BASELINES = ("kmeans", "temporal-kmeans", "spectral")
-BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral"}
+BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral",
+                   "replay-graph": "replay graph (no learning)"}
+DATA_REFERENCES = ("replay-graph",)
+"""Planners over the training observations themselves (cigan.evaluation.DATA_REFERENCES, data protocol only). Not
+offered by `methods` yet: the views draw one colour, node and one-hot latent column per abstract state, and the
+replay graph's states are its 10⁵ training observations."""
 DEFAULT_CLUSTERS = 64
 CIGAN_PREFIX = "cigan:"
 DECODERS = ("routes", "edges", "generator", "sequential")
