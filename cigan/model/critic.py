@@ -71,7 +71,9 @@ class ReachabilityCritic(nn.Module):
         self.register_buffer("freqs", freqs)
         self.register_buffer("scale", torch.ones(obs_dim))
         self.register_buffer("one_way", torch.zeros(obs_dim, dtype=torch.bool))
-        """Dimensions the data only ever changes in one direction (door-key's key)."""
+        """Dimensions the data only ever changes in one direction (door-key's key) ..."""
+        self.register_buffer("one_way_sign", torch.zeros(obs_dim))
+        """... and that direction (+1: only ever increases)."""
         self.register_buffer("hop", torch.tensor(0.1))
         """The hop radius for planning (CriticConfig.hop_quantile of the real move lengths)."""
         self.register_buffer("low", -torch.ones(obs_dim))
@@ -80,7 +82,8 @@ class ReachabilityCritic(nn.Module):
         h = config.hidden
         self.field = nn.Sequential(nn.Linear(2 * freqs.shape[1] + obs_dim, h), nn.ReLU(), nn.Linear(h, h),
                                    nn.ReLU(), nn.Linear(h, 1))
-        self.change = nn.Sequential(nn.Linear(obs_dim, 32), nn.ReLU(), nn.Linear(32, 1))
+        self.change = nn.Sequential(nn.Linear(2 * obs_dim, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(),
+                                    nn.Linear(64, 1))
 
     def point(self, x: Tensor) -> Tensor:
         """g(p) for points (..., obs_dim) in network units."""
@@ -97,11 +100,15 @@ class ReachabilityCritic(nn.Module):
         flags = torch.where(first, a[:, None, 2:], b[:, None, 2:])
         pts = torch.cat([pts[..., :2], flags], -1)
         logit = -torch.logsumexp(-SOFTMIN_SHARPNESS * self.point(pts), 1) / SOFTMIN_SHARPNESS
-        if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h(b)
-            changed = ((b - a).abs()[:, self.one_way] > 1e-6).any(1)
-            h = self.change(b).squeeze(-1)
+        if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h(a, b) ...
+            step = (b - a)[:, self.one_way]
+            changed = (step.abs() > 1e-6).any(1)
+            h = self.change(torch.cat([a, b], 1)).squeeze(-1)
             both = torch.stack([logit, h], 1)
             logit = torch.where(changed, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS, logit)
+            # ... and a change against the data's direction (dropping the key) never happens
+            backwards = (step * self.one_way_sign[self.one_way] < -1e-6).any(1)
+            logit = torch.where(backwards, torch.full_like(logit, -30.0), logit)
         return logit
 
     @torch.no_grad()
@@ -127,7 +134,7 @@ class ReachabilityCritic(nn.Module):
 
 
 def _one_step_moves(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(starts, ends, one_way mask) of the real one-step moves, each taken both ways unless it changes a
+    """(starts, ends, one-way direction per dimension: +1/-1, 0 for two-way) of the real one-step moves, each taken both ways unless it changes a
     dimension that the data only ever changes in one direction."""
     d = trajectories.shape[-1]
     a = trajectories[:, :-1].reshape(-1, d)
@@ -135,8 +142,9 @@ def _one_step_moves(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     delta = b - a
     one_way = (delta > 0).any(0) != (delta < 0).any(0)
     one_way[:2] = False  # positions always move both ways
+    sign = np.where(one_way, np.where((delta > 0).any(0), 1.0, -1.0), 0.0)
     back = ~(np.abs(delta[:, one_way]) > 0).any(1)
-    return np.concatenate([a, b[back]]), np.concatenate([b, a[back]]), one_way
+    return np.concatenate([a, b[back]]), np.concatenate([b, a[back]]), sign
 
 
 def fit_critic(trajectories: np.ndarray, scale: np.ndarray | Tensor, config: CriticConfig | None = None, *,
@@ -147,9 +155,10 @@ def fit_critic(trajectories: np.ndarray, scale: np.ndarray | Tensor, config: Cri
     trajectories = np.asarray(trajectories, dtype=np.float32)
     d = trajectories.shape[-1]
     critic = ReachabilityCritic(d, config, seed=seed)
-    a, b, one_way = _one_step_moves(trajectories)
+    a, b, sign = _one_step_moves(trajectories)
     critic.scale.copy_(torch.as_tensor(np.asarray(scale, dtype=np.float32)).reshape(d))
-    critic.one_way.copy_(torch.as_tensor(one_way))
+    critic.one_way.copy_(torch.as_tensor(sign != 0))
+    critic.one_way_sign.copy_(torch.as_tensor(sign, dtype=torch.float32))
     hop = float(np.quantile(np.linalg.norm((b - a)[:, :2], axis=1), config.hop_quantile))
     critic.hop.fill_(hop)
     critic.low.copy_(torch.as_tensor(trajectories.reshape(-1, d).min(0)))

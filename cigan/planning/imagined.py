@@ -35,6 +35,8 @@ class ImaginedConfig:
     """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0)."""
     radius: float = 1.0
     """Nodes are linked up to this many hop radii apart."""
+    neighbours: int = 32
+    """... and only to their this many nearest nodes (the hop radius of door-key holds thousands)."""
     spacing: float = 0.005
     """The critic checks points along a hop at most this far apart (a quarter of the thinnest wall)."""
     uniform_transitions: bool = False
@@ -43,6 +45,9 @@ class ImaginedConfig:
     pairs' nodes made hops the critic wrongly accepted (infeasible plans instead of "no plan")."""
     min_transition: float = 1e-3
     """See `uniform_transitions`."""
+    nodes: str = "generator"
+    """"generator": G's samples (the imagined protocol); "uniform": uniform random points over the data's extent
+    — a control that asks how much of the planning the critic does alone."""
     noise_scale: float = 1.0
     """The noise z of the hallucinated nodes is drawn from N(0, noise_scale²): above 1 it reaches the edges of
     each state's region, which a GAN's samples leave thin."""
@@ -66,8 +71,8 @@ class HallucinatedGraph:
         self.radius = float(critic.hop) * config.radius
         self.nodes = self._hallucinate()
         self.tree = cKDTree(self.nodes[:, :2])
-        pairs = self.tree.query_pairs(self.radius, output_type="ndarray")
-        pairs = np.concatenate([pairs, pairs[:, ::-1]])
+        pairs = self._near(self.nodes, exclude_self=True)
+        pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
         ok = self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
         self.edges = pairs[ok]
         n = len(self.nodes)
@@ -80,6 +85,12 @@ class HallucinatedGraph:
         model, cfg = self.model, self.config
         gen = torch.Generator().manual_seed(cfg.seed)
         half = cfg.n_nodes // 2
+        lo, hi = self.critic.low.double().numpy(), self.critic.high.double().numpy()
+        if cfg.nodes == "uniform":
+            u = torch.rand(cfg.n_nodes, len(lo), generator=gen, dtype=torch.float64).numpy()
+            nodes = lo + u * (hi - lo)
+            nodes[:, 2:] = np.where(u[:, 2:] > 0.5, hi[2:], 0.0)
+            return nodes
         latent = model.latent
         if latent.discrete and model.config.variant == "causal" and cfg.uniform_transitions:
             # every transition T allows, in equal numbers: a rare transition (through a tunnel) is as well
@@ -104,18 +115,23 @@ class HallucinatedGraph:
         if flags.any():  # a one-way flag (the key) is off or on: G's value rounded to the nearer of the two
             high = self.critic.high.double().numpy()
             nodes[:, flags] = np.where(nodes[:, flags] > high[flags] / 2, high[flags], 0.0)
-        lo, hi = self.critic.low.double().numpy(), self.critic.high.double().numpy()
         inside = np.all((nodes[:, :2] >= lo[:2]) & (nodes[:, :2] <= hi[:2]), axis=1)  # the data's extent
         return nodes[inside]
 
     def _accept(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.critic.probability(a, b, spacing=self.config.spacing) > self.config.threshold
 
+    def _near(self, points: np.ndarray, exclude_self: bool = False) -> np.ndarray:
+        """(point index, node index) pairs: each point's `neighbours` nearest nodes within the radius."""
+        k = self.config.neighbours + int(exclude_self)
+        dist, idx = self.tree.query(points[:, :2], k=min(k, len(self.nodes)), distance_upper_bound=self.radius)
+        p = np.broadcast_to(np.arange(len(points))[:, None], idx.shape)
+        keep = np.isfinite(dist) & ((p != idx) if exclude_self else True)
+        return np.stack([p[keep], idx[keep]], 1)
+
     def _links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
-        near = self.tree.query_ball_point(points[:, :2], self.radius)
-        p = np.repeat(np.arange(len(points)), [len(x) for x in near])
-        q = np.fromiter((k for x in near for k in x), dtype=np.int64, count=len(p))
+        p, q = self._near(points).T
         a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
         ok = self._accept(a, b)
         p, q = p[ok], q[ok]
