@@ -5,6 +5,9 @@ networks only; "data" may also read the training data (the data graph, the route
 decoder; any option given explicitly overrides it, and the imagined protocol refuses options that read data.
 
 Planning graph (discrete latents):
+  * graph="hallucinated" (the imagined protocol's default): no abstract graph search — a graph over observations
+    G hallucinates, hops accepted by the reachability critic (`cigan.planning.imagined.HallucinatedGraph`); every
+    waypoint is generated. Works for the continuous latent and for InfoGAN too (nodes from the prior's codes).
   * graph="model" (the paper, §4.3): T's transition matrix, edges where T(s'|s) > ε.
   * graph="data": P(s'|s) from counts of Q's hard labels on the real training pairs (pairs that stay in one state
     not counted unless `count_self`), edges where P > ε.
@@ -37,10 +40,11 @@ from cigan.model import checkpoint
 from cigan.model.config import TrainConfig
 from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
+from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder, RouteTables
 from cigan.protocols import PROTOCOLS, check_protocol
 
-GRAPHS = ("data", "model")
+GRAPHS = ("data", "model", "hallucinated")
 DECODERS = ("edges", "routes", "generator", "sequential")
 DATA_GRAPHS = ("data",)
 DATA_DECODERS = ("routes", "edges")
@@ -54,9 +58,9 @@ __all__ = ["CausalInfoGAN", "PlanningTables", "protocol_options", "straddling_sh
 
 def protocol_options(protocol: str) -> dict[str, str]:
     """The planning options a protocol plans with unless given: "data" → the Q-label data graph and the routes
-    decoder; "imagined" → T's graph and generated waypoints."""
+    decoder; "imagined" → the hallucinated graph (its waypoints are G's samples; `decoder` is not used)."""
     return {"data": {"graph": "data", "decoder": "routes"},
-            "imagined": {"graph": "model", "decoder": "generator"}}[check_protocol(protocol)]
+            "imagined": {"graph": "hallucinated", "decoder": "generator"}}[check_protocol(protocol)]
 
 
 def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:
@@ -180,7 +184,7 @@ class CausalInfoGAN(Abstraction):
             raise CiganError("give the seed as CausalInfoGAN(seed=...), not inside the training config")
         self.train_config = TrainConfig(seed=seed, **config).validate()
         if self.graph == "model" and self.train_config.variant != "causal":
-            hint = "the imagined protocol has no graph for it yet" if protocol == "imagined" else "use graph='data'"
+            hint = "use graph='hallucinated'" if protocol == "imagined" else "use graph='data'"
             raise CiganError(f"graph='model' needs a transition model; variant {self.train_config.variant!r} "
                              f"has none ({hint})")
 
@@ -256,7 +260,12 @@ class CausalInfoGAN(Abstraction):
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
                                                                  missing=self._imagine_state)
         self.graph_ = None
-        if model.latent.discrete:
+        self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
+        if self.graph == "hallucinated":
+            if model.critic is None:
+                raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
+                                 "without one (critic_iterations=0): retrain, or use protocol='data'")
+        elif model.latent.discrete:
             if self.graph == "data":
                 if tables is None:
                     raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint "
@@ -318,7 +327,11 @@ class CausalInfoGAN(Abstraction):
         return model.encode_codes(obs).double().numpy()
 
     def plan(self, s_start: np.ndarray, s_goal: np.ndarray) -> list[Sequence | None]:
+        """Abstract plans. With graph="hallucinated" there is no abstract search: each plan is just [start, goal]
+        and `decode` finds the route among G's samples (its waypoints are the plan)."""
         model = self._check_fitted()
+        if self.graph == "hallucinated":
+            return [[a, b] for a, b in zip(np.asarray(s_start).tolist(), np.asarray(s_goal).tolist())]
         if model.latent.discrete:
             return self.graph_.shortest_paths(s_start, s_goal)
         s_start, s_goal = np.atleast_2d(s_start), np.atleast_2d(s_goal)
@@ -328,6 +341,13 @@ class CausalInfoGAN(Abstraction):
     def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
         model = self._check_fitted()
         starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
+        if self.graph == "hallucinated":
+            todo = [i for i, p in enumerate(paths) if p is not None]
+            found = self.hallucinated().plan(starts[todo], goals[todo]) if todo else []
+            out = [None] * len(paths)
+            for i, plan in zip(todo, found):
+                out[i] = plan
+            return out
         if model.latent.discrete and self.decoder in DATA_DECODERS and self.routes_ is None:
             raise CiganError(f"decoder={self.decoder!r} needs the planning tables (fit, from_model, or a "
                              "checkpoint saved with them)")
@@ -349,6 +369,12 @@ class CausalInfoGAN(Abstraction):
                 mid = self._generate(codes, gen)
             out.append(np.concatenate([starts[i:i + 1], mid, goals[i:i + 1]]))
         return out
+
+    def hallucinated(self) -> HallucinatedGraph:
+        """The graph of the imagined protocol for this model (built once, then cached)."""
+        if self.hallucinated_ is None:
+            self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed))
+        return self.hallucinated_
 
     def _imagine_state(self, state: int) -> np.ndarray:
         """An observation of a state no training observation has (routes and edges decoders): G's first frame of
