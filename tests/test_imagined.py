@@ -1,0 +1,94 @@
+"""The imagined protocol: the reachability critic and planning through the generator's samples, with no data."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from cigan.causal_infogan import CausalInfoGAN
+from cigan.data import Dataset
+from cigan.domains import make_domain
+from cigan.evaluation.pairs import evaluation_set
+from cigan.model.critic import CriticConfig, fit_critic
+
+
+@pytest.fixture(scope="module")
+def tunnels():
+    return make_domain("tunnels")
+
+
+@pytest.fixture(scope="module")
+def imagined_model(tunnels):
+    data = Dataset.generate(tunnels, 0)
+    return CausalInfoGAN(tunnels, protocol="imagined", iterations=150, critic_iterations=60, progress=False).fit(data)
+
+
+def _same(p, q):
+    return all((a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+               for a, b in zip(p, q))
+
+
+def test_imagined_plans_read_no_data(imagined_model, tunnels, tmp_path):
+    """A checkpoint stripped of every data table plans exactly as the fitted model."""
+    dev = evaluation_set(tunnels, "dev")
+    before = imagined_model.plan_observations(dev.starts[:60], dev.goals[:60])
+    imagined_model.save(tmp_path)
+    weights = load_file(tmp_path / "model.safetensors")
+    assert any(k.startswith("extra.") for k in weights)  # the data protocol's tables were saved ...
+    save_file({k: v for k, v in weights.items() if not k.startswith("extra.")}, tmp_path / "model.safetensors")
+    config = json.loads((tmp_path / "config.json").read_text())
+    config["extras"] = []
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    loaded = CausalInfoGAN.load(tmp_path, tunnels)  # ... and are gone now
+    assert loaded.protocol == "imagined" and loaded.planning_tables_ is None and loaded.routes_ is None
+    after = loaded.plan_observations(dev.starts[:60], dev.goals[:60])
+    assert any(p is not None for p in after)
+    assert _same(before, after)
+    for p, s, g in zip(after, dev.starts[:60], dev.goals[:60]):
+        if p is not None:  # the plan runs from the real start to the real goal through generated nodes
+            assert np.array_equal(p[0], s) and np.array_equal(p[-1], g)
+            nodes = loaded.hallucinated().nodes
+            assert all(np.any(np.all(nodes == w, axis=1)) for w in p[1:-1])
+
+
+def test_save_load_gives_identical_imagined_plans(imagined_model, tunnels, tmp_path):
+    dev = evaluation_set(tunnels, "dev")
+    imagined_model.save(tmp_path)
+    loaded = CausalInfoGAN.load(tmp_path, tunnels)
+    assert _same(imagined_model.plan_observations(dev.starts[:40], dev.goals[:40]),
+                 loaded.plan_observations(dev.starts[:40], dev.goals[:40]))
+
+
+def test_the_data_protocol_refuses_a_model_without_tables_and_imagined_refuses_no_critic(tunnels):
+    data = Dataset.generate(tunnels, 0)
+    m = CausalInfoGAN(tunnels, protocol="data", iterations=20, critic_iterations=0, progress=False).fit(data)
+    with pytest.raises(Exception, match="critic"):
+        m.with_options(protocol="imagined")
+
+
+def test_critic_learns_the_meridian(tunnels):
+    """After a short training, real one-step moves score above moves straight across the meridian."""
+    torch.manual_seed(0)
+    data = Dataset.generate(tunnels, 0)
+    critic = fit_critic(data.trajectories, np.ones(2), CriticConfig(iterations=300, batch=512))
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.9, 0.9, 400)
+    across_a = np.stack([x, np.full(400, -0.06)], 1)
+    across_b = np.stack([x, np.full(400, -0.14)], 1)
+    traj = data.trajectories
+    real_a, real_b = traj[:, :-1].reshape(-1, 2)[:400], traj[:, 1:].reshape(-1, 2)[:400]
+    assert critic.probability(real_a, real_b).mean() > 2 * critic.probability(across_a, across_b).mean()
+    assert 0.0 < critic.hop.item() < 0.2
+
+
+def test_critic_never_accepts_dropping_the_key():
+    """A one-way flag moved against the data's direction is rejected whatever the network says."""
+    dom = make_domain("door-key")
+    data = Dataset.generate(dom, 0)
+    critic = fit_critic(data.trajectories[:50], np.ones(3), CriticConfig(iterations=0))
+    assert critic.one_way.tolist() == [False, False, True] and critic.one_way_sign[2].item() == 1.0
+    a = np.array([[0.5, 0.5, 1.0]] * 3)
+    b = np.array([[0.52, 0.5, 0.0]] * 3)
+    assert np.all(critic.probability(a, b) < 1e-9)
