@@ -36,7 +36,7 @@ from cigan.model.critic import CriticConfig, ReachabilityCritic, fit_critic
 from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, OneHotLatent
 from cigan.model.networks import Discriminator, Generator, Posterior
 
-__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs"]
+__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs", "attach_critic"]
 
 
 class CausalInfoGANModel(nn.Module):
@@ -188,11 +188,17 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
                       desc=f"cigan {config.latent} on {domain.name}")
     if model.critic is not None:  # the reachability critic, on the walks' one-step moves (its own short loop)
         t0 = time.perf_counter()
-        trained = fit_critic(data.trajectories, model.obs_scale, CriticConfig(iterations=config.critic_iterations),
-                             seed=config.seed)
-        model.critic.load_state_dict(trained.state_dict())
-        model.critic.eval()
+        attach_critic(model, data, config.critic_iterations)
         model.train_time_s = (model.train_time_s or 0.0) + time.perf_counter() - t0
+    return model
+
+
+def attach_critic(model: CausalInfoGANModel, data: Dataset, iterations: int) -> CausalInfoGANModel:
+    """Train the reachability critic on `data`'s walks and set it as `model.critic` (G, Q, T are untouched, so
+    the data protocol plans as before); also records `critic_iterations` in the model's config."""
+    model.critic = fit_critic(data.trajectories, model.obs_scale, CriticConfig(iterations=iterations),
+                              seed=model.config.seed)
+    model.config.critic_iterations = iterations
     return model
 
 
