@@ -28,8 +28,8 @@ class MethodSpec:
 
 
 def _causal_infogan(domain, seed: int = 0, **params):
-    """Causal InfoGAN with its defaults (binary latent, Q-label data graph, routes decoder); no training progress
-    bar inside the harness's own."""
+    """Causal InfoGAN with its defaults (binary latent; graph and decoder from the protocol, see
+    CausalInfoGAN(protocol=...)); no training progress bar inside the harness's own."""
     from cigan.causal_infogan import CausalInfoGAN  # imported here: torch costs seconds at start-up
 
     return CausalInfoGAN(domain, seed=seed, progress=False, **{"restarts": RESTARTS, **params})
