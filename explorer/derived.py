@@ -1,5 +1,9 @@
 """What the views draw for a fitted model, computed once per (domain, method) and shared by all tabs:
-the cluster map of each key layer, the latent view, the state centres and a sample of the training data."""
+the cluster map of each key layer, the latent view, the state centres and a sample of the training data.
+
+A method without abstract states (the replay graph, `explorer.registry.DATA_REFERENCES`: its "states" are the
+training observations) gets no cluster map, no centres and no latent nodes; its latent view is the observations
+themselves."""
 
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from explorer.colouring import cluster_raster
 from explorer.graph import n_states, state_centres
 from explorer.latent import LatentView, latent_view
 from explorer.layout import MapLayout
+from explorer.registry import DATA_REFERENCES
 
 RASTER = 128
 """Cluster-map resolution (cells per side); 128² encodes in ~0.2 s for k = 256 on two cores."""
@@ -31,6 +36,8 @@ class ModelViews:
     latent: LatentView
     centres: np.ndarray
     """(K, obs_dim) map position of each abstract state."""
+    abstract: bool = True
+    """False for a method without abstract states (no cluster map, graph or latent nodes to draw)."""
 
 
 def sample_data(observations: np.ndarray, n: int = DATA_POINTS, seed: int = 0) -> np.ndarray:
@@ -49,19 +56,21 @@ def _one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray) -> ModelViews:
+def model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray, abstract: bool = True
+                ) -> ModelViews:
     with _one_blas_thread():
-        return _model_views(domain, model, data_obs)
+        return _model_views(domain, model, data_obs, abstract)
 
 
-def _model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray) -> ModelViews:
+def _model_views(domain: PlanarDomain, model: Abstraction, data_obs: np.ndarray, abstract: bool) -> ModelViews:
     layout = MapLayout(domain)
-    k = n_states(model)
-    images = [cluster_raster(domain, model, layer.key, RASTER, k or None) for layer in layout.layers]
+    k = n_states(model) if abstract else 0
+    images = ([cluster_raster(domain, model, layer.key, RASTER, k or None) for layer in layout.layers]
+              if abstract else [])
     sample = sample_data(data_obs)
     lv = latent_view(model, sample, max_points=len(sample))
     centres = state_centres(model, sample) if k else np.zeros((0, domain.obs_dim))
-    return ModelViews(model, k, images, lv, centres)
+    return ModelViews(model, k, images, lv, centres, abstract)
 
 
 class ViewCache:
@@ -76,5 +85,5 @@ class ViewCache:
             lock = self._locks.setdefault(key, threading.Lock())
         with lock:  # one computation per key, even when two tabs ask at once
             if key not in self._views or self._views[key].model is not model:
-                self._views[key] = model_views(domain, model, data_obs)
+                self._views[key] = model_views(domain, model, data_obs, abstract=method not in DATA_REFERENCES)
             return self._views[key]

@@ -5,7 +5,9 @@ Embedding, by what the model exposes:
   * Causal InfoGAN: the posterior Q's parameters for each observation (bit logits, state logits or the code mean);
   * centroid baselines: soft assignments exp(-d²/2σ²) to every centroid (σ = median nearest-centroid distance),
     so points of neighbouring clusters sit near each other;
-  * anything else: the one-hot abstract state next to the observation.
+  * anything else: the one-hot abstract state next to the observation; for a model without a set of abstract
+    states (no transition graph: the replay graph, whose state is a training observation's index), the
+    observation itself.
 """
 
 from __future__ import annotations
@@ -32,7 +34,10 @@ def embed(model: Abstraction, obs: np.ndarray) -> np.ndarray:
     states = np.asarray(model.encode(obs))
     if states.ndim == 2:
         return states.astype(np.float64)
-    return np.concatenate([np.eye(max(n_states(model), int(states.max()) + 1))[states], obs], axis=1)
+    k = n_states(model)
+    if k == 0:
+        return obs
+    return np.concatenate([np.eye(max(k, int(states.max()) + 1))[states], obs], axis=1)
 
 
 @dataclass

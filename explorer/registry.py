@@ -4,11 +4,22 @@ Method ids:
   * "kmeans", "temporal-kmeans", "spectral": the clustering baselines, fitted on the domain's seed-0 data with
     the number of clusters chosen on dev (from `benchmarks/results`, else 64), cached on disk (see
     `explorer.fitcache`) so that a second launch is instant — or read from `assets/baselines` when shipped;
+  * "replay-graph": the no-learning reference (`cigan.baselines.ReplayGraph`: Dijkstra over every training
+    observation), data protocol only; it has no abstract states, so the views draw no cluster map, transition
+    graph or latent nodes for it (`explorer.derived.ModelViews.abstract`);
   * "cigan:PATH": a Causal InfoGAN checkpoint folder (any folder holding `config.json` + `model.safetensors`)
     found under `assets/` or the user's `--runs` folder, loaded with `CausalInfoGAN.load`
-    (`cigan.model.checkpoint`).
+    (`cigan.model.checkpoint`) in the data protocol (the views draw its Q-label graph).
 Models are shared by every browser tab; per-tab ε gives a shallow copy with its own planning graph, so no tab
 changes another's model.
+
+Planning protocols (`cigan.protocols`, the panel's "Planning protocol"): `planner(domain, method, model, protocol)`
+is the model each method plans with under a protocol, as `cigan.evaluation.methods.method_options` defines them —
+Causal InfoGAN `with_options(protocol=...)` ("imagined": through the observations G hallucinates, hops accepted by
+its critic; the graph is built in the background, a few seconds), the clustering baselines by their decoder
+("imagined": centroids, "data": routes through their labels of the training walks), the replay graph in "data"
+only. A planner that cannot exist (no critic, the replay graph imagined) is a failed future with a sentence for
+the panel.
 
 Domains and methods are looked up by name among those the registry offers (`domain_names`: the shipped ones and
 those given on the command line; `methods(domain)`): a name a client sends is never parsed as a path, so a tab
@@ -31,6 +42,7 @@ from cigan.data import Dataset
 from cigan.domains import PAPER_DOMAINS, PlanarDomain, make_domain
 from cigan.errors import CiganError
 from cigan.planning import TransitionGraph
+from cigan.protocols import check_protocol
 from explorer import fitcache
 from explorer.scores import REPO, Score, load_scores
 
@@ -39,9 +51,15 @@ BASELINES = ("kmeans", "temporal-kmeans", "spectral")
 BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral",
                    "replay-graph": "replay graph (no learning)"}
 DATA_REFERENCES = ("replay-graph",)
-"""Planners over the training observations themselves (cigan.evaluation.DATA_REFERENCES, data protocol only). Not
-offered by `methods` yet: the views draw one colour, node and one-hot latent column per abstract state, and the
-replay graph's states are its 10⁵ training observations."""
+"""Planners over the training observations themselves (cigan.evaluation.DATA_REFERENCES, data protocol only). Their
+"states" are the 10⁵ training observations, so the views draw no per-state colours, nodes or graph for them."""
+CLUSTER_DECODERS = {"imagined": "centroids", "data": "routes"}
+"""The clustering baselines' decoder under each protocol (cigan.evaluation.methods.CLUSTER_PROTOCOLS)."""
+NO_CRITIC = ("this checkpoint has no critic: retrain it with one (critic_iterations > 0, the default — e.g. "
+             "**Train Causal InfoGAN** below) to plan in the imagined protocol, or switch the protocol to data")
+"""The panel's note for a Causal InfoGAN without a reachability critic under the imagined protocol."""
+REPLAY_DATA_ONLY = ("the replay graph plans over the training observations themselves, so it exists only in the "
+                    "data protocol: switch the protocol to data")
 DEFAULT_CLUSTERS = 64
 CIGAN_PREFIX = "cigan:"
 DECODERS = ("routes", "edges", "generator", "sequential")
@@ -106,6 +124,11 @@ class ModelRegistry:
         self._models: dict[tuple[str, str], Future] = {}
         self._eps: dict[tuple, tuple[Abstraction, Abstraction]] = {}
         """Derived models (per-tab ε, decoder, best-of-K): key → (the model it was made from, the variant)."""
+        self._planners: dict[tuple, tuple[Abstraction, Future]] = {}
+        """(domain, method, protocol) → (the model it was made from, the future of its planner)."""
+        self.imagined_options: dict = {}
+        """ImaginedConfig fields for the imagined protocol's hallucinated graph (e.g. {"n_nodes": 600} in tests);
+        empty: the library's own (`CausalInfoGAN.hallucinated`)."""
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="explorer-fit")
 
     # ------------------------------------------------------------------ domains and methods
@@ -144,8 +167,9 @@ class ModelRegistry:
         return CIGAN_PREFIX + label
 
     def methods(self, domain_name: str) -> list[str]:
-        """Causal InfoGAN checkpoints of this domain first, then the baselines."""
-        return [CIGAN_PREFIX + c.label for c in self.checkpoints if c.domain == domain_name] + list(BASELINES)
+        """Causal InfoGAN checkpoints of this domain first, then the baselines, then the replay graph."""
+        return ([CIGAN_PREFIX + c.label for c in self.checkpoints if c.domain == domain_name] + list(BASELINES)
+                + list(DATA_REFERENCES))
 
     def default_pair(self, domain_name: str) -> tuple[str, str]:
         """(left, right): Causal InfoGAN beside K-means when a checkpoint exists, else K-means beside temporal
@@ -156,7 +180,7 @@ class ModelRegistry:
     def label(self, method: str, domain_name: str | None = None) -> str:
         if method.startswith(CIGAN_PREFIX):
             return f"Causal InfoGAN ({Path(method[len(CIGAN_PREFIX):]).name})"
-        k = self.clusters(domain_name, method) if domain_name else None
+        k = self.clusters(domain_name, method) if domain_name and method in BASELINES else None
         return BASELINE_LABELS.get(method, method) + ("" if k is None else f" (k={k})")
 
     def clusters(self, domain_name: str, method: str) -> int:
@@ -233,7 +257,7 @@ class ModelRegistry:
         graph = getattr(model, "graph_", None)
         if not isinstance(graph, TransitionGraph) or abs(graph.epsilon - epsilon) < 1e-12:
             return model
-        key = ("eps", domain_name, method, round(float(epsilon), 6))
+        key = ("eps", domain_name, method, getattr(model, "decoder", None), round(float(epsilon), 6))
 
         def make() -> Abstraction:
             clone = copy.copy(model)
@@ -262,6 +286,80 @@ class ModelRegistry:
         key = ("planning", domain_name, method, tuple(sorted(options.items())))
         return self._variant(key, model, lambda: model.with_options(**options))
 
+    # ------------------------------------------------------------------ planning protocols
+    def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str) -> Future:
+        """Future of the model `method` plans with under `protocol`, made from its fitted `model` (the one
+        `request` gives) and shared by every tab; per-tab ε, decoder and best-of-K go on top (`with_planning`).
+        A failed future (CiganError with a sentence for the panel) when the method has no such planner."""
+        check_protocol(protocol)
+        key = (domain_name, method, protocol)
+        with self._lock:
+            hit = self._planners.get(key)
+            if hit is not None and hit[0] is model:
+                return hit[1]
+        fut = self._make_planner(domain_name, method, model, protocol)
+        with self._lock:
+            hit = self._planners.get(key)
+            if hit is not None and hit[0] is model:  # another tab was quicker
+                fut.cancel()
+                return hit[1]
+            self._planners[key] = (model, fut)
+        return fut
+
+    def _make_planner(self, domain_name: str, method: str, model: Abstraction, protocol: str) -> Future:
+        if method in DATA_REFERENCES:
+            return _done(model) if protocol == "data" else _failed(CiganError(REPLAY_DATA_ONLY))
+        if callable(getattr(model, "with_options", None)):  # Causal InfoGAN
+            if protocol == "data":
+                try:
+                    return _done(model if model.protocol == "data" else model.with_options(protocol="data"))
+                except CiganError as e:
+                    return _failed(e)
+            if getattr(getattr(model, "model_", None), "critic", None) is None:
+                return _failed(CiganError(NO_CRITIC))
+            return self._pool.submit(self._imagined, model)
+        decoder = CLUSTER_DECODERS[protocol]
+        if getattr(model, "decoder", None) == decoder and (decoder != "routes" or model.routes_ is not None):
+            return _done(model)
+        return self._pool.submit(self._with_decoder, domain_name, method, model, decoder)
+
+    def _imagined(self, model: Abstraction) -> Abstraction:
+        """Causal InfoGAN in the imagined protocol, its hallucinated graph built (G's samples, critic-scored hops)."""
+        variant = model.with_options(protocol="imagined")
+        if self.imagined_options:
+            from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+
+            variant.hallucinated_ = HallucinatedGraph(variant.model_, ImaginedConfig(
+                **{"seed": variant.seed, **self.imagined_options}))
+        else:
+            variant.hallucinated()
+        return variant
+
+    def _with_decoder(self, domain_name: str, method: str, model: Abstraction, decoder: str) -> Abstraction:
+        """A clustering baseline decoding by `decoder`: a shallow copy; for "routes", with the routes decoder over
+        its labels of the training walks, as `fit(decoder="routes")` builds it. K-means and spectral label every
+        training observation by `encode` at fit time, so their labels are rebuilt from the fitted model; temporal
+        K-means labels them by their window, which a cached fit does not keep, so it is refitted (same seed, same
+        data: the same centroids)."""
+        clone = copy.copy(model)
+        clone.decoder = decoder
+        if decoder != "routes" or getattr(model, "routes_", None) is not None:
+            return clone
+        data = self.dataset(domain_name)
+        if method == "temporal-kmeans":
+            refit = fitcache.make(self.domain(domain_name), method, len(model.centroids_), self.seed)
+            refit.decoder = "routes"
+            return refit.fit(data)
+        from cigan.planning.routes import RoutesDecoder
+
+        labels = model._observation_labels(data)
+        i, t, t_next = data.index.T
+        clone.routes_ = RoutesDecoder.from_walks(labels, data.trajectories, len(model.centroids_),
+                                                 model.route_radius, pairs=(data.o, data.o_next, labels[i, t],
+                                                                            labels[i, t_next]),
+                                                 missing=model._centroid)
+        return clone
+
     def _variant(self, key: tuple, source: Abstraction, make) -> Abstraction:
         """Cached derived model; rebuilt when `source` is another object than the one it was made from (a
         reloaded checkpoint, or a live training snapshot)."""
@@ -278,6 +376,10 @@ class ModelRegistry:
         domain = self.domain(domain_name)
         if method.startswith(CIGAN_PREFIX):
             return self._load_checkpoint(domain, method[len(CIGAN_PREFIX):])
+        if method in DATA_REFERENCES:
+            from cigan.baselines import ReplayGraph
+
+            return ReplayGraph(domain).fit(self.dataset(domain_name))
         if method not in BASELINES:
             raise CiganError(f"unknown method {method!r}, expected one of {', '.join(self.methods(domain_name))}")
         k = self.clusters(domain_name, method)
@@ -299,7 +401,22 @@ class ModelRegistry:
         except ImportError as e:
             raise CiganError(f"cannot load checkpoint {label!r}: this cigan has no Causal InfoGAN loader "
                              f"(cigan.causal_infogan / cigan.model.checkpoint: {e})") from None
-        return CausalInfoGAN.load(match[0].path, domain)
+        try:  # the views draw the Q-label graph: load in the data protocol where the checkpoint has its tables
+            return CausalInfoGAN.load(match[0].path, domain, protocol="data")
+        except CiganError:
+            return CausalInfoGAN.load(match[0].path, domain)
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _done(value) -> Future:
+    f: Future = Future()
+    f.set_result(value)
+    return f
+
+
+def _failed(error: BaseException) -> Future:
+    f: Future = Future()
+    f.set_exception(error)
+    return f
