@@ -30,7 +30,7 @@ from explorer import fitcache, security
 from explorer.derived import ViewCache
 from explorer.layout import MapLayout
 from explorer.registry import ModelRegistry
-from explorer.session import SessionStore, TabState
+from explorer.session import DEFAULT_PROTOCOL, SessionStore, TabState
 from explorer.tabs import TabHost
 from explorer.view import ClientView
 
@@ -78,10 +78,12 @@ class Explorer(TabHost):
         return time.perf_counter() - self.t_launch
 
     def _prepare(self, method: str) -> None:
-        """Load or fit a default model and compute its cluster maps and latent view (shared by every tab)."""
+        """Load or fit a default model, compute its cluster maps and latent view, and make its planner for a new
+        tab's protocol (data: the baselines' routes decoder), all shared by every tab."""
         model = self.registry.get(self.domain_name, method)
         self.views.get(self.registry.domain(self.domain_name), method, model,
                        self.registry.sample(self.domain_name))
+        self.registry.planner(self.domain_name, method, model, DEFAULT_PROTOCOL).exception()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         guard = security.guard_gui(client)  # before any control exists: no value slips past it

@@ -1,4 +1,5 @@
-"""The panel's callbacks for one tab: domain and method pickers, ε, view toggles, cameras, clear, export, train.
+"""The panel's callbacks for one tab: domain and method pickers, planning protocol, ε, view toggles, cameras,
+clear, export, train.
 
 Kept apart from `explorer.view` (drawing and click handling) so each file has one job; every callback takes the
 tab's lock, because viser runs sync callbacks on a thread pool.
@@ -8,6 +9,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from cigan.errors import CiganError
+from cigan.protocols import check_protocol
 from explorer import export
 from explorer.panel import OWN_DECODER
 
@@ -45,6 +48,15 @@ def wire(view: "ClientView") -> None:
         def run() -> None:
             view.set_method(i, p.methods[i].value)
         return run
+
+    @muted
+    def protocol_changed() -> None:  # every map re-plans with its method's planner for the protocol
+        try:  # explorer.security let only an offered value through; checked again before it is used
+            protocol = check_protocol(p.protocol.value)
+        except CiganError as e:
+            view.show_rejected(str(e))
+            return
+        view.set_protocol(protocol)
 
     @muted
     def epsilon_changed() -> None:  # only the graphs and the plans depend on ε
@@ -96,6 +108,7 @@ def wire(view: "ClientView") -> None:
     p.domain.on_update(domain_changed)
     for i, dd in enumerate(p.methods):
         dd.on_update(method_changed(i))
+    p.protocol.on_update(protocol_changed)
     p.epsilon.on_update(epsilon_changed)
     p.decoder.on_update(decoding_changed)
     p.best_of_k.on_update(decoding_changed)

@@ -20,6 +20,7 @@ def plan_document(state: TabState) -> dict:
         "start": None if state.start is None else state.start.tolist(),
         "goal": None if state.goal is None else state.goal.tolist(),
         "epsilon": state.epsilon,
+        "protocol": state.protocol,
         "methods": [{
             "method": p.method,
             "label": p.label,
@@ -27,6 +28,7 @@ def plan_document(state: TabState) -> dict:
             "feasible": bool(p.verdict.feasible),
             "reason": p.verdict.reason,
             "text": p.text(),
+            "waypoints_from": p.source,
             "length": _num(p.verdict.length),
             "shortest": _num(p.shortest),
             "abstract_path": None if p.states is None else [s if np.ndim(s) == 0 else list(s) for s in p.states],

@@ -11,6 +11,7 @@ import numpy as np
 import viser
 from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
+from cigan.protocols import PROTOCOLS
 from explorer.colouring import COLOUR_BY
 from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
@@ -33,6 +34,7 @@ class Panel:
     results: viser.GuiMarkdownHandle
     domain: viser.GuiDropdownHandle
     methods: list[viser.GuiDropdownHandle]
+    protocol: viser.GuiDropdownHandle
     epsilon: viser.GuiSliderHandle
     decoder: viser.GuiDropdownHandle
     best_of_k: viser.GuiSliderHandle
@@ -58,8 +60,13 @@ class Panel:
     train_status: viser.GuiMarkdownHandle
 
 
+PROTOCOL_HINT = ("imagined: the trained model alone (Causal InfoGAN through observations its generator "
+                 "hallucinates, hops accepted by its critic; the baselines' centroid plans). data: may read the "
+                 "training data (Causal InfoGAN's Q-label graph and routes, the baselines' routes, the replay graph).")
+
+
 def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], labels: dict[str, str],
-                chosen: list[str], epsilon: float) -> Panel:
+                chosen: list[str], epsilon: float, protocol: str = "data") -> Panel:
     """Create every control. `labels` maps method ids to what the dropdowns show."""
     status = gui.add_markdown("**Click a start on either map**, then a goal: both methods plan at once.")
     notice = gui.add_markdown("", visible=False)
@@ -68,6 +75,7 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
         dom = gui.add_dropdown("Domain", options=domains, initial_value=domain)
         pickers = [gui.add_dropdown(side, options=methods, initial_value=m, hint=", ".join(
             f"{k}: {v}" for k, v in labels.items())) for side, m in zip(SIDES, chosen)]
+        proto = gui.add_dropdown("Planning protocol", options=PROTOCOLS, initial_value=protocol, hint=PROTOCOL_HINT)
         eps = gui.add_slider("ε (edge P >)", min=0.0, max=0.5, step=0.005, initial_value=epsilon,
                              hint="Transition-graph edges need T(s'|s) > ε; planning uses the same graph.")
         decoder = gui.add_dropdown("Decoder", options=DECODER_OPTIONS, initial_value=OWN_DECODER,
@@ -110,16 +118,16 @@ def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], lab
                     *(viser.uplot.Series(label=k[5:], stroke=c, width=1.5) for k, c in zip(LOSSES, LOSS_COLOURS))),
             scales={"x": {"time": False}}, title="losses", aspect=1.6, visible=False)  # x: iterations, not dates
         train_status = gui.add_markdown("")
-    return Panel(status, notice, results, dom, pickers, eps, decoder, best_of_k, colour_by, legend, show_clusters,
+    return Panel(status, notice, results, dom, pickers, proto, eps, decoder, best_of_k, colour_by, legend, show_clusters,
                  show_graph, show_data, show_key, click_layer, cam_top, cam_obl, cam_lat, clear, export_json,
                  export_png, train_latent, train_iterations, train_start, train_stop, train_progress, train_losses,
                  train_status)
 
 
 def method_block(label: str, score: Score | None, state: str, plan: MethodPlan | None, decoding: str = "",
-                 live: bool = False) -> str:
-    """Markdown for one map: the method, its benchmark score, how it decodes, and the verdict of the current
-    plan."""
+                 live: bool = False, note: str = "") -> str:
+    """Markdown for one map: the method, its benchmark score, how it decodes, why it cannot plan under the tab's
+    protocol (`note`), and the verdict of the current plan (after where its waypoints come from)."""
     lines = [f"**{label}**"]
     if live:
         lines.append("benchmark: none (a model in training)")
@@ -129,8 +137,10 @@ def method_block(label: str, score: Score | None, state: str, plan: MethodPlan |
         lines.append(decoding)
     if state:
         lines.append(f"_{state}_")
+    if note:
+        lines.append(f"⚠ {note}")
     if plan is not None:
-        lines.append(f"**{plan.headline}** — {plan.text()}")
+        lines.append((f"{plan.source}: " if plan.source else "") + f"**{plan.headline}** — {plan.text()}")
     return "  \n".join(lines)
 
 

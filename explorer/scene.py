@@ -16,6 +16,8 @@ from explorer.layout import LATENT_HALF, MapLayout
 FLOOR = (236, 236, 232)
 WALL_HEIGHT = 0.02
 FEASIBLE, INFEASIBLE = (20, 160, 60), (215, 40, 40)
+IMAGINED = (150, 110, 200)
+"""The faint cloud of observations the generator hallucinated (the imagined protocol's graph nodes)."""
 START, GOAL = (30, 110, 230), (235, 120, 20)
 THICKNESS = (1.5, 3.0, 5.0)  # screen px per edge-strength class
 
@@ -40,6 +42,10 @@ class names:
     @staticmethod
     def data(i: int) -> str:
         return f"/map{i}/data"
+
+    @staticmethod
+    def imagined(i: int) -> str:
+        return f"/map{i}/imagined"
 
     @staticmethod
     def latent(i: int) -> str:
@@ -136,6 +142,15 @@ def draw_data(scene, layout: MapLayout, i: int, obs: np.ndarray, colours: np.nda
     return scene.add_point_cloud(names.data(i), points=layout.to_world(i, obs, lift=0.01).astype(np.float32),
                                  colors=colours, point_size=0.012, point_shape="circle", precision="float32",
                                  visible=visible)
+
+
+def draw_imagined(scene, layout: MapLayout, i: int, nodes: np.ndarray | None):
+    """The imagined protocol's hallucinated observations on map copy i, as a faint point cloud (None: removed)."""
+    scene.remove_by_name(names.imagined(i))
+    if nodes is None or len(nodes) == 0:
+        return None
+    return scene.add_point_cloud(names.imagined(i), points=layout.to_world(i, nodes, lift=0.008).astype(np.float32),
+                                 colors=IMAGINED, point_size=0.008, point_shape="circle", precision="float32")
 
 
 def draw_marker(scene, name: str, position: np.ndarray, color, radius: float = 0.035):

@@ -33,6 +33,8 @@ class MethodPlan:
     verdict: Verdict
     shortest: float
     """Ground-truth geodesic distance from start to goal (inf when unreachable)."""
+    source: str = ""
+    """Where the waypoints come from under the tab's protocol, e.g. "imagined (generated waypoints)"."""
 
     @property
     def headline(self) -> str:
@@ -75,6 +77,10 @@ def plan_all(domain: PlanarDomain, methods: list[tuple[str, str, Abstraction]], 
             for (m, label, _), p, path, v in zip(methods, plans, paths, verdicts)]
 
 
+DEFAULT_PROTOCOL = "data"
+"""A new tab's planning protocol (the explorer's behaviour before protocols; the imagined Causal InfoGAN becomes
+the default once it plans well, issue 10)."""
+
 ClickKind = Literal["ignored", "refused", "start", "goal"]
 
 
@@ -98,6 +104,8 @@ class TabState:
     """Causal InfoGAN maps: the decoder (routes, edges, generator, sequential); None: each model's own."""
     best_of_k: int = 32
     """Causal InfoGAN sampling decoders: noise samples decoded, the best by D kept."""
+    protocol: str = DEFAULT_PROTOCOL
+    """The planning protocol (cigan.protocols): "data" (may read the training data) or "imagined" (model only)."""
     colour_by: str = "abstract state"
     show_data: bool = False
     show_graph: bool = True

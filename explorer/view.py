@@ -3,6 +3,11 @@
 Everything a tab shows is drawn into `client.scene`, so tabs never see each other's clicks, plans or choices.
 Models load in the background; a map shows "loading" until its model is ready, then draws itself (and plans
 the current start and goal if there are any).
+
+Each map plans with its method's planner for the tab's protocol (`ModelRegistry.planner`), with the tab's ε,
+decoder and best-of-K on top (`_model`). A planner made in the background (the imagined protocol's hallucinated
+graph) leaves the map drawn with a note until it is ready; one that cannot exist (a checkpoint without a critic,
+the replay graph imagined) leaves the note, and that map does not plan.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
 from explorer.layout import LATENT_HALF, CameraPreset, MapLayout, pickable_layers
 from explorer.panel import build_panel, method_block, results_markdown
-from explorer.registry import CIGAN_PREFIX, SAMPLING_DECODERS
+from explorer.registry import CIGAN_PREFIX, DATA_REFERENCES, SAMPLING_DECODERS
 from explorer.session import TabState, plan_all
 from explorer.training import LIVE_PREFIX, TrainJob, start_training
 
@@ -37,6 +42,13 @@ class ClientView:
         self.views: list[ModelViews | None] = [None, None]
         self.notes: list[str] = ["", ""]
         """Per map: "loading …" or an error while its model is not drawn."""
+        self.planners: list = [None, None]
+        """Per map: the model its method plans with under the tab's protocol (before the tab's ε, decoder, K), or
+        None while it is made or when there is none (`plan_notes` says why)."""
+        self.plan_notes: list[str] = ["", ""]
+        """Per map: why it does not plan under the tab's protocol (being prepared, no critic, data only)."""
+        self.pending: list[bool] = [False, False]
+        """Per map: its planner is being made in the background."""
         self.node_states: list[np.ndarray] = [np.zeros(0, int), np.zeros(0, int)]
         self.layer_frames: list = []
         self.titles: list = []
@@ -59,7 +71,8 @@ class ClientView:
         s = state
         self.panel = build_panel(client.gui, domains=self.registry.domain_names, domain=s.domain_name,
                                  methods=self.registry.methods(s.domain_name), labels=self._labels(),
-                                 chosen=s.methods, epsilon=0.05 if s.epsilon is None else s.epsilon)
+                                 chosen=s.methods, epsilon=0.05 if s.epsilon is None else s.epsilon,
+                                 protocol=s.protocol)
         controls.wire(self)
         self.load_domain()
 
@@ -82,21 +95,64 @@ class ClientView:
         return self.registry.label(method, self.state.domain_name)
 
     def _model(self, i: int):
-        """Map i's model with this tab's planning choices (ε; decoder and best-of-K for Causal InfoGAN)."""
-        v = self.views[i]
-        if v is None:
+        """Map i's planning model: its planner for the tab's protocol with this tab's choices (ε; decoder and
+        best-of-K for Causal InfoGAN in the data protocol); None while there is none."""
+        base = self.planners[i]
+        if base is None or self.views[i] is None:
             return None
         s = self.state
-        return self.registry.with_planning(v.model, s.domain_name, s.methods[i], epsilon=s.epsilon,
+        if self._imagines(i):  # the hallucinated graph: ε, decoder and K do not enter
+            return base
+        return self.registry.with_planning(base, s.domain_name, s.methods[i], epsilon=s.epsilon,
                                            decoder=s.decoder, n_samples=s.best_of_k)
 
+    def _is_generative(self, i: int) -> bool:
+        v = self.views[i]
+        return v is not None and callable(getattr(v.model, "with_options", None))
+
+    def _imagines(self, i: int) -> bool:
+        """Map i shows a Causal InfoGAN under the imagined protocol (it plans through hallucinated observations)."""
+        return self.state.protocol == "imagined" and self._is_generative(i)
+
     def _decoding(self, i: int) -> str:
-        """How map i's Causal InfoGAN decodes plans (empty for other models)."""
-        m = self._model(i)
-        if m is None or not callable(getattr(m, "with_options", None)):
+        """How map i plans under the tab's protocol, in one line."""
+        s, v = self.state, self.views[i]
+        if v is None:
             return ""
-        k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
-        return f"decoder: {m.decoder}{k}"
+        if s.methods[i] in DATA_REFERENCES:
+            return (f"data protocol: the no-learning reference — Dijkstra over every training observation (the "
+                    f"walks' one-step moves and short links), start and goal snapped to the nearest; the bar a "
+                    f"data-assisted method must clear. No abstraction: no cluster map, transition graph or latent "
+                    f"nodes")
+        m = self._model(i)
+        if self._imagines(i) and m is None and not self.pending[i]:
+            return "imagined protocol"  # the note says why it does not plan
+        if self._imagines(i):
+            h = None if m is None else getattr(m, "hallucinated_", None)
+            n = "" if h is None else f" ({len(h.nodes)}, drawn faintly)"
+            return (f"imagined protocol: planned through observations G hallucinated{n}, hops accepted by the "
+                    f"reachability critic; every waypoint generated")
+        if m is None:
+            return f"{s.protocol} protocol"
+        if self._is_generative(i):
+            k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
+            return f"data protocol: Q-label data graph, decoder: {m.decoder}{k}"
+        how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
+        decoder = getattr(m, "decoder", "")
+        return f"{s.protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
+
+    def _source(self, i: int) -> str:
+        """Where map i's waypoints come from (the verdict line's label)."""
+        if self._imagines(i):
+            return "imagined (generated waypoints)"
+        m = self._model(i)
+        decoder = getattr(m, "decoder", None)
+        if self.state.methods[i] in DATA_REFERENCES:
+            return "data (training observations)"
+        if decoder in SAMPLING_DECODERS:
+            return "data graph, generated waypoints"
+        return {"routes": "data (routes through training observations)", "edges": "data (training pair means)",
+                "centroids": "imagined (cluster centroids)"}.get(decoder, "")
 
     def plan_for(self, i: int):
         return next((p for p in self.state.plans if p.method == self.state.methods[i]), None)
@@ -117,12 +173,14 @@ class ClientView:
         with self.state.lock:
             self._gen += 1
             self.views = [None, None]
+            self.planners, self.plan_notes, self.pending = [None, None], ["", ""], [False, False]
             d = self.domain
             self.layout = MapLayout(d)
             sc = self.client.scene
             for i in range(2):
                 sc.remove_by_name(scene.names.map(i))
                 sc.remove_by_name(scene.names.latent(i))
+            self._set_decoding_controls()
             self.layer_frames = [[sc.add_frame(scene.names.layer(i, li), show_axes=False)
                                   for li in range(len(self.layout.layers))] for i in range(2)]
             for i in range(2):
@@ -169,6 +227,10 @@ class ClientView:
             model = fut.result()
             views = self.app.views.get(self.registry.domain(domain_name), method, model,
                                        self.registry.sample(domain_name))
+            protocol = self.state.protocol
+            planner = self.registry.planner(domain_name, method, model, protocol)
+            if not (protocol == "imagined" and callable(getattr(model, "with_options", None))):
+                planner.exception()  # quick (routes: ~2 s): the map is drawn ready to plan
         except Exception as e:  # noqa: BLE001 -- any failure to load is shown on the map, never a dead tab
             why = str(e) if isinstance(e, CiganError) else f"{type(e).__name__}: {e}"
             with self.state.lock:
@@ -180,10 +242,99 @@ class ClientView:
             if self.closed or gen != self._gen or self.state.methods[i] != method:
                 return  # the tab closed or moved on while this model loaded
             self.views[i], self.notes[i] = views, ""
+            if self.state.protocol == protocol:
+                self._take_planner(i, planner, method, protocol)
+            else:  # the protocol changed while this model loaded
+                self._request_planner(i)
             if self.state.goal is not None:
                 self._plan()
             self._draw_model(i)
             self._update_panel()
+
+    # ------------------------------------------------------------------ planners (the tab's protocol)
+    def _request_planner(self, i: int) -> None:
+        """Ask for map i's planner under the tab's protocol (caller holds the state lock)."""
+        s, v = self.state, self.views[i]
+        self.planners[i], self.plan_notes[i], self.pending[i] = None, "", False
+        if v is None:
+            return
+        method = s.methods[i]
+        if method.startswith(LIVE_PREFIX):  # a training snapshot: its critic is trained after the GAN
+            if s.protocol == "imagined":
+                self.plan_notes[i] = ("a model in training has no trained critic yet: the imagined protocol plans "
+                                      "with it once training has ended")
+            else:
+                self.planners[i] = v.model
+            return
+        self._take_planner(i, self.registry.planner(s.domain_name, method, v.model, s.protocol), method,
+                           s.protocol)
+
+    def _take_planner(self, i: int, fut, method: str, protocol: str) -> None:
+        """Use `fut`'s planner for map i now if it is ready, else note that it is being made and plan when it is."""
+        if fut.done():
+            self._set_planner(i, fut)
+            return
+        self.planners[i], self.pending[i] = None, True
+        self.plan_notes[i] = ("imagining: generating the hallucinated graph (G's samples, hops scored by the "
+                              "critic) …" if protocol == "imagined" else "preparing the routes decoder …")
+        gen = self._gen
+        fut.add_done_callback(lambda f: threading.Thread(target=self._planner_done, args=(i, method, protocol,
+                                                                                        gen, f), daemon=True).start())
+
+    def _set_planner(self, i: int, fut) -> None:
+        self.pending[i] = False
+        try:
+            self.planners[i], self.plan_notes[i] = fut.result(), ""
+        except CiganError as e:
+            self.planners[i], self.plan_notes[i] = None, str(e)
+        except Exception as e:  # noqa: BLE001 -- shown on the map, never a dead tab
+            self.planners[i], self.plan_notes[i] = None, f"cannot plan: {type(e).__name__}: {e}"
+
+    def _planner_done(self, i: int, method: str, protocol: str, gen: int, fut) -> None:
+        with self.state.lock:
+            s = self.state
+            if (self.closed or gen != self._gen or s.methods[i] != method or s.protocol != protocol
+                    or self.views[i] is None):
+                return  # the tab moved on while the planner was made
+            self._set_planner(i, fut)
+            if s.goal is not None:
+                self._plan()
+            with self.client.atomic():
+                self._draw_graph(i)
+                self._draw_imagined(i)
+                for j in range(2):
+                    self._draw_plan(j)
+            self._update_panel()
+
+    def set_protocol(self, protocol: str) -> None:
+        """The panel's "Planning protocol": every map re-plans with its method's planner for `protocol`."""
+        s = self.state
+        with s.lock:
+            s.protocol = protocol
+            self._set_decoding_controls()
+            for i in range(2):
+                self._request_planner(i)
+            if s.goal is not None:
+                self._plan()
+            with self.client.atomic():
+                for i in range(2):
+                    self._draw_graph(i)
+                    self._draw_imagined(i)
+                    self._draw_plan(i)
+            self._update_panel()
+
+    def _title_note(self, i: int) -> str:
+        """The word above map i when it does not plan under the tab's protocol."""
+        if self.views[i] is None or self.planners[i] is not None or not self.plan_notes[i]:
+            return ""
+        return "preparing …" if self.pending[i] else f"cannot plan ({self.state.protocol} protocol)"
+
+    def _set_decoding_controls(self) -> None:
+        """Causal InfoGAN's decoder and best-of-K decode the data graph's plans; the imagined protocol's plans
+        are the hallucinated graph's own, so the two controls are disabled there (and refuse values)."""
+        off = self.state.protocol == "imagined"
+        self.panel.decoder.disabled = off
+        self.panel.best_of_k.disabled = off
 
     # ------------------------------------------------------------------ drawing
     def _draw_model(self, i: int) -> None:
@@ -191,25 +342,46 @@ class ClientView:
         if v is None or self.closed:
             return
         with self.client.atomic():
-            for li in range(len(lay.layers)):
-                scene.draw_cluster_map(sc, lay, i, li, v.cluster_images[li], s.show_cluster_map)
+            for li, image in enumerate(v.cluster_images):  # none for a method without abstract states
+                scene.draw_cluster_map(sc, lay, i, li, image, s.show_cluster_map)
             self._draw_graph(i)
             lv = v.latent
             colours = colour_points(s.colour_by, lv.obs, lv.states, v.n_states, self.domain.key_scale)
             scene.draw_data(sc, lay, i, lv.obs, colours, s.show_data)
-            g = transition_graph(self._model(i))
+            g = self._shown_graph(i)
             edges = None if g is None else extract_edges(g.transition, g.epsilon)
+            title = (f"{self.label(s.methods[i])}: latent view (PCA)" if v.abstract else
+                     f"{self.label(s.methods[i])}: no latent space (PCA of the observations)")
             handle, self.node_states[i] = scene.draw_latent(sc, lay, i, lv.points, colours, lv.nodes,
-                                                            palette(max(v.n_states, 1)), edges, s.show_graph,
-                                                            f"{self.label(s.methods[i])}: latent view (PCA)")
+                                                            palette(max(v.n_states, 1)), edges, s.show_graph, title)
             if handle is not None:
                 pointer.on_node_click(handle, lambda click, i=i: self.on_node(i, click))
+            self._draw_imagined(i)
             self._draw_plan(i)
 
+    def _shown_graph(self, i: int):
+        """The transition graph drawn for map i: its planning model's (the tab's ε); none for the imagined
+        protocol's Causal InfoGAN (it plans without one) or a method without abstract states."""
+        v, s = self.views[i], self.state
+        if v is None or not v.abstract or self._imagines(i):
+            return None
+        model = self._model(i)
+        if model is None:  # the planner is still being made: the fitted model's graph, at the tab's ε
+            model = self.registry.with_planning(v.model, s.domain_name, s.methods[i], epsilon=s.epsilon)
+        return transition_graph(model)
+
+    def _draw_imagined(self, i: int) -> None:
+        """The hallucinated observations of map i's imagined Causal InfoGAN, faintly; removed otherwise."""
+        h = getattr(self._model(i), "hallucinated_", None) if self._imagines(i) else None
+        scene.draw_imagined(self.client.scene, self.layout, i, None if h is None else h.nodes)
+
     def _draw_graph(self, i: int) -> None:
-        v, model = self.views[i], self._model(i)
-        g = transition_graph(model) if model is not None else None
-        if v is None or g is None:
+        v, g = self.views[i], self._shown_graph(i)
+        if v is None:
+            return
+        if g is None:
+            self.client.scene.remove_by_name(scene.names.graph(i))
+            self.client.scene.remove_by_name(f"{scene.names.latent(i)}/edges")
             return
         edges = extract_edges(g.transition, g.epsilon)
         scene.draw_map_graph(self.client.scene, self.layout, i, v.centres, edges, self.state.show_graph)
@@ -233,11 +405,12 @@ class ClientView:
     def _update_panel(self) -> None:
         s, reg = self.state, self.registry
         blocks = [method_block(self.label(m), reg.score(s.domain_name, m), self.notes[i], self.plan_for(i),
-                               self._decoding(i), live=m.startswith(LIVE_PREFIX)) for i, m in enumerate(s.methods)]
+                               self._decoding(i), live=m.startswith(LIVE_PREFIX),
+                               note="" if self.notes[i] else self.plan_notes[i]) for i, m in enumerate(s.methods)]
         with self.client.atomic():
             for i, m in enumerate(s.methods):  # titles above the maps: update the text, never re-create
                 plan = self.plan_for(i)
-                state = self.notes[i] or ("" if plan is None else plan.headline)
+                state = self.notes[i] or ("" if plan is None else plan.headline) or self._title_note(i)
                 text = self.label(m) + (f": {state}" if state else "")
                 if i < len(self.titles) and self.titles[i].text != text:
                     self.titles[i].text = text
@@ -249,13 +422,16 @@ class ClientView:
     # ------------------------------------------------------------------ planning
     def _plan(self) -> None:
         s = self.state
-        ready = [(m, self.label(m), self._model(i)) for i, m in enumerate(s.methods) if self.views[i] is not None]
-        seen, unique = set(), []
-        for r in ready:
-            if r[0] not in seen:
-                seen.add(r[0])
-                unique.append(r)
+        ready = [(m, self.label(m), self._model(i), self._source(i)) for i, m in enumerate(s.methods)]
+        seen, unique, sources = set(), [], {}
+        for m, label, model, source in ready:
+            if model is not None and m not in seen:
+                seen.add(m)
+                unique.append((m, label, model))
+                sources[m] = source
         s.plans = plan_all(self.domain, unique, s.start, s.goal) if unique else []
+        for p in s.plans:
+            p.source = sources[p.method]
 
     def _after_click(self, outcome) -> None:
         if outcome.kind in ("start", "goal"):
@@ -302,9 +478,9 @@ class ClientView:
         s = self.state
         with s.lock:
             s.methods[i] = method
-            self.views[i] = None
+            self.views[i], self.planners[i], self.plan_notes[i], self.pending[i] = None, None, "", False
             self.client.scene.remove_by_name(scene.names.latent(i))
-            for name in (scene.names.graph(i), scene.names.data(i)):
+            for name in (scene.names.graph(i), scene.names.data(i), scene.names.imagined(i)):
                 self.client.scene.remove_by_name(name)
             for li in range(len(self.layout.layers)):
                 self.client.scene.remove_by_name(f"{scene.names.layer(i, li)}/clusters")
@@ -381,9 +557,11 @@ class ClientView:
         snap = None if job is None else job.snapshot
         if snap is None or job.domain_name != self.state.domain_name:
             self.views[i], self.notes[i] = None, "no training snapshot yet"
+            self.planners[i], self.plan_notes[i], self.pending[i] = None, "", False
             self._update_panel()
             return
         self.views[i], self.notes[i] = snap.views, ""
+        self._request_planner(i)
         if self.state.goal is not None:
             self._plan()
         self._draw_model(i)
