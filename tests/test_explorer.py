@@ -533,7 +533,8 @@ def test_the_decoder_and_best_of_k_controls_replan_the_causal_infogan_map_only(t
         assert _wait_for(lambda: view.state.best_of_k == 8 and view.state.decoder == "generator", 10)
         assert _wait_for(lambda: "best of 8" in p.results.content, 10), p.results.content
         m0, m1 = view._model(0), view._model(1)
-        assert (m0.decoder, m0.n_samples) == ("generator", 8) and m1 is view.views[1].model  # K-means untouched
+        assert (m0.decoder, m0.n_samples) == ("generator", 8)
+        assert m1 is view.planners[1] and m1.decoder == "routes"  # K-means untouched (its data-protocol planner)
         plan = view.plan_for(0)
         assert plan is not None and plan.headline in ("feasible", "infeasible", "no plan")
         if plan.waypoints is not None and plan.states is not None and len(plan.states) > 1:
@@ -621,3 +622,141 @@ def test_general_projection_matches_the_top_down_one():
         expected = world_to_pixel(x, y, z, cam, fov, aspect, 1280, 720)
         got = project_to_pixel((x, y, z), cam, (0.2, -0.1, 0.0), (0.0, 1.0, 0.0), fov, aspect, 1280, 720)
         np.testing.assert_allclose(got, expected, atol=1e-6)
+
+
+# ---------------------------------------------------------------------- planning protocols, the replay graph
+@pytest.fixture(scope="module")
+def imagined_runs(tmp_path_factory, registry):
+    """Two tiny tunnels checkpoints of one training run: "imagined" with a reachability critic, "nocritic" the
+    same networks saved without it (a few seconds)."""
+    from cigan.causal_infogan import CausalInfoGAN
+
+    runs = tmp_path_factory.mktemp("imagined_runs")
+    model = CausalInfoGAN(registry.domain("tunnels"), protocol="imagined", iterations=60, critic_iterations=20,
+                          progress=False).fit(registry.dataset("tunnels"))
+    model.save(runs / "imagined")
+    model.model_.critic, model.model_.config.critic_iterations = None, 0
+    model.save(runs / "nocritic")
+    return runs
+
+
+def _run_method(runs, name: str) -> str:
+    """The method id of the checkpoint `runs/name`."""
+    return next(m for m in ModelRegistry(runs=runs).methods("tunnels") if m.endswith(f"/{name}"))
+
+
+def test_each_protocol_gives_each_method_its_planner(registry, tunnels):
+    from explorer.derived import model_views
+
+    kmeans = registry.get("tunnels", "kmeans")
+    routes = registry.planner("tunnels", "kmeans", kmeans, "data").result(60)
+    assert routes.decoder == "routes" and routes.routes_ is not None and routes is not kmeans
+    assert registry.planner("tunnels", "kmeans", kmeans, "data").result() is routes  # shared by every tab
+    assert registry.planner("tunnels", "kmeans", kmeans, "imagined").result(60).decoder == "centroids"
+    assert kmeans.decoder == "centroids" and getattr(kmeans, "routes_", None) is None  # the fitted model untouched
+    strict = registry.with_epsilon(routes, "tunnels", "kmeans", 0.3)
+    assert strict.routes_ is routes.routes_ and registry.with_epsilon(kmeans, "tunnels", "kmeans", 0.3) is not strict
+
+    assert "replay-graph" in registry.methods("tunnels") and registry.label("replay-graph", "tunnels") == \
+        "replay graph (no learning)"
+    replay = registry.get("tunnels", "replay-graph")
+    assert registry.planner("tunnels", "replay-graph", replay, "data").result() is replay
+    with pytest.raises(CiganError, match="only in the data protocol"):
+        registry.planner("tunnels", "replay-graph", replay, "imagined").result()
+    [within] = plan_all(tunnels, [("replay-graph", "replay", replay)], np.array([-0.5, 0.5]), np.array([-0.5, 0.8]))
+    [across] = plan_all(tunnels, [("replay-graph", "replay", replay)], np.array([-0.5, 0.5]), np.array([-0.5, -0.5]))
+    assert within.headline == "feasible" and len(within.waypoints) > 2
+    assert across.headline == "no plan" and "correct" in across.text()
+    views = model_views(tunnels, replay, registry.sample("tunnels")[:400], abstract=False)
+    assert views.cluster_images == [] and views.n_states == 0 and len(views.latent.nodes) == 0
+    assert views.latent.points.shape == (400, 3) and views.latent.project(np.zeros((1, 2))).shape == (1, 3)
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs, tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import click_message, connect_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=imagined_runs,
+                   left=_run_method(imagined_runs, "imagined"), right="kmeans")
+    app.registry.imagined_options = {"n_nodes": 600}  # the library's 8000 take tens of seconds on 2 busy cores
+    try:
+        app.wait_ready(60)
+        fc, view = connect_tab(app, timeout=30)
+        p, s = view.panel, view.state
+        assert p.protocol.value == "data" and p.protocol.options == ("imagined", "data")
+        cx = view.layout.centres_x[0]
+        fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
+        fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
+        assert view.plans_drawn.wait(20)
+        assert view._model(0).protocol == "data" and view._model(1).decoder == "routes"
+        assert view.plan_for(1).source.startswith("data") and "imagined (" not in p.results.content
+
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "imagined"}))
+        text = "imagined (generated waypoints): **"
+        assert _wait_for(lambda: view.plan_for(0) is not None and text in p.results.content, 120), p.results.content
+        plan, model = view.plan_for(0), view._model(0)
+        assert s.protocol == "imagined" and model.graph == "hallucinated" and plan.source.startswith("imagined")
+        nodes = model.hallucinated_.nodes
+        if plan.waypoints is not None:  # every waypoint between the real start and goal is a generated one
+            assert all((np.abs(nodes - w).max(axis=1) < 1e-9).any() for w in plan.waypoints[1:-1])
+        assert view._model(1).decoder == "centroids" and view.plan_for(1).source == "imagined (cluster centroids)"
+        assert view.client.scene.get_handle_by_name("/map0/imagined") is not None
+        assert view.client.scene.get_handle_by_name("/map1/imagined") is None
+        assert p.decoder.disabled and p.best_of_k.disabled
+        # the new dropdown goes through the same guard as every control: a value never offered is refused
+        for value in ("hallucinated", 3, None):
+            fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": value}))
+        fc.send(_messages.GuiUpdateMessage(p.decoder._impl.uuid, {"value": "routes"}))  # disabled under imagined
+        assert _wait_for(lambda: len(view.gui_guard.rejected) >= 4, 10), view.gui_guard.rejected
+        assert "Planning protocol" in view.gui_guard.rejected[0] and "disabled" in view.gui_guard.rejected[3]
+        assert s.protocol == "imagined" and p.protocol.value == "imagined" and s.decoder is None
+
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
+        assert _wait_for(lambda: s.protocol == "data" and "imagined (generated" not in p.results.content, 20)
+        assert view.plan_for(0).source.startswith("data") and view._model(1).decoder == "routes"
+        assert view.client.scene.get_handle_by_name("/map0/imagined") is None and not p.decoder.disabled
+        fc.close()
+    finally:
+        app.stop()
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_replay_graph_plans_in_the_data_protocol_and_no_critic_gives_a_note(imagined_runs, tmp_path):
+    from viser import _messages
+
+    from explorer.app import Explorer
+    from explorer.testing import click_message, connect_tab
+
+    app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=imagined_runs,
+                   left=_run_method(imagined_runs, "nocritic"), right="replay-graph")
+    try:
+        app.wait_ready(60)
+        fc, view = connect_tab(app, timeout=30)
+        p, sc = view.panel, view.client.scene
+        v = view.views[1]  # the replay graph: no cluster map, no transition graph, no latent nodes
+        assert not v.abstract and v.cluster_images == [] and len(v.latent.nodes) == 0
+        assert sc.get_handle_by_name("/map1/layer0/clusters") is None and sc.get_handle_by_name("/map1/graph") is None
+        assert sc.get_handle_by_name("/latent1/nodes") is None and sc.get_handle_by_name("/latent1/points") is not None
+        assert sc.get_handle_by_name("/map0/layer0/clusters") is not None
+        assert "no-learning reference" in p.results.content
+        cx = view.layout.centres_x[0]
+        fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
+        fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
+        assert view.plans_drawn.wait(20)
+        replay = view.plan_for(1)
+        assert replay.headline == "feasible" and replay.source == "data (training observations)"
+        assert sc.get_handle_by_name("/map1/plan/path") is not None and view.plan_for(0) is not None
+
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "imagined"}))
+        assert _wait_for(lambda: view.state.protocol == "imagined" and "no critic" in p.results.content, 20)
+        assert "this checkpoint has no critic: retrain" in p.results.content
+        assert "only in the data protocol" in p.results.content
+        assert view.state.plans == [] and view.planners == [None, None]
+        assert [t.text.endswith("cannot plan (imagined protocol)") for t in view.titles] == [True, True]
+        assert all(x is not None for x in view.views)  # both maps stay drawn
+        fc.close()
+    finally:
+        app.stop()
