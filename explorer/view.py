@@ -217,8 +217,9 @@ class ClientView:
         except RuntimeError:  # the server is shutting down
             return
         args = (i, method, domain_name, gen, fut)
-        if fut.done():
-            self._ready(*args)
+        if fut.done() and (fut.exception() is not None or self.registry.planner(
+                domain_name, method, fut.result(), self.state.protocol).done()):
+            self._ready(*args)  # nothing to wait for (a routes decoder or a refit would block the tab)
         else:
             fut.add_done_callback(lambda _f: threading.Thread(target=self._ready, args=args, daemon=True).start())
 
