@@ -8,6 +8,9 @@ every `log_every` iterations with the model in eval mode. On those calls the job
 (`CausalInfoGAN.from_model` on a subset of the data) with its cluster maps and latent view (`ModelViews`), so the
 tab can draw it and plan with it while training goes on. Returning False from the callback stops training
 (the Stop button); the model trained so far is saved and registered like a finished one.
+After the GAN, the job trains the reachability critic the imagined protocol plans with (`attach_critic`, for
+min(the library's default, iterations) steps: its own loop, with no callback, so the status says so meanwhile);
+a stopped run is saved without one (the imagined protocol then says so in the panel).
 No viser here: listeners get plain objects, so this is testable without a browser.
 """
 
@@ -24,6 +27,7 @@ import numpy as np
 
 from cigan.data import Dataset
 from cigan.errors import CiganError
+from cigan.model.config import TrainConfig
 from explorer.registry import REPO, ModelRegistry
 
 LATENTS = ("binary", "onehot", "continuous")
@@ -84,6 +88,10 @@ class TrainJob:
     snapshot: Snapshot | None = None
     """The latest snapshot of the in-progress model."""
     n_snapshots: int = 0
+    critic_iterations: int = 0
+    """Steps of the reachability critic trained after the GAN (0: none)."""
+    phase: str = "gan"
+    """"gan", then "critic" while the critic trains."""
     started: float = field(default_factory=time.perf_counter)
     finished: float | None = None
     stop_requested: threading.Event = field(default_factory=threading.Event, repr=False)
@@ -120,6 +128,9 @@ class TrainJob:
             return f"Training failed ({what}): {self.error}"
         if self.status == "queued":
             return f"Starting training ({what}) …"
+        if self.phase == "critic":
+            return (f"Trained {self.iterations} iterations ({what}); now the reachability critic of the imagined "
+                    f"protocol ({self.critic_iterations} steps), {self.elapsed():.0f} s …")
         last = {k: v[-1] for k, v in self.history.items() if v}
         losses = ", ".join(f"{k[5:]} {last[k]:.3f}" for k in ("loss_d", "loss_gan", "loss_mi") if k in last)
         snap = f"; map updated at {self.snapshot.iteration}" if self.snapshot else ""
@@ -141,7 +152,8 @@ def start_training(registry: ModelRegistry, domain_name: str, latent: str, itera
     Listeners, all called from the training thread (keep them short): `on_progress(job)` every `log_every`
     iterations, after the losses are recorded; `on_snapshot(job)` when `job.snapshot` is new; `on_done(job)`
     when the job ends (done, stopped or failed). `views(domain, model, data_obs)` builds a snapshot's views
-    (default: `explorer.derived.model_views`). Extra keywords are TrainConfig fields.
+    (default: `explorer.derived.model_views`). Extra keywords are TrainConfig fields; `critic_iterations`
+    defaults to min(TrainConfig's, iterations).
     """
     if latent not in LATENTS:
         raise CiganError(f"latent must be one of {', '.join(LATENTS)}, got {latent!r}")
@@ -152,7 +164,9 @@ def start_training(registry: ModelRegistry, domain_name: str, latent: str, itera
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = (runs or registry.runs or DEFAULT_RUNS) / f"{domain_name.replace(':', '-').replace('/', '-')}-{latent}-" \
         f"{iterations}-{stamp}"
-    job = TrainJob(domain_name, latent, iterations, out, log_every=log_every, snapshot_every=snapshot_every)
+    critic_iterations = int(config.pop("critic_iterations", min(TrainConfig().critic_iterations, iterations)))
+    job = TrainJob(domain_name, latent, iterations, out, log_every=log_every, snapshot_every=snapshot_every,
+                   critic_iterations=critic_iterations)
 
     def notify(listener: Listener | None) -> None:
         if listener is not None:
@@ -191,8 +205,15 @@ def start_training(registry: ModelRegistry, domain_name: str, latent: str, itera
                 return True
 
             model = CausalInfoGAN(domain, seed=seed, latent=latent, iterations=iterations, log_every=log_every,
-                                  progress=False, **config)
-            model.fit(data, callback=callback).save(out)
+                                  progress=False, critic_iterations=0, **config)
+            model.fit(data, callback=callback)
+            if critic_iterations and not job.stop_requested.is_set():
+                from cigan.model.train import attach_critic
+
+                job.phase = "critic"
+                notify(on_progress)
+                attach_critic(model.model_, data, critic_iterations)
+            model.save(out)
             job.method = registry.add_checkpoint(out, domain_name)
             job.status = "stopped" if job.stop_requested.is_set() and job.iteration < iterations else "done"
         except Exception as e:  # noqa: BLE001 -- reported in the panel; the server keeps running

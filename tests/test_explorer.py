@@ -379,6 +379,8 @@ def test_training_from_the_panel_adds_a_method_and_shows_it(tmp_path):
             time.sleep(0.05)
         assert view.state.methods[0] == method and view.views[0] is not None
         assert (view.train_job.out_dir / "config.json").is_file()
+        assert view.train_job.critic_iterations == 30  # min(the library's 1500, iterations), after the GAN
+        assert app.registry.get("tunnels", method).model_.critic is not None  # it can plan imagined
         fc.close()
     finally:
         app.stop()
@@ -470,6 +472,7 @@ def test_stop_ends_training_early_and_keeps_the_model(tmp_path):
         assert job.status == "stopped" and job.iteration < 20_000 and "Stopped at iteration" in job.describe()
         assert job.method in app.registry.methods("tunnels") and (job.out_dir / "model.safetensors").is_file()
         assert _wait_for(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60)
+        assert app.registry.get("tunnels", job.method).model_.critic is None  # stopped before the critic trained
         fc.close()
     finally:
         app.stop()
