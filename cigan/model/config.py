@@ -86,7 +86,8 @@ class TrainConfig:
     leaves gaps between the states (docs/decisions.md)."""
     critic_iterations: int = 1500
     """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
-    the GAN; the imagined protocol plans with it. 0: no critic (MLP networks only)."""
+    the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans
+    with it. 0: no critic (MLP networks only)."""
     coverage_samples: int = 8
     """Generated candidates per real pair for `coverage_weight`."""
     cont_weight: float = 0.1

@@ -188,7 +188,7 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
                       desc=f"cigan {config.latent} on {domain.name}")
     if model.critic is not None:  # the reachability critic, on the walks' one-step moves (its own short loop)
         t0 = time.perf_counter()
-        attach_critic(model, data, config.critic_iterations)
+        attach_critic(model, data, min(config.critic_iterations, config.iterations))  # a short run, a short critic
         model.train_time_s = (model.train_time_s or 0.0) + time.perf_counter() - t0
     return model
 
