@@ -62,6 +62,11 @@ class Explorer(TabHost):
         def warm_after() -> None:  # the oracle's caches only speed up the first goal click: after the maps
             futures_wait(prepared)
             self.registry.warm(domain).result()
+            for m in self.methods:  # then the planners of a new tab's protocol (the baselines' routes: ~2 s),
+                try:  # off the launch path: a tab asks for them at its first click and waits if need be
+                    self.registry.planner(domain, m, self.registry.get(domain, m), DEFAULT_PROTOCOL)
+                except Exception:  # noqa: BLE001 -- a model that failed to load says so on its map
+                    pass
         self._ready_futures = prepared + [self._prep.submit(warm_after)]
         self.sessions = SessionStore()
         self.tabs: dict[int, ClientView] = {}
@@ -78,12 +83,10 @@ class Explorer(TabHost):
         return time.perf_counter() - self.t_launch
 
     def _prepare(self, method: str) -> None:
-        """Load or fit a default model, compute its cluster maps and latent view, and make its planner for a new
-        tab's protocol (data: the baselines' routes decoder), all shared by every tab."""
+        """Load or fit a default model and compute its cluster maps and latent view (shared by every tab)."""
         model = self.registry.get(self.domain_name, method)
         self.views.get(self.registry.domain(self.domain_name), method, model,
                        self.registry.sample(self.domain_name))
-        self.registry.planner(self.domain_name, method, model, DEFAULT_PROTOCOL).exception()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         guard = security.guard_gui(client)  # before any control exists: no value slips past it

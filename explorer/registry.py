@@ -287,17 +287,21 @@ class ModelRegistry:
         return self._variant(key, model, lambda: model.with_options(**options))
 
     # ------------------------------------------------------------------ planning protocols
-    def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str) -> Future:
+    def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, *, start: bool = True
+                ) -> Future | None:
         """Future of the model `method` plans with under `protocol`, made from its fitted `model` (the one
         `request` gives) and shared by every tab; per-tab ε, decoder and best-of-K go on top (`with_planning`).
-        A failed future (CiganError with a sentence for the panel) when the method has no such planner."""
+        A failed future (CiganError with a sentence for the panel) when the method has no such planner.
+        `start=False`: None instead of starting work in the background (the caller asks again when it needs it)."""
         check_protocol(protocol)
         key = (domain_name, method, protocol)
         with self._lock:
             hit = self._planners.get(key)
             if hit is not None and hit[0] is model:
                 return hit[1]
-        fut = self._make_planner(domain_name, method, model, protocol)
+        fut = self._make_planner(domain_name, method, model, protocol, start)
+        if fut is None:
+            return None
         with self._lock:
             hit = self._planners.get(key)
             if hit is not None and hit[0] is model:  # another tab was quicker
@@ -306,7 +310,8 @@ class ModelRegistry:
             self._planners[key] = (model, fut)
         return fut
 
-    def _make_planner(self, domain_name: str, method: str, model: Abstraction, protocol: str) -> Future:
+    def _make_planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, start: bool
+                      ) -> Future | None:
         if method in DATA_REFERENCES:
             return _done(model) if protocol == "data" else _failed(CiganError(REPLAY_DATA_ONLY))
         if callable(getattr(model, "with_options", None)):  # Causal InfoGAN
@@ -317,11 +322,11 @@ class ModelRegistry:
                     return _failed(e)
             if getattr(getattr(model, "model_", None), "critic", None) is None:
                 return _failed(CiganError(NO_CRITIC))
-            return self._pool.submit(self._imagined, model)
+            return self._pool.submit(self._imagined, model) if start else None
         decoder = CLUSTER_DECODERS[protocol]
         if getattr(model, "decoder", None) == decoder and (decoder != "routes" or model.routes_ is not None):
             return _done(model)
-        return self._pool.submit(self._with_decoder, domain_name, method, model, decoder)
+        return self._pool.submit(self._with_decoder, domain_name, method, model, decoder) if start else None
 
     def _imagined(self, model: Abstraction) -> Abstraction:
         """Causal InfoGAN in the imagined protocol, its hallucinated graph built (G's samples, critic-scored hops)."""

@@ -26,12 +26,17 @@ from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
 from explorer.layout import LATENT_HALF, CameraPreset, MapLayout, pickable_layers
 from explorer.panel import build_panel, method_block, results_markdown
-from explorer.registry import CIGAN_PREFIX, DATA_REFERENCES, SAMPLING_DECODERS
+from explorer.registry import CIGAN_PREFIX, CLUSTER_DECODERS, DATA_REFERENCES, SAMPLING_DECODERS
 from explorer.session import TabState, plan_all
 from explorer.training import LIVE_PREFIX, TrainJob, start_training
 
 if TYPE_CHECKING:
     from explorer.app import Explorer
+
+
+PLANNER_WAIT_S = 60.0
+"""How long a goal click waits for a map's planner still being made (the baselines' routes decoder: ~2 s; a
+temporal K-means refit: ~10 s); the imagined protocol's hallucinated graph is never waited for (a note says so)."""
 
 
 class ClientView:
@@ -49,6 +54,10 @@ class ClientView:
         """Per map: why it does not plan under the tab's protocol (being prepared, no critic, data only)."""
         self.pending: list[bool] = [False, False]
         """Per map: its planner is being made in the background."""
+        self._planner_futs: list = [None, None]
+        """Per map: the future of the planner it waits for."""
+        self.deferred: list[bool] = [False, False]
+        """Per map: its planner is made at the tab's first click (`_start_deferred`)."""
         self.node_states: list[np.ndarray] = [np.zeros(0, int), np.zeros(0, int)]
         self.layer_frames: list = []
         self.titles: list = []
@@ -132,13 +141,13 @@ class ClientView:
             n = "" if h is None else f" ({len(h.nodes)}, drawn faintly)"
             return (f"imagined protocol: planned through observations G hallucinated{n}, hops accepted by the "
                     f"reachability critic; every waypoint generated")
-        if m is None:
+        if m is None and self._is_generative(i):
             return f"{s.protocol} protocol"
         if self._is_generative(i):
             k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
             return f"data protocol: Q-label data graph, decoder: {m.decoder}{k}"
         how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
-        decoder = getattr(m, "decoder", "")
+        decoder = getattr(m, "decoder", "") if m is not None else CLUSTER_DECODERS.get(s.protocol, "")
         return f"{s.protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
 
     def _source(self, i: int) -> str:
@@ -174,6 +183,7 @@ class ClientView:
             self._gen += 1
             self.views = [None, None]
             self.planners, self.plan_notes, self.pending = [None, None], ["", ""], [False, False]
+            self._planner_futs, self.deferred = [None, None], [False, False]
             d = self.domain
             self.layout = MapLayout(d)
             sc = self.client.scene
@@ -217,9 +227,8 @@ class ClientView:
         except RuntimeError:  # the server is shutting down
             return
         args = (i, method, domain_name, gen, fut)
-        if fut.done() and (fut.exception() is not None or self.registry.planner(
-                domain_name, method, fut.result(), self.state.protocol).done()):
-            self._ready(*args)  # nothing to wait for (a routes decoder or a refit would block the tab)
+        if fut.done():
+            self._ready(*args)
         else:
             fut.add_done_callback(lambda _f: threading.Thread(target=self._ready, args=args, daemon=True).start())
 
@@ -228,10 +237,6 @@ class ClientView:
             model = fut.result()
             views = self.app.views.get(self.registry.domain(domain_name), method, model,
                                        self.registry.sample(domain_name))
-            protocol = self.state.protocol
-            planner = self.registry.planner(domain_name, method, model, protocol)
-            if not (protocol == "imagined" and callable(getattr(model, "with_options", None))):
-                planner.exception()  # quick (routes: ~2 s): the map is drawn ready to plan
         except Exception as e:  # noqa: BLE001 -- any failure to load is shown on the map, never a dead tab
             why = str(e) if isinstance(e, CiganError) else f"{type(e).__name__}: {e}"
             with self.state.lock:
@@ -243,10 +248,7 @@ class ClientView:
             if self.closed or gen != self._gen or self.state.methods[i] != method:
                 return  # the tab closed or moved on while this model loaded
             self.views[i], self.notes[i] = views, ""
-            if self.state.protocol == protocol:
-                self._take_planner(i, planner, method, protocol)
-            else:  # the protocol changed while this model loaded
-                self._request_planner(i)
+            self._request_planner(i)
             if self.state.goal is not None:
                 self._plan()
             self._draw_model(i)
@@ -256,7 +258,8 @@ class ClientView:
     def _request_planner(self, i: int) -> None:
         """Ask for map i's planner under the tab's protocol (caller holds the state lock)."""
         s, v = self.state, self.views[i]
-        self.planners[i], self.plan_notes[i], self.pending[i] = None, "", False
+        self.planners[i], self.plan_notes[i], self.pending[i], self._planner_futs[i] = None, "", False, None
+        self.deferred[i] = False
         if v is None:
             return
         method = s.methods[i]
@@ -267,11 +270,26 @@ class ClientView:
             else:
                 self.planners[i] = v.model
             return
-        self._take_planner(i, self.registry.planner(s.domain_name, method, v.model, s.protocol), method,
-                           s.protocol)
+        # the imagined graph starts at once (tens of seconds); a data-protocol planner made in the background (the
+        # baselines' routes decoder) waits for the tab's first click, off the drawing of the maps
+        fut = self.registry.planner(s.domain_name, method, v.model, s.protocol, start=self._imagines(i))
+        if fut is None:
+            self.deferred[i] = True
+        else:
+            self._take_planner(i, fut, method, s.protocol)
+
+    def _start_deferred(self) -> None:
+        """Start the planners that wait for a click (caller holds the state lock)."""
+        s = self.state
+        for i in range(2):
+            if self.deferred[i] and self.views[i] is not None:
+                self.deferred[i] = False
+                self._take_planner(i, self.registry.planner(s.domain_name, s.methods[i], self.views[i].model,
+                                                            s.protocol), s.methods[i], s.protocol)
 
     def _take_planner(self, i: int, fut, method: str, protocol: str) -> None:
         """Use `fut`'s planner for map i now if it is ready, else note that it is being made and plan when it is."""
+        self._planner_futs[i] = fut
         if fut.done():
             self._set_planner(i, fut)
             return
@@ -295,8 +313,8 @@ class ClientView:
         with self.state.lock:
             s = self.state
             if (self.closed or gen != self._gen or s.methods[i] != method or s.protocol != protocol
-                    or self.views[i] is None):
-                return  # the tab moved on while the planner was made
+                    or self.views[i] is None or not self.pending[i] or self._planner_futs[i] is not fut):
+                return  # the tab moved on while the planner was made, or a goal click already took it
             self._set_planner(i, fut)
             if s.goal is not None:
                 self._plan()
@@ -423,6 +441,15 @@ class ClientView:
     # ------------------------------------------------------------------ planning
     def _plan(self) -> None:
         s = self.state
+        self._start_deferred()
+        for i in range(2):  # a planner made in seconds (routes, a refit) is waited for; the imagined graph is not
+            fut = self._planner_futs[i]
+            if self.pending[i] and fut is not None and not self._imagines(i):
+                try:
+                    fut.exception(timeout=PLANNER_WAIT_S)
+                except TimeoutError:
+                    continue
+                self._set_planner(i, fut)
         ready = [(m, self.label(m), self._model(i), self._source(i)) for i, m in enumerate(s.methods)]
         seen, unique, sources = set(), [], {}
         for m, label, model, source in ready:
@@ -436,6 +463,7 @@ class ClientView:
 
     def _after_click(self, outcome) -> None:
         if outcome.kind in ("start", "goal"):
+            self._start_deferred()  # made while the user picks a goal
             if outcome.kind == "goal":
                 self._plan()
             with self.client.atomic():
