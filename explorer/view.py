@@ -508,6 +508,7 @@ class ClientView:
         with s.lock:
             s.methods[i] = method
             self.views[i], self.planners[i], self.plan_notes[i], self.pending[i] = None, None, "", False
+            self._planner_futs[i], self.deferred[i] = None, False
             self.client.scene.remove_by_name(scene.names.latent(i))
             for name in (scene.names.graph(i), scene.names.data(i), scene.names.imagined(i)):
                 self.client.scene.remove_by_name(name)
