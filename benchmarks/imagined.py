@@ -108,7 +108,7 @@ def table() -> str:
             unr = [t["unreachable_detected"] for t in test if t["unreachable_detected"] is not None]
             lines.append(
                 f"| {domain} | {name} | {100 * np.mean(f):.1f}% ({' '.join(f'{100 * x:.1f}' for x in f)}) | "
-                f"{100 * np.mean(reach):.1f}% | {100 * np.mean(unr):.1f}% | "
+                f"{100 * np.mean(reach):.1f}% | {f'{100 * np.mean(unr):.1f}%' if unr else '-'} | "
                 f"{np.median(ratio) if ratio else float('nan'):.2f} | {100 * np.mean(dev):.1f}% | "
                 f"{np.mean([r['fit_time_s'] for r in runs]):.0f} s |")
     fails = ["", "Test failures of the imagined planner, summed over seeds:", ""]
