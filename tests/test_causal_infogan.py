@@ -183,25 +183,27 @@ def test_the_protocol_sets_the_default_graph_and_decoder(domain):
     data_model = CausalInfoGAN(domain, progress=False)
     assert (data_model.protocol, data_model.graph, data_model.decoder) == ("data", "data", "routes")
     imagined = CausalInfoGAN(domain, protocol="imagined", progress=False)
-    assert (imagined.graph, imagined.decoder) == ("model", "generator")
+    assert (imagined.graph, imagined.decoder) == ("hallucinated", "generator")
     assert CausalInfoGAN(domain, protocol="imagined", decoder="sequential").decoder == "sequential"
     for reads_data in ({"decoder": "routes"}, {"decoder": "edges"}, {"graph": "data"}):
         with pytest.raises(CiganError, match="imagined"):
             CausalInfoGAN(domain, protocol="imagined", **reads_data)
-    with pytest.raises(CiganError, match="imagined"):
-        CausalInfoGAN(domain, protocol="imagined", variant="infogan")
+    with pytest.raises(CiganError, match="transition model"):  # T's graph needs a T; the hallucinated one does not
+        CausalInfoGAN(domain, protocol="imagined", graph="model", variant="infogan")
+    assert CausalInfoGAN(domain, protocol="imagined", variant="infogan").graph == "hallucinated"
     with pytest.raises(CiganError, match="protocol"):
         CausalInfoGAN(domain, protocol="dreamt")
 
 
 def test_a_new_protocol_brings_its_own_graph_and_decoder(fitted, queries, tmp_path, domain):
     imagined = fitted.with_options(protocol="imagined", n_samples=4)
-    assert (imagined.graph, imagined.decoder) == ("model", "generator")
+    assert (imagined.graph, imagined.decoder) == ("hallucinated", "generator")
     starts, goals = queries
     assert len(imagined.plan_observations(starts, goals)) == len(starts)
     back = imagined.with_options(protocol="data")
     assert (back.graph, back.decoder) == ("data", "routes")
     imagined.save(tmp_path)
     loaded = CausalInfoGAN.load(tmp_path, domain)
-    assert (loaded.protocol, loaded.graph, loaded.decoder, loaded.n_samples) == ("imagined", "model", "generator", 4)
+    assert (loaded.protocol, loaded.graph, loaded.decoder, loaded.n_samples) == ("imagined", "hallucinated",
+                                                                                 "generator", 4)
     assert CausalInfoGAN.load(tmp_path, domain, protocol="data").decoder == "routes"
