@@ -59,7 +59,9 @@ def main(args: Args) -> None:
         domain = None if args.table_only else make_domain(name)
         for method in () if args.table_only else REFERENCES + BASELINES:
             t0 = time.perf_counter()
-            r = evaluate(domain, method, args.seeds)
+            # the README's cells: Causal InfoGAN in the data protocol, baselines by their centroids (imagined)
+            r = evaluate(domain, method, args.seeds,
+                         protocol="data" if method in ("cigan", "cigan-paper", "infogan") else "imagined")
             dt = time.perf_counter() - t0
             r["wall_time_s"] = dt
             results[name, method] = r

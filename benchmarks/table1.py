@@ -83,7 +83,9 @@ def run(args: Args) -> None:
                     print(f"{name:20s} {method:20s} kept {path.name}", flush=True)
                     continue
             t0 = time.perf_counter()
-            r = evaluate(domain, method, args.seeds)
+            # the README's cells: Causal InfoGAN in the data protocol, baselines by their centroids (imagined)
+            r = evaluate(domain, method, args.seeds,
+                         protocol="data" if method in ("cigan", "cigan-paper", "infogan") else "imagined")
             r["wall_time_s"] = time.perf_counter() - t0
             write_json(path, r)
             print(f"{name:20s} {method:20s} {_cell(r)}  train {_time(r)}  [{r['wall_time_s']:.0f} s]", flush=True)
