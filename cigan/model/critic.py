@@ -29,6 +29,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from cigan.planning.routes import one_way_dims
+
 __all__ = ["CriticConfig", "ReachabilityCritic", "fit_critic"]
 
 SOFTMIN_SHARPNESS = 4.0
@@ -140,7 +142,7 @@ def _one_step_moves(trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     a = trajectories[:, :-1].reshape(-1, d)
     b = trajectories[:, 1:].reshape(-1, d)
     delta = b - a
-    one_way = (delta > 0).any(0) != (delta < 0).any(0)
+    one_way = one_way_dims(trajectories)  # the same rule the routes decoder follows
     one_way[:2] = False  # positions always move both ways
     sign = np.where(one_way, np.where((delta > 0).any(0), 1.0, -1.0), 0.0)
     back = ~(np.abs(delta[:, one_way]) > 0).any(1)
