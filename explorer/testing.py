@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
+import time
 
 import msgspec
 import numpy as np
@@ -36,7 +37,9 @@ def click_message(origin, target):
 
 
 class FakeClient:
-    """Connects in a daemon thread; `send` queues a message; `received` collects decoded server messages.
+    """Connects in a daemon thread; `send` queues a message; `received` collects decoded server messages
+    (`arrived[i]`: the `time.perf_counter()` at which `received[i]` came); `wait_for` blocks until they satisfy a
+    predicate; `close` ends the connection with a closing handshake, `abort` drops it as a killed tab does.
 
     `origin`: the Origin header to send (None: none, as a non-browser client); `query`: appended to the URL
     (e.g. "token=..."). A refused handshake raises `websockets.exceptions.InvalidStatus` here."""
@@ -45,7 +48,11 @@ class FakeClient:
         self.port = port
         self.origin, self.query = origin, query
         self.error: BaseException | None = None
+        self.closed = False
+        """Set when the connection has ended (either side)."""
         self.received: list[dict] = []
+        self.arrived: list[float] = []
+        self._changed = threading.Condition()
         self._loop = asyncio.new_event_loop()
         self._queue: asyncio.Queue | None = None
         self._open = threading.Event()
@@ -76,14 +83,25 @@ class FakeClient:
             async def reader() -> None:
                 try:
                     async for raw in ws:
-                        self.received.extend(decode_frame(raw))
+                        messages, now = decode_frame(raw), time.perf_counter()
+                        with self._changed:
+                            self.received.extend(messages)
+                            self.arrived.extend([now] * len(messages))
+                            self._changed.notify_all()
                 except Exception:
                     pass
+                finally:
+                    with self._changed:
+                        self.closed = True
+                        self._changed.notify_all()
 
             task = asyncio.create_task(reader())
             while True:
                 msg = await self._queue.get()
                 if msg is None:
+                    break
+                if msg == "abort":  # no closing handshake: the TCP connection just goes (a killed tab)
+                    ws.transport.abort()
                     break
                 await ws.send(msgspec.msgpack.encode(msg.as_serializable_dict()))
             task.cancel()
@@ -91,9 +109,37 @@ class FakeClient:
     def send(self, msg) -> None:
         self._loop.call_soon_threadsafe(self._queue.put_nowait, msg)
 
+    def wait_for(self, predicate, timeout: float) -> bool:
+        """Block until `predicate()` is true (checked whenever messages arrive) or `timeout` seconds pass."""
+        with self._changed:
+            return self._changed.wait_for(predicate, timeout)
+
     def close(self) -> None:
         self._loop.call_soon_threadsafe(self._queue.put_nowait, None)
         self._thread.join(5)
+
+    def abort(self) -> None:
+        """Drop the connection without a closing handshake, as a tab killed mid-plan does."""
+        self._loop.call_soon_threadsafe(self._queue.put_nowait, "abort")
+        self._thread.join(5)
+
+
+def open_tab(app, origin: str | None = None, timeout: float = 30.0):
+    """Connect a FakeClient to a running explorer and wait until the tab it opened exists (panel and all).
+
+    Returns (client, view). The new tab is told apart from those already open, so call this from one thread at a
+    time (connect clients one after another)."""
+    before = set(app.tabs)
+    client = FakeClient(app.port, origin=origin)
+    client.send(camera_message())
+    deadline = time.time() + timeout
+    while not set(app.tabs) - before:
+        if time.time() > deadline:
+            client.close()
+            raise TimeoutError(f"no explorer tab opened within {timeout:g} s")
+        time.sleep(0.02)
+    (cid,) = set(app.tabs) - before
+    return client, app.tabs[cid]
 
 
 def connect_tab(app, timeout: float = 30.0):
@@ -101,8 +147,6 @@ def connect_tab(app, timeout: float = 30.0):
 
     Returns (client, view). Raises TimeoutError if the tab is not ready in time.
     """
-    import time
-
     client = FakeClient(app.port)
     client.send(camera_message())
     deadline = time.time() + timeout

@@ -51,14 +51,9 @@ def app(tmp_path_factory):
 
 def _tab(app, origin: str | None):
     """A raw client with this Origin, connected until its tab (panel and all) exists."""
-    from explorer.testing import FakeClient, camera_message
+    from explorer.testing import open_tab
 
-    before = set(app.tabs)
-    fc = FakeClient(app.port, origin=origin)
-    fc.send(camera_message())
-    assert _wait_for(lambda: set(app.tabs) - before), "the tab never opened"
-    (cid,) = set(app.tabs) - before
-    return fc, app.tabs[cid]
+    return open_tab(app, origin, timeout=10.0)
 
 
 def _send_value(fc, handle, updates: dict) -> None:
