@@ -38,10 +38,13 @@ class NodeClick:
 
 
 def on_scene_click(server: viser.ViserServer, callback: Callable[[Ray], None]) -> None:
-    """Call `callback` for every click in the 3D scene of any tab (a press without drag: orbiting still works)."""
+    """Call `callback` for every click in the 3D scene of any tab (a press without drag: orbiting still works).
+
+    The callback runs on viser's event loop, in the order the clicks arrived, so it must not block: it hands the
+    click to its tab (`explorer.tabs.TabHost._on_ray` queues it on the tab's own worker)."""
 
     @server.scene.on_click()  # viser 1.1.1: the parentheses are required
-    def _(event: viser.SceneClickEvent) -> None:  # sync: runs on viser's thread pool
+    async def _(event: viser.SceneClickEvent) -> None:  # async: on the event loop, in arrival order
         ray = check_ray(event.ray_origin, event.ray_direction)
         if ray is None:
             log.warning("explorer: client %s: ignored a click with an invalid ray (origin %.80r, direction %.80r)",

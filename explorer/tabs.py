@@ -1,13 +1,61 @@
 """What the 2D explorer (`explorer.app.Explorer`) and the rope explorer (`explorer.rope_view.RopeExplorer`) share:
 the open tabs by client id, guarded by one lock, and what happens when a tab closes or clicks the scene; the
-server itself is opened by `explorer.security.open_server` (Origin check, launch token beyond localhost)."""
+server itself is opened by `explorer.security.open_server` (Origin check, launch token beyond localhost).
+
+Scene clicks run on a worker of their tab (`TabWorker`), one at a time in the order they arrived, not on viser's
+shared pool of 32 callback threads: a tab whose goal click waits for a slow planner used to hold one pool thread
+per further click (each waiting for the tab's lock), and 32 impatient clicks blocked every other tab until the
+planner was ready (benchmarks/explorer_load.py measured 22 s), besides applying the waiting clicks in any order.
+"""
 
 from __future__ import annotations
 
+import logging
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 from explorer import pointer, security
 from explorer.session import SessionStore
+
+log = logging.getLogger("explorer")
+
+
+class TabWorker:
+    """One tab's scene clicks, run one after another in arrival order on a thread of the tab's own. At most
+    `max_pending` wait; a click beyond that is dropped and the tab is told (a tab flooding clicks cannot grow the
+    server's memory)."""
+
+    def __init__(self, name: str, max_pending: int = 64) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._lock = threading.Lock()
+        self.pending = 0
+        self.max_pending = max_pending
+
+    def submit(self, fn, *args) -> bool:
+        with self._lock:
+            if self.pending >= self.max_pending:
+                return False
+            self.pending += 1
+        try:
+            self._pool.submit(self._run, fn, args)
+        except RuntimeError:  # closed: the tab has gone
+            with self._lock:
+                self.pending -= 1
+            return False
+        return True
+
+    def _run(self, fn, args) -> None:
+        try:
+            fn(*args)
+        except Exception:  # noqa: BLE001 -- as viser does for its callbacks: logged, the tab goes on
+            log.exception("explorer: a click failed")
+        finally:
+            with self._lock:
+                self.pending -= 1
+
+    def close(self) -> None:
+        """Drop the clicks still waiting; the one running finishes (and draws into a closed tab, harmlessly)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
 
 class TabHost:
@@ -19,9 +67,11 @@ class TabHost:
     sessions: SessionStore
     tabs: dict
     _lock: threading.Lock
+    _workers: dict
 
     def _open(self, host: str, port: int, label: str) -> None:
         """Start the viser server (a bad port or host is a CiganError before anything starts)."""
+        self._workers = {}
         self.access = security.open_server(host, port, label)
         self.server = self.access.server
 
@@ -56,19 +106,32 @@ class TabHost:
     def _on_disconnect(self, client) -> None:
         with self._lock:
             view = self.tabs.pop(client.client_id, None)
+            worker = self._workers.pop(client.client_id, None)
         if view is not None:
             view.closed = True
+        if worker is not None:
+            worker.close()
         self.sessions.drop(client.client_id)
 
     def _on_ray(self, ray: pointer.Ray) -> None:
+        """Queue the click on its tab's worker (called on viser's event loop, in arrival order: never blocks)."""
         with self._lock:
             view = self.tabs.get(ray.client_id)
-        if view is not None:
-            view.on_ray(ray)
+            if view is None:
+                return
+            worker = self._workers.get(ray.client_id)
+            if worker is None:
+                worker = self._workers[ray.client_id] = TabWorker(f"explorer-tab-{ray.client_id}")
+        if not worker.submit(view.on_ray, ray):
+            log.warning("explorer: client %s: dropped a click, %d are still waiting", ray.client_id, worker.pending)
+            view.show_rejected(f"Busy: {worker.pending} clicks are still waiting; that click was dropped.")
 
     def _close_tabs(self) -> None:
         """Mark every tab closed (late callbacks then draw nothing) and stop the server."""
         with self._lock:
             for view in self.tabs.values():
                 view.closed = True
+            workers, self._workers = list(self._workers.values()), {}
+        for worker in workers:
+            worker.close()
         self.server.stop()
