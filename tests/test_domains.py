@@ -236,8 +236,8 @@ def test_load_maze_empty_and_missing_files(tmp_path):
         load_maze(tmp_path / "missing.txt")
     with pytest.raises(CiganError, match="does not exist"):
         make_domain(f"maze:{tmp_path / 'missing.txt'}")
-    with pytest.raises(CiganError, match="cannot be read"):
-        load_maze(tmp_path)  # a folder
+    with pytest.raises(CiganError, match="is a folder, expected a regular file"):
+        load_maze(tmp_path)
     binary = tmp_path / "binary.txt"
     binary.write_bytes(b"\xff\xfe\x00..")
     with pytest.raises(CiganError):

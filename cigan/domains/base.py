@@ -22,6 +22,9 @@ from cigan.domains.geodesic import VisibilityGraph
 from cigan.errors import CiganError
 from cigan.geometry import in_box, points_in_discs, points_in_rects, segments_hit_discs, segments_hit_rects
 
+MAX_START_TRIES = 1000
+"""Uniform candidates drawn per start position before `sample_starts` gives up (free space under 1/1000 of the map)."""
+
 
 @dataclass(frozen=True)
 class Wall:
@@ -142,10 +145,16 @@ class PlanarDomain:
     def sample_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform free positions (key not held), with a share `start_region_fraction` inside the start regions."""
         def free_uniform(lo: np.ndarray, hi: np.ndarray, count: int) -> np.ndarray:
-            """Rejection sampling of free positions (without the key) in boxes lo..hi, in batches."""
-            got = np.zeros((0, 2))
+            """Rejection sampling of free positions (without the key) in boxes lo..hi, in batches, with at most
+            MAX_START_TRIES candidates per position (free space under 0.1% of the boxes is an error, not a hang)."""
+            got, drawn, budget = np.zeros((0, 2)), 0, MAX_START_TRIES * count + 10_000
             while len(got) < count:
+                if drawn >= budget:
+                    raise CiganError(f"domain {self.name!r}: only {len(got)} of {count} uniform start positions "
+                                     f"were free after {drawn:,} tries (free space about {len(got) / drawn:.2g} "
+                                     f"of the map), expected at least 1/{MAX_START_TRIES} free")
                 idx = rng.integers(len(lo), size=2 * (count - len(got)) + 16)
+                drawn += len(idx)
                 cand = rng.uniform(lo[idx], hi[idx])
                 if self.key is not None:
                     cand = np.concatenate([cand, np.zeros((len(cand), 1))], axis=1)

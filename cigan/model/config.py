@@ -6,7 +6,10 @@ Every field says where its default comes from: the paper, the released rope code
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
+
+import numpy as np
 
 from cigan.errors import CiganError
 
@@ -16,7 +19,18 @@ NETWORKS = ("mlp", "dcgan")
 IMAGE_GENERATORS = ("frame", "two-channel")
 OBS_SCALINGS = ("range", "std", "none")
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS"]
+MAX_SEED = 2**31 - 1
+LIMITS: dict[str, tuple[int, int]] = {
+    "n_bits": (1, 12), "n_action_bits": (1, 8), "n_states": (1, 4096), "code_dim": (1, 64), "noise_dim": (1, 1024),
+    "hidden": (1, 2048), "transition_hidden": (1, 1024), "batch": (1, 65536), "iterations": (1, 10_000_000),
+    "num_threads": (1, 256), "log_every": (1, 10_000_000), "width": (1, 256), "coverage_samples": (1, 256),
+    "critic_iterations": (0, 1_000_000), "instance_noise_iterations": (1, 10_000_000), "seed": (0, MAX_SEED),
+}
+"""Inclusive bounds of the integer fields. The upper ones keep every tensor the model builds to a few hundred MB
+(2^12 binary states: a 4096 × 4096 joint in the IIC term; hidden 2048: ~4M weights per layer) and are far above
+anything the experiments used (n_bits 4, hidden 100, batch 128, 15000 iterations)."""
+
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "LIMITS", "MAX_SEED"]
 
 
 @dataclass
@@ -161,46 +175,59 @@ class TrainConfig:
     log_every: int = 100
     """Record the losses (history, TensorBoard) every this many iterations."""
 
-    def validate(self) -> "TrainConfig":
-        if self.latent not in LATENTS:
-            raise CiganError(f"latent must be one of {', '.join(LATENTS)}, got {self.latent!r}")
-        if self.network not in NETWORKS:
-            raise CiganError(f"network must be one of {', '.join(NETWORKS)}, got {self.network!r}")
+    def validate(self, *, flags: bool = False) -> "TrainConfig":
+        """Check every field's type and range (`LIMITS`); `CiganError` naming the field, expected vs got. Run before
+        any network is built, so an absurd size (hidden 100000) is refused before anything is allocated.
+        `flags`: name the fields as the CLI's flags (--n-bits) in the messages."""
+        def name(f: str) -> str:
+            return "--" + f.replace("_", "-") if flags else f
+
+        for f in fields(self):
+            value, kind = getattr(self, f.name), str(f.type).replace(" ", "")
+            optional = kind.endswith("|None")
+            base = kind.removesuffix("|None")
+            if value is None and optional:
+                continue
+            if base == "bool":
+                ok = isinstance(value, (bool, np.bool_))
+            elif base == "int":
+                ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+            elif base == "float":
+                ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+            else:
+                ok = isinstance(value, str)
+            if not ok:
+                expected = {"bool": "true or false", "int": "an integer", "float": "a number", "str": "a string"}[base]
+                raise CiganError(f"{name(f.name)} must be {expected}{' or null' if optional else ''}, got {value!r} "
+                                 f"({type(value).__name__})")
+            if base == "float" and not math.isfinite(value):
+                raise CiganError(f"{name(f.name)} must be a finite number, got {value!r}")
+            if f.name in LIMITS:
+                lo, hi = LIMITS[f.name]
+                if not lo <= value <= hi:
+                    raise CiganError(f"{name(f.name)} must be from {lo:,} to {hi:,}, got {value!r}")
+        for field_name, choices in (("latent", LATENTS), ("network", NETWORKS), ("image_generator", IMAGE_GENERATORS),
+                                    ("obs_scaling", OBS_SCALINGS), ("variant", VARIANTS)):
+            if getattr(self, field_name) not in choices:
+                raise CiganError(f"{name(field_name)} must be one of {', '.join(choices)}, "
+                                 f"got {getattr(self, field_name)!r}")
         if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
-            raise CiganError(f"min_log_var {self.min_log_var} > max_log_var {self.max_log_var}")
-        if self.image_generator not in IMAGE_GENERATORS:
-            raise CiganError(f"image_generator must be one of {', '.join(IMAGE_GENERATORS)}, "
-                             f"got {self.image_generator!r}")
-        if self.obs_scaling not in OBS_SCALINGS:
-            raise CiganError(f"obs_scaling must be one of {', '.join(OBS_SCALINGS)}, got {self.obs_scaling!r}")
-        if self.variant not in VARIANTS:
-            raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {self.variant!r}")
-        for name in ("n_bits", "n_action_bits", "n_states", "code_dim", "noise_dim", "hidden",
-                     "transition_hidden", "batch", "iterations", "num_threads", "log_every", "width",
-                     "coverage_samples"):
-            if int(getattr(self, name)) < 1:
-                raise CiganError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+            raise CiganError(f"{name('min_log_var')} {self.min_log_var} > {name('max_log_var')} {self.max_log_var}")
         if self.latent == "onehot" and self.n_states < 2:
-            raise CiganError(f"n_states must be ≥ 2, got {self.n_states}")
-        for name in ("lr_g", "lr_d", "temperature"):
-            if not getattr(self, name) > 0:
-                raise CiganError(f"{name} must be > 0, got {getattr(self, name)}")
+            raise CiganError(f"{name('n_states')} must be ≥ 2, got {self.n_states}")
+        for f in ("lr_g", "lr_d", "temperature"):
+            if not getattr(self, f) > 0:
+                raise CiganError(f"{name(f)} must be > 0, got {getattr(self, f)}")
         if self.temperature_final is not None and not self.temperature_final > 0:
-            raise CiganError(f"temperature_final must be > 0, got {self.temperature_final}")
-        for name in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std",
-                     "coverage_weight"):
-            if getattr(self, name) < 0:
-                raise CiganError(f"{name} must be ≥ 0, got {getattr(self, name)}")
-        if self.critic_iterations < 0:
-            raise CiganError(f"critic_iterations must be ≥ 0, got {self.critic_iterations}")
-        if self.instance_noise < 0:
-            raise CiganError(f"instance_noise must be ≥ 0, got {self.instance_noise}")
-        if self.instance_noise_iterations is not None and self.instance_noise_iterations < 1:
-            raise CiganError(f"instance_noise_iterations must be ≥ 1, got {self.instance_noise_iterations}")
+            raise CiganError(f"{name('temperature_final')} must be > 0, got {self.temperature_final}")
+        for f in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std",
+                  "coverage_weight", "instance_noise"):
+            if getattr(self, f) < 0:
+                raise CiganError(f"{name(f)} must be ≥ 0, got {getattr(self, f)}")
         if not 0.5 < self.real_label <= 1:
-            raise CiganError(f"real_label must be in (0.5, 1], got {self.real_label}")
+            raise CiganError(f"{name('real_label')} must be in (0.5, 1], got {self.real_label}")
         if not 0 <= self.beta1 < 1:
-            raise CiganError(f"beta1 must be in [0, 1), got {self.beta1}")
+            raise CiganError(f"{name('beta1')} must be in [0, 1), got {self.beta1}")
         return self
 
     def temperature_at(self, iteration: int) -> float:
@@ -215,8 +242,10 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
+        if not isinstance(d, dict):
+            raise CiganError(f"the training config must be a JSON object, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise CiganError(f"unknown training config field(s): {', '.join(unknown)}")
-        return cls(**d).validate()
+            raise CiganError(f"unknown training config field(s): {', '.join(map(str, unknown))}")
+        return cls(**d).validate()  # the dataclass stores any value; validate checks every field's type and range

@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from cigan.errors import CiganError
-from cigan.io import write_atomic, write_json
+from cigan.io import read_text_capped, write_atomic, write_json
 from cigan.rope import render
 from cigan.rope.simulator import RopeParams, simulate
 
@@ -296,9 +296,12 @@ def load(path: str | Path) -> RopeData:
 
 def _load_saved(path: Path, runs: list[Path]) -> RopeData:
     try:
-        meta = json.loads((path / "rope.json").read_text())
-    except (OSError, ValueError) as e:
+        meta = json.loads(read_text_capped(path / "rope.json", 1 << 20, "rope data file"))
+    except ValueError as e:
         raise CiganError(f"cannot read {str(path / 'rope.json')!r}: {e}") from None
+    if not isinstance(meta, dict):
+        raise CiganError(f"{str(path / 'rope.json')!r} must hold a JSON object (format, version, ...), got a "
+                         f"{type(meta).__name__}")
     if meta.get("format") != FORMAT or meta.get("version") != VERSION:
         raise CiganError(f"{str(path / 'rope.json')!r}: format {meta.get('format')!r} version {meta.get('version')!r}, "
                          f"expected {FORMAT!r} version {VERSION}")
