@@ -205,16 +205,21 @@ class CausalInfoGAN(Abstraction):
         return {"pair_counts": t.pair_counts, **{k: getattr(t.routes, k) for k in t.routes.__dataclass_fields__}}
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, data: Dataset, *, callback=None) -> "CausalInfoGAN":
+    def fit(self, data: Dataset, *, callback=None, state_dir: str | Path | None = None,
+            checkpoint_every: int = 500) -> "CausalInfoGAN":
         """Train on `data`; `callback(model, iteration, losses)` is passed to `train` (called every
         `log_every` iterations, the model in eval mode; returning False stops training early). With
-        `restarts` > 1, the best of the restarts on the dev pairs (see the class doc)."""
+        `restarts` > 1, the best of the restarts on the dev pairs (see the class doc). `state_dir`: a folder for
+        each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
+        continues where one was killed."""
         best: tuple[float, CausalInfoGANModel, PlanningTables | None] | None = None
         self.restart_dev_ = []
         for k in range(self.restarts):
             config = replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
-            model = train(self.domain, data, config, log_dir=log_dir, progress=self.progress, callback=callback)
+            state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
+            model = train(self.domain, data, config, log_dir=log_dir, progress=self.progress, callback=callback,
+                          state_path=state, checkpoint_every=checkpoint_every)
             self._attach(model, self._tables(model, data))
             if self.restarts == 1:
                 return self

@@ -6,9 +6,12 @@ printed as one line, `error: ...`, with exit status 2 — never a traceback.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shutil
 import sys
 import time
+import typing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Union
@@ -16,8 +19,12 @@ from typing import Annotated, Union
 import numpy as np
 import tyro
 
-from cigan.errors import CiganError
-from cigan.model.config import TrainConfig
+from cigan.errors import CiganError, TrainingDiverged
+from cigan.model.config import MAX_SEED, TrainConfig
+
+MAX_SEEDS = 1000
+MAX_CLUSTERS = 4096
+MAX_RESTARTS = 20
 
 
 def parse_point(text: str, what: str) -> np.ndarray:
@@ -26,6 +33,14 @@ def parse_point(text: str, what: str) -> np.ndarray:
         return np.array([float(v) for v in text.split(",")], dtype=np.float64)
     except ValueError:
         raise CiganError(f"{what} {text!r} is not a comma-separated list of numbers, expected X,Y or X,Y,KEY") from None
+
+
+def check_range(flag: str, value: int | None, lo: int, hi: int, what: str = "") -> None:
+    """`CiganError` unless lo <= value <= hi (None passes: the flag's default)."""
+    if value is not None and value < lo:
+        raise CiganError(f"{flag} must be at least {lo:,}{what}, got {value:,}")
+    if value is not None and value > hi:
+        raise CiganError(f"{flag} must be at most {hi:,}{what}, got {value:,}")
 
 
 @dataclass
@@ -44,27 +59,31 @@ class Evaluate:
     """imagined (plans from the model alone: Causal InfoGAN's T and G, the baselines' centroids) or data (may read
     the training data: data graph, routes through real observations, the replay graph)."""
     out: Path | None = None
-    """Write the results as JSON here."""
+    """Write the results as JSON here (checked writable before the run; an existing file only with --overwrite)."""
+    overwrite: bool = False
+    """Replace an existing --out file."""
     save_plans: bool = False
     """Also write, per test pair, the start, goal, planned waypoints (or null) and the oracle's verdict."""
 
     def run(self) -> None:
         from cigan.domains import make_domain
         from cigan.evaluation import evaluate, format_table, method_options
+        from cigan.io import PendingFile, json_bytes
 
+        check_range("--seeds", self.seeds, 1, MAX_SEEDS)
         domain = make_domain(self.domain)
         method_options(self.method, self.protocol)
-        if self.seeds < 1:
-            raise CiganError(f"--seeds must be at least 1, got {self.seeds}")
-        if self.out is not None and not self.out.parent.is_dir():
-            raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
-        result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
-        print(format_table(result))
-        if self.out is not None:
-            from cigan.io import write_json
-
-            write_json(self.out, result)
-            print(f"wrote {self.out}")
+        # the output is reserved (a temporary beside it) before the run, so a bad --out fails in a second
+        pending = PendingFile(self.out, overwrite=self.overwrite) if self.out is not None else None
+        try:
+            result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
+            print(format_table(result))
+            if pending is not None:
+                pending.commit(json_bytes(result))
+                print(f"wrote {self.out}")
+        finally:
+            if pending is not None:
+                pending.discard()
 
 
 @dataclass
@@ -97,6 +116,8 @@ class Plan:
         from cigan.evaluation import evaluation_set, method_options, method_spec
         from cigan.evaluation.metrics import score
 
+        check_range("--seed", self.seed, 0, MAX_SEED)
+        check_range("--n-clusters", self.n_clusters, 1, MAX_CLUSTERS)
         domain = make_domain(self.domain)
         spec = method_spec(self.method)
         options = method_options(self.method, self.protocol)
@@ -143,41 +164,153 @@ class Plan:
             print(f"  oracle: {verdict.reason}")
 
 
+STATE_DIR = "train-state"
+"""OUT/train-state/: run.json (how the run was started) and restartK.safetensors (the resumable training state of
+each restart, `cigan.model.train_state`), from the start of `cigan train` until its checkpoint is saved."""
+
+
 @dataclass
 class Train:
-    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on a domain's data and save a checkpoint folder."""
+    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on a domain's data and save a checkpoint folder.
 
-    domain: str
-    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
-    out: Path
-    """Checkpoint folder to write (model.safetensors + config.json, written atomically)."""
+    The training state (weights, optimisers, random generators) is saved to OUT/train-state/ every
+    --checkpoint-every iterations; `cigan train --resume OUT` continues a killed run exactly as if it had not
+    stopped (same weights, bit for bit). A run whose losses or weights become NaN or inf stops with exit status 3
+    and saves nothing more."""
+
+    domain: str | None = None
+    """tunnels, door-key, rescaled-door-key, or maze:PATH (required unless --resume)."""
+    out: Path | None = None
+    """Checkpoint folder to write (model.safetensors + config.json, one atomic unit). A folder that is not empty
+    and not a Causal InfoGAN checkpoint is refused unless --overwrite (required unless --resume)."""
     config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainConfig)
     log_dir: Path | None = None
-    """TensorBoard log folder (default: OUT/tensorboard)."""
+    """TensorBoard log folder (default: OUT/tensorboard); each run logs to its own subfolder, run-TIME-seedN."""
     restarts: int = 1
     """Train up to this many models and keep the best on the domain's dev pairs (stops at 99% dev feasibility);
     `cigan evaluate --method cigan` uses 3."""
+    checkpoint_every: int = 500
+    """Save the resumable training state every this many iterations (and after the last one)."""
+    resume: Path | None = None
+    """Continue the killed run in this folder (a `cigan train --out` folder with a train-state/), with the
+    domain, settings and TensorBoard folder it was started with; other flags must agree with them or be left out."""
+    overwrite: bool = False
+    """Write into a non-empty --out folder that is not a Causal InfoGAN checkpoint (its other files are kept)."""
 
     def run(self) -> None:
         from cigan.causal_infogan import CausalInfoGAN
         from cigan.data import Dataset
         from cigan.domains import make_domain
+        from cigan.io import write_json
 
+        check_range("--restarts", self.restarts, 1, MAX_RESTARTS)
+        check_range("--checkpoint-every", self.checkpoint_every, 1, 10_000_000)
+        if self.resume is not None:
+            self._load_run()
+        elif self.domain is None or self.out is None:
+            raise CiganError("--domain and --out are required (or --resume DIR to continue a run)")
+        self.config.validate(flags=True)
         domain = make_domain(self.domain)
-        self.config.validate()
-        if not self.out.parent.is_dir():
-            raise CiganError(f"--out {str(self.out)!r}: folder {str(self.out.parent)!r} does not exist")
+        out, state_dir = self.out, self.out / STATE_DIR
+        if self.resume is None:
+            self._check_out(out)
+            try:
+                state_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise CiganError(f"--out {str(out)!r}: cannot create {str(state_dir)!r} ({e.strerror or e})") from None
+            for old in state_dir.glob("restart*.safetensors"):  # a new run: an older run's state is not resumed
+                old.unlink()
+            log_dir = _new_run_dir(self.log_dir or out / "tensorboard", self.config.seed)
+            inside = log_dir.resolve().is_relative_to(out.resolve())  # stored relative to OUT: the folder can move
+            write_json(state_dir / "run.json", {
+                "format": "cigan-train-run", "version": 1, "domain": self.domain, "config": self.config.to_dict(),
+                "restarts": self.restarts,
+                "log_dir": str(log_dir.resolve().relative_to(out.resolve()) if inside else log_dir.resolve())})
+        else:
+            log_dir = out / self._run["log_dir"]  # an absolute path stays as it is
         options = {k: v for k, v in asdict(self.config).items() if k != "seed"}
-        model = CausalInfoGAN(domain, seed=self.config.seed, log_dir=self.log_dir or self.out / "tensorboard",
-                              restarts=self.restarts, **options)
+        model = CausalInfoGAN(domain, seed=self.config.seed, log_dir=log_dir, restarts=self.restarts, **options)
         t0 = time.perf_counter()
-        model.fit(Dataset.generate(domain, self.config.seed))
+        try:
+            model.fit(Dataset.generate(domain, self.config.seed), state_dir=state_dir,
+                      checkpoint_every=self.checkpoint_every)
+        except TrainingDiverged as e:
+            kept = ", ".join(sorted(p.name for p in state_dir.glob("restart*.safetensors"))) or "none yet"
+            before = f"the checkpoint in {str(out)!r} is unchanged" if _has_checkpoint(out) else "no checkpoint saved"
+            raise TrainingDiverged(f"{e}; nothing saved after the last good training state ({kept} in "
+                                   f"{str(state_dir)!r}); {before}", e.iteration) from None
         seconds = time.perf_counter() - t0
-        model.save(self.out)
+        model.save(out)
+        shutil.rmtree(state_dir, ignore_errors=True)  # the checkpoint is complete: nothing left to resume
         restarts = "" if not model.restart_dev_ else \
             f" ({len(model.restart_dev_)} restarts, dev {', '.join(f'{100 * f:.1f}%' for f in model.restart_dev_)})"
         print(f"trained {self.config.latent} Causal InfoGAN on {domain.name} in {seconds:.0f} s{restarts}; "
-              f"saved {self.out}")
+              f"saved {out}")
+
+    def _check_out(self, out: Path) -> None:
+        if out.exists() and not out.is_dir():
+            raise CiganError(f"--out {str(out)!r} is a file, expected a checkpoint folder")
+        if not out.parent.is_dir():
+            raise CiganError(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist")
+        if out.is_dir() and any(out.iterdir()) and not self.overwrite and not _has_checkpoint(out) \
+                and not (out / STATE_DIR / "run.json").is_file():
+            raise CiganError(f"--out {str(out)!r} is a non-empty folder that is not a Causal InfoGAN checkpoint; "
+                             "refusing to write into it (add --overwrite, or choose an empty or new folder)")
+
+    def _load_run(self) -> None:
+        """Set domain, out, config, restarts and the TensorBoard folder from the --resume folder's run.json."""
+        from cigan.io import read_text_capped
+
+        folder = self.resume
+        run_file = folder / STATE_DIR / "run.json"
+        if not folder.is_dir():
+            raise CiganError(f"--resume {str(folder)!r} " + ("is a file, expected a checkpoint folder"
+                                                             if folder.exists() else "does not exist"))
+        if not run_file.is_file():
+            done = " (it holds a finished checkpoint)" if _has_checkpoint(folder) else ""
+            raise CiganError(f"--resume {str(folder)!r} has no training state to resume{done}: expected "
+                             f"{str(run_file)!r}, which `cigan train --out` writes while it trains")
+        try:
+            run = json.loads(read_text_capped(run_file, 1 << 20, "run file"))
+            if not isinstance(run, dict):
+                raise ValueError(f"not a JSON object but a {type(run).__name__}")
+        except ValueError as e:
+            raise CiganError(f"{str(run_file)!r} is not a valid run file ({e})") from None
+        for key, kind in (("domain", str), ("config", dict), ("restarts", int), ("log_dir", str)):
+            if not isinstance(run.get(key), kind) or isinstance(run.get(key), bool):
+                raise CiganError(f"{str(run_file)!r}: field {key!r} must be a {kind.__name__}, got {run.get(key)!r}")
+        try:
+            saved = TrainConfig.from_dict(run["config"])
+        except (CiganError, TypeError) as e:
+            raise CiganError(f"{str(run_file)!r}: bad training config ({e})") from None
+        given = {f.name: getattr(self.config, f.name) for f in dataclasses.fields(TrainConfig)}
+        default = asdict(TrainConfig())
+        for name, value in given.items():  # a flag left at its default takes the saved value
+            if value != default[name] and value != getattr(saved, name):
+                raise CiganError(f"--{name.replace('_', '-')} {value} differs from the run being resumed "
+                                 f"({getattr(saved, name)}); --resume continues the run as it was started")
+        for flag, value, saved_value in (("--domain", self.domain, run["domain"]), ("--out", self.out, folder),
+                                         ("--restarts", self.restarts if self.restarts != 1 else None,
+                                          run["restarts"])):
+            if value is not None and value != saved_value:
+                raise CiganError(f"{flag} {value} differs from the run being resumed ({saved_value})")
+        self.domain, self.out, self.config, self.restarts = run["domain"], folder, saved, run["restarts"]
+        self._run = {"log_dir": Path(run["log_dir"])}
+
+
+def _has_checkpoint(folder: Path) -> bool:
+    from cigan.model.checkpoint import is_checkpoint
+
+    return folder.is_dir() and is_checkpoint(folder)
+
+
+def _new_run_dir(base: Path, seed: int) -> Path:
+    """base/run-YYYYmmdd-HHMMSS-seedN (a suffix if taken): every run's TensorBoard events in a folder of its own."""
+    name = f"run-{time.strftime('%Y%m%d-%H%M%S')}-seed{seed}"
+    path, k = base / name, 2
+    while path.exists():
+        path, k = base / f"{name}-{k}", k + 1
+    return path
 
 
 @dataclass
@@ -205,6 +338,7 @@ class Explore:
     def run(self) -> None:
         if not 0 <= self.port <= 65535:  # viser would die in its server thread and hang
             raise CiganError(f"--port must be from 0 to 65535 (0: any free port), got {self.port}")
+        check_range("--n-clusters", self.n_clusters, 1, MAX_CLUSTERS)
         # The explorer is the only part that imports viser; the library never does.
         from explorer.app import main as explore
 
@@ -241,10 +375,10 @@ class DataRope:
 
         from cigan.rope import dataset
 
-        if self.runs < 1:
-            raise CiganError(f"--runs must be at least 1, got {self.runs}")
-        if self.pokes_per_run < 1:
-            raise CiganError(f"--pokes-per-run must be at least 1, got {self.pokes_per_run}")
+        check_range("--runs", self.runs, 1, 100_000)
+        check_range("--pokes-per-run", self.pokes_per_run, 1, 10_000)
+        check_range("--seed", self.seed, 0, MAX_SEED)
+        check_range("--n-nodes", self.n_nodes, 3, 1000)
         out = self.out
         if out.exists() and (not out.is_dir() or any(out.iterdir())):
             raise CiganError(f"--out {str(out)!r} exists and is not an empty folder; refusing to overwrite it")
@@ -280,13 +414,59 @@ Command = Union[
 ]
 
 
+SUBCOMMANDS = {"evaluate": (Evaluate,), "plan": (Plan,), "train": (Train, TrainConfig), "explore": (Explore,),
+               "rope": (DataRope,)}
+
+
+def _flag_kinds(classes: tuple[type, ...]) -> dict[str, str]:
+    """--flag → (int or float, optional) for the numeric fields of a subcommand's dataclasses (nested ones flattened)."""
+    kinds = {}
+    for cls in classes:
+        for name, hint in typing.get_type_hints(cls).items():
+            args = set(typing.get_args(hint)) - {type(None)} or {hint}
+            if args in ({int}, {float}):
+                kinds["--" + name.replace("_", "-")] = (args.pop(), type(None) in typing.get_args(hint))
+    return kinds
+
+
+def check_numeric_flags(argv: list[str]) -> None:
+    """A numeric flag's value that does not parse (`--seeds three`, `--iterations 1e20`) as one `CiganError` line,
+    before tyro would print its multi-line box. Ranges are checked by each command."""
+    command = next((a for a in argv if a in SUBCOMMANDS), None)
+    if command is None:
+        return
+    kinds = _flag_kinds(SUBCOMMANDS[command])
+    for i, arg in enumerate(argv):
+        flag, eq, value = arg.partition("=")
+        if flag not in kinds:
+            continue
+        if not eq:
+            if i + 1 >= len(argv):
+                continue  # tyro says the value is missing
+            value = argv[i + 1]
+        kind, optional = kinds[flag]
+        if value == "None" and optional:
+            continue  # an optional flag's null (tyro's spelling)
+        try:
+            kind(value)
+        except ValueError:
+            expected = "an integer" if kind is int else "a number"
+            raise CiganError(f"{flag} expects {expected}, got {value!r}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        check_numeric_flags(argv)
+    except CiganError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     cmd = tyro.cli(Command, args=argv, prog="cigan", description="Causal InfoGAN: plannable representations.")
     try:
         cmd.run()
     except CiganError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return getattr(e, "exit_code", 2)
     return 0
 
 

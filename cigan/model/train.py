@@ -14,10 +14,18 @@ with s ~ P(s) and s' ~ T(s'|s) reparametrised (so the GAN and MI losses train T)
 from the prior, independent of s (no T); "gan" also drops the MI term. For images with a frame generator the two
 baselines are single-frame models (D sees a frame twice). Options for D (TrainConfig): instance noise on its
 inputs, annealed to 0, and one-sided label smoothing.
+
+Faults: with `state_path`, the loop saves its whole state every `checkpoint_every` iterations and after the last
+one (`cigan.model.train_state`), and a run started again with the same path continues from it exactly. At every
+log point and before every save, non-finite losses or weights stop the run with `TrainingDiverged`; the last state
+saved before stays as it was. The reachability critic that follows the GAN is not checkpointed inside: it is a
+deterministic function of the trained GAN's data scale, the data and the seed (its own generators), so a run killed
+during it resumes from the GAN's final state and trains the critic again, with the same result.
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 from typing import Callable
@@ -30,11 +38,12 @@ from tqdm import tqdm
 
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
-from cigan.errors import CiganError
+from cigan.errors import CiganError, TrainingDiverged
 from cigan.model.config import TrainConfig
 from cigan.model.critic import CriticConfig, ReachabilityCritic, fit_critic
 from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, OneHotLatent
 from cigan.model.networks import Discriminator, Generator, Posterior
+from cigan.model.train_state import TrainState
 
 __all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs", "attach_critic"]
 
@@ -158,8 +167,12 @@ Callback = Callable[["CausalInfoGANModel", int, dict[str, float]], object]
 
 
 def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
-          progress: bool = True, callback: Callback | None = None) -> CausalInfoGANModel:
-    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed."""
+          progress: bool = True, callback: Callback | None = None, state_path: str | Path | None = None,
+          checkpoint_every: int = 500) -> CausalInfoGANModel:
+    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed.
+
+    state_path: a file for the resumable training state, saved every `checkpoint_every` iterations; if it holds the
+    state of this run (same config, domain and data), training continues from it (see the module doc)."""
     config = (config or TrainConfig()).validate()
     if data.o.shape[1] != domain.obs_dim:
         raise CiganError(f"data has observations of size {data.o.shape[1]}, domain {domain.name!r} has {domain.obs_dim}")
@@ -184,8 +197,13 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
             o_next[:, 2] += key_std * torch.randn(len(idx), generator=gen)
         return model.to_net(o), model.to_net(o_next)
 
+    state = None
+    if state_path is not None:
+        digest = hashlib.sha256(np.ascontiguousarray(data.o).tobytes() + np.ascontiguousarray(data.o_next).tobytes())
+        state = TrainState(Path(state_path), checkpoint_every, {"config": config.to_dict(), "domain": domain.name,
+                                                                 "data_sha256": digest.hexdigest()})
     model = fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
-                      desc=f"cigan {config.latent} on {domain.name}")
+                      desc=f"cigan {config.latent} on {domain.name}", state=state)
     if model.critic is not None:  # the reachability critic, on the walks' one-step moves (its own short loop)
         t0 = time.perf_counter()
         attach_critic(model, data, min(config.critic_iterations, config.iterations))  # a short run, a short critic
@@ -204,19 +222,31 @@ def attach_critic(model: CausalInfoGANModel, data: Dataset, iterations: int) -> 
 
 def fit_pairs(model: CausalInfoGANModel, sample: Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]],
               n_pairs: int, config: TrainConfig, *, log_dir: str | Path | None = None, progress: bool = True,
-              callback: Callback | None = None, desc: str = "cigan") -> CausalInfoGANModel:
+              callback: Callback | None = None, desc: str = "cigan", state: TrainState | None = None
+              ) -> CausalInfoGANModel:
     """The training loop, for any observation type: `sample(idx, gen)` returns the real pairs idx (n,) ⊂ [0, n_pairs).
 
     2D domains come through `train`; the rope images through `cigan.rope` with the DCGAN networks."""
     old_threads = torch.get_num_threads()
     torch.set_num_threads(config.num_threads)
     try:
-        return _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc)
+        return _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc, state)
     finally:
         torch.set_num_threads(old_threads)
 
 
-def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc) -> CausalInfoGANModel:
+def _non_finite(model: nn.Module, acc: Tensor, names: tuple[str, ...]) -> str | None:
+    """What is NaN or inf, if anything: a loss summed since the last log point, or a weight."""
+    for name, v in zip(names, acc.tolist()):
+        if not np.isfinite(v):
+            return f"{name} is {v}"
+    for name, p in model.state_dict().items():
+        if p.is_floating_point() and not bool(torch.isfinite(p).all()):
+            return f"weight {name!r} is not finite"
+    return None
+
+
+def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc, state) -> CausalInfoGANModel:
     gen = torch.Generator().manual_seed(config.seed + 1)  # batches, noise, codes
     latent, G, D, Q = model.latent, model.generator, model.discriminator, model.posterior
     causal = config.variant == "causal"
@@ -237,19 +267,25 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     g_params = list(G.parameters()) + list(Q.parameters()) + (list(latent.parameters()) if causal else [])
     opt_g = torch.optim.Adam(g_params, lr=config.lr_g, betas=betas, foreach=True)
 
-    writer = None
-    if log_dir is not None:
-        from torch.utils.tensorboard import SummaryWriter
-        writer = SummaryWriter(str(log_dir))
-
     names = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
     history: dict[str, list[float]] = {k: [] for k in ("iteration", *names, "temperature")}
     acc = torch.zeros(len(names))
-    n_acc = 0
+    n_acc, start, elapsed = 0, 0, 0.0
+    optimisers = {"opt_d": opt_d, "opt_g": opt_g}
+    if state is not None and state.exists():  # resume: everything the rest of the run depends on
+        start, n_acc, elapsed = state.restore(model, optimisers, gen, history, acc)
+
+    writer = None
+    if log_dir is not None:
+        from torch.utils.tensorboard import SummaryWriter
+        writer = SummaryWriter(str(log_dir), purge_step=start + 1 if start else None)  # drop the events after it
+
     model.history = history
     model.train()
-    t0 = time.perf_counter()
-    bar = tqdm(range(config.iterations), desc=desc, disable=not progress, leave=False, mininterval=1.0)
+    t0 = time.perf_counter() - elapsed
+    diverged = None
+    bar = tqdm(range(start, config.iterations), desc=desc, disable=not progress, leave=False, mininterval=1.0,
+               initial=start, total=config.iterations)
     for it in bar:
         tau = config.temperature_at(it)
 
@@ -340,10 +376,15 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         loss_g.backward()
         opt_g.step()
 
-        # ---------------------------------------------------------------- logging
+        # ---------------------------------------------------------------- divergence guard, logging, state
         acc += torch.stack([loss_d, loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont, loss_cover]).detach()
         n_acc += 1
-        if (it + 1) % config.log_every == 0 or it + 1 == config.iterations:
+        at_log = (it + 1) % config.log_every == 0 or it + 1 == config.iterations
+        at_save = state is not None and ((it + 1) % state.every == 0 or it + 1 == config.iterations)
+        if (at_log or at_save) and (bad := _non_finite(model, acc, names)) is not None:
+            diverged = (it + 1, bad)  # stop before logging or saving anything non-finite
+            break
+        if at_log:
             means = dict(zip(names, (acc / n_acc).tolist()))
             history["iteration"].append(it + 1)
             history["temperature"].append(tau)
@@ -365,9 +406,14 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
                 model.train()
                 if keep_going is False:
                     break
+        if at_save:
+            state.save(model, optimisers, gen, it + 1, history, acc, n_acc, time.perf_counter() - t0)
     bar.close()
     if writer is not None:
         writer.close()
     model.train_time_s = time.perf_counter() - t0
     model.eval()
+    if diverged is not None:
+        raise TrainingDiverged(f"training diverged at iteration {diverged[0]}: {diverged[1]} (non-finite losses or "
+                               "weights); lower the learning rates (--lr-g, --lr-d)", diverged[0])
     return model
