@@ -1,8 +1,9 @@
 """The panel's callbacks for one tab: domain and method pickers, planning protocol, ε, view toggles, cameras,
 clear, export, train.
 
-Kept apart from `explorer.view` (drawing and click handling) so each file has one job; every callback takes the
-tab's lock, because viser runs sync callbacks on a thread pool.
+Kept apart from `explorer.view` (drawing and click handling) so each file has one job; every callback that takes
+the tab's lock runs on the tab's own worker (`explorer.tabs.TabWorker`), not on viser's shared thread pool, so a
+tab busy with a slow plan queues its own panel changes instead of holding threads every tab needs.
 """
 
 from __future__ import annotations
@@ -98,6 +99,18 @@ def wire(view: "ClientView") -> None:
                 view._draw_model(i)
             view._update_panel()
 
+    def queued(fn):
+        """`fn` on the tab's worker after the tab's earlier clicks and changes, at most once waiting (it reads its
+        control's latest value); a value the server itself sets (event.client None: muted pickers) runs at once,
+        as viser calls it, inside the setter."""
+        def run(event) -> None:
+            if event.client_id is None:
+                fn(event)
+            else:
+                view.app.queue(view.client.client_id, view, fn, event, key=fn)
+        return run
+
+    @queued
     def clear(_event) -> None:
         with s.lock:
             s.clear()
@@ -105,15 +118,15 @@ def wire(view: "ClientView") -> None:
                 view._draw_plan(i)
             view._update_panel()
 
-    p.domain.on_update(domain_changed)
+    p.domain.on_update(queued(domain_changed))
     for i, dd in enumerate(p.methods):
-        dd.on_update(method_changed(i))
-    p.protocol.on_update(protocol_changed)
-    p.epsilon.on_update(epsilon_changed)
-    p.decoder.on_update(decoding_changed)
-    p.best_of_k.on_update(decoding_changed)
+        dd.on_update(queued(method_changed(i)))
+    p.protocol.on_update(queued(protocol_changed))
+    p.epsilon.on_update(queued(epsilon_changed))
+    p.decoder.on_update(queued(decoding_changed))
+    p.best_of_k.on_update(queued(decoding_changed))
     for h in (p.colour_by, p.show_cluster_map, p.show_graph, p.show_data, p.show_key_layer, p.click_layer):
-        h.on_update(redraw)
+        h.on_update(queued(redraw))
     p.camera_top.on_click(lambda _e: view.set_camera(view.layout.top_camera()))
     p.camera_oblique.on_click(lambda _e: view.set_camera(view.layout.oblique_camera()))
     p.camera_latent.on_click(lambda _e: view.set_camera(view.layout.latent_camera()))

@@ -54,11 +54,12 @@ def on_scene_click(server: viser.ViserServer, callback: Callable[[Ray], None]) -
 
 
 def on_node_click(handle, callback: Callable[[NodeClick], None]) -> None:
-    """Call `callback` when the node (a mesh or batched mesh handle) is clicked."""
+    """Call `callback` when the node (a mesh or batched mesh handle) is clicked: on viser's event loop, in arrival
+    order, so it must not block (the view queues the click on its tab's worker)."""
     name = handle.name
 
     @handle.on_click
-    def _(event) -> None:
+    async def _(event) -> None:
         if not valid_instance(event.instance_index):
             log.warning("explorer: client %s: ignored a click on %s with instance %.80r", event.client_id, name,
                         event.instance_index)

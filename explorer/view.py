@@ -374,7 +374,8 @@ class ClientView:
             handle, self.node_states[i] = scene.draw_latent(sc, lay, i, lv.points, colours, lv.nodes,
                                                             palette(max(v.n_states, 1)), edges, s.show_graph, title)
             if handle is not None:
-                pointer.on_node_click(handle, lambda click, i=i: self.on_node(i, click))
+                pointer.on_node_click(handle, lambda click, i=i: self.app.queue(self.client.client_id, self,
+                                                                                self.on_node, i, click))
             self._draw_imagined(i)
             self._draw_plan(i)
 
