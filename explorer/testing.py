@@ -127,19 +127,21 @@ class FakeClient:
 def open_tab(app, origin: str | None = None, timeout: float = 30.0):
     """Connect a FakeClient to a running explorer and wait until the tab it opened exists (panel and all).
 
-    Returns (client, view). The new tab is told apart from those already open, so call this from one thread at a
-    time (connect clients one after another)."""
-    before = set(app.tabs)
+    Returns (client, view). The tab is found by the client id that viser puts on the client's own scene messages
+    (`owner`), so several threads may open tabs at once."""
     client = FakeClient(app.port, origin=origin)
     client.send(camera_message())
+
+    def cid() -> int | None:
+        owner = next((m["owner"] for m in client.received if m.get("owner")), None)
+        return None if owner is None else int(owner)
     deadline = time.time() + timeout
-    while not set(app.tabs) - before:
+    while cid() is None or cid() not in app.tabs:
         if time.time() > deadline:
             client.close()
             raise TimeoutError(f"no explorer tab opened within {timeout:g} s")
         time.sleep(0.02)
-    (cid,) = set(app.tabs) - before
-    return client, app.tabs[cid]
+    return client, app.tabs[cid()]
 
 
 def connect_tab(app, timeout: float = 30.0):
