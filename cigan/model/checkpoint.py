@@ -75,7 +75,7 @@ def recover(directory: str | Path) -> None:
 
 
 def _check_finite(tensors: dict[str, torch.Tensor], where: str) -> None:
-    for k, v in tensors.items():
+    for k, v in sorted(tensors.items()):
         if v.is_floating_point() and not bool(torch.isfinite(v).all()):
             bad = int((~torch.isfinite(v)).sum())
             raise CiganError(f"{where}: tensor {k!r} has {bad} non-finite value(s) (NaN or inf), expected finite "
@@ -183,13 +183,13 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
     if missing or unexpected:
         raise CiganError(f"{str(w_path)!r} does not match its config: missing {missing[:5]}, "
                          f"unexpected {unexpected[:5]}")
-    for k, v in state.items():
+    for k, v in sorted(state.items()):  # sorted: the same file always names the same tensor
         if tuple(v.shape) != tuple(expected[k].shape):
             raise CiganError(f"{str(w_path)!r}: tensor {k!r} has shape {tuple(v.shape)}, the config implies "
                              f"{tuple(expected[k].shape)} (dimension mismatch)")
         if v.dtype != expected[k].dtype:
             raise CiganError(f"{str(w_path)!r}: tensor {k!r} is {v.dtype}, expected {expected[k].dtype}")
-    _check_finite(state, str(w_path))
+    _check_finite(state, repr(str(w_path)))
     model.load_state_dict(state)
     model.eval()
     model.extras = {k[len(EXTRA_PREFIX):]: v for k, v in tensors.items() if k.startswith(EXTRA_PREFIX)}
