@@ -11,6 +11,7 @@ from cigan.causal_infogan import CausalInfoGAN
 from cigan.data import Dataset
 from cigan.domains import make_domain
 from cigan.evaluation.pairs import evaluation_set
+from cigan.io import sha256
 from cigan.model.critic import CriticConfig, fit_critic
 
 
@@ -40,6 +41,7 @@ def test_imagined_plans_read_no_data(imagined_model, tunnels, tmp_path):
     save_file({k: v for k, v in weights.items() if not k.startswith("extra.")}, tmp_path / "model.safetensors")
     config = json.loads((tmp_path / "config.json").read_text())
     config["extras"] = []
+    config["weights_sha256"] = sha256((tmp_path / "model.safetensors").read_bytes())  # the config names its weights
     (tmp_path / "config.json").write_text(json.dumps(config))
     loaded = CausalInfoGAN.load(tmp_path, tunnels)  # ... and are gone now
     assert loaded.protocol == "imagined" and loaded.planning_tables_ is None and loaded.routes_ is None
