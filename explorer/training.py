@@ -208,11 +208,12 @@ def start_training(registry: ModelRegistry, domain_name: str, latent: str, itera
                                   progress=False, critic_iterations=0, **config)
             model.fit(data, callback=callback)
             if critic_iterations and not job.stop_requested.is_set():
-                from cigan.model.train import attach_critic
+                from cigan.model.train import attach_imagination
 
                 job.phase = "critic"
                 notify(on_progress)
-                attach_critic(model.model_, data, critic_iterations)
+                attach_imagination(model.model_, data, critic_iterations=critic_iterations,
+                                   coverage_iterations=min(model.model_.config.coverage_iterations, iterations // 20))
             model.save(out)
             job.method = registry.add_checkpoint(out, domain_name)
             job.status = "stopped" if job.stop_requested.is_set() and job.iteration < iterations else "done"

@@ -74,7 +74,7 @@ def test_critic_learns_the_meridian(tunnels):
     """After a short training, real one-step moves score above moves straight across the meridian."""
     torch.manual_seed(0)
     data = Dataset.generate(tunnels, 0)
-    critic = fit_critic(data.trajectories, np.ones(2), CriticConfig(iterations=300, batch=512))
+    critic = fit_critic(data.trajectories, np.ones(2), CriticConfig(iterations=600, batch=512))
     rng = np.random.default_rng(0)
     x = rng.uniform(-0.9, 0.9, 400)
     across_a = np.stack([x, np.full(400, -0.06)], 1)

@@ -158,6 +158,10 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
                          f"has {domain.obs_dim}")
     if "critic_iterations" not in info["config"]:
         info["config"] = {**info["config"], "critic_iterations": 0}  # saved before the critic existed: none
+    if "critic_features" not in info["config"]:
+        info["config"] = {**info["config"], "critic_features": 96}  # a critic saved before the 4th scale
+    if "coverage_iterations" not in info["config"]:
+        info["config"] = {**info["config"], "coverage_iterations": 0}  # G saved before the coverage phase
     try:
         config = TrainConfig.from_dict(info["config"])
     except (CiganError, TypeError) as e:

@@ -24,7 +24,8 @@ LIMITS: dict[str, tuple[int, int]] = {
     "n_bits": (1, 12), "n_action_bits": (1, 8), "n_states": (1, 4096), "code_dim": (1, 64), "noise_dim": (1, 1024),
     "hidden": (1, 2048), "transition_hidden": (1, 1024), "batch": (1, 65536), "iterations": (1, 10_000_000),
     "num_threads": (1, 256), "log_every": (1, 10_000_000), "width": (1, 256), "coverage_samples": (1, 256),
-    "critic_iterations": (0, 1_000_000), "instance_noise_iterations": (1, 10_000_000), "seed": (0, MAX_SEED),
+    "critic_iterations": (0, 1_000_000), "critic_features": (32, 128), "coverage_iterations": (0, 1_000_000),
+    "instance_noise_iterations": (1, 10_000_000), "seed": (0, MAX_SEED),
 }
 """Inclusive bounds of the integer fields. The upper ones keep every tensor the model builds to a few hundred MB
 (2^12 binary states: a 4096 × 4096 joint in the IIC term; hidden 2048: ~4M weights per layer) and are far above
@@ -102,6 +103,14 @@ class TrainConfig:
     """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
     the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans
     with it. 0: no critic (MLP networks only)."""
+    coverage_iterations: int = 400
+    """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone fine-tuned by implicit maximum
+    likelihood so that its samples cover each state's region, the tunnels included; Q, T, D frozen), at most a
+    20th of `iterations`; run only when there is a critic (the imagined protocol is what needs it). 0: G as the GAN left
+    it (models saved before 2026-12-17)."""
+    critic_features: int = 128
+    """Random Fourier features of the critic's point field, 32 per frequency scale: 128 uses the scales
+    (4, 16, 64, 128), 96 (critics saved before 2026-12-17) the first three (`cigan.model.critic.CriticConfig`)."""
     coverage_samples: int = 8
     """Generated candidates per real pair for `coverage_weight`."""
     cont_weight: float = 0.1

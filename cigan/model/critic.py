@@ -41,16 +41,24 @@ SOFTMIN_SHARPNESS = 4.0
 class CriticConfig:
     """Training of the reachability critic (`fit_critic`)."""
 
+    @classmethod
+    def of(cls, iterations: int, features: int) -> "CriticConfig":
+        """The config a TrainConfig names (critic_iterations, critic_features: 32 features per scale)."""
+        n = max(1, min(len(cls.scales), features // 32))
+        return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n])
+
     iterations: int = 1500
     """Adam steps (0: no critic; the imagined protocol then cannot plan)."""
     batch: int = 1024
     """Positive moves per step (and as many negatives)."""
     lr: float = 2e-3
     """Adam learning rate; divided by 4 for the last third of the steps."""
-    n_features: int = 96
+    n_features: int = 128
     """Random Fourier features of the position (split evenly over `scales`)."""
-    scales: tuple[float, ...] = (4.0, 16.0, 64.0)
-    """Standard deviations of the Fourier frequencies: 64 resolves a 0.02-wide wall on the [-1, 1]² map."""
+    scales: tuple[float, ...] = (4.0, 16.0, 64.0, 128.0)
+    """Standard deviations of the Fourier frequencies on the [-1, 1]² map. 128 resolves the corners where two
+    0.02 walls meet: with (4, 16, 64) and 96 features the tunnels critic let hops through the foot of the top
+    divider (uniform nodes, dev 84%; with 128: 99.75%, docs/decisions.md)."""
     hidden: int = 96
     """Width of the point field's two hidden layers."""
     points: int = 8
@@ -92,20 +100,21 @@ class ReachabilityCritic(nn.Module):
         p = x[..., :2] @ self.freqs
         return self.field(torch.cat([p.sin(), p.cos(), x], -1)).squeeze(-1)
 
-    def forward(self, a: Tensor, b: Tensor, n_points: int) -> Tensor:
-        """Logits (n,) for moves a → b (n, obs_dim), data units, with `n_points` points along each segment."""
-        a, b = a / self.scale, b / self.scale
-        w = torch.linspace(0.0, 1.0, n_points, dtype=a.dtype, device=a.device)[None, :, None]
-        pts = a[:, None] * (1 - w) + b[:, None] * w
-        # every dimension but x, y is a flag, not a place: a's value on the first half, b's on the second
-        first = (w[..., 0] <= 0.5)[..., None]
-        flags = torch.where(first, a[:, None, 2:], b[:, None, 2:])
-        pts = torch.cat([pts[..., :2], flags], -1)
-        logit = -torch.logsumexp(-SOFTMIN_SHARPNESS * self.point(pts), 1) / SOFTMIN_SHARPNESS
+    def forward(self, a: Tensor, b: Tensor, n_points: int, *, margin: float = 0.0) -> Tensor:
+        """Logits (n,) for moves a → b (n, obs_dim), data units, with `n_points` points along each segment.
+
+        margin > 0 also judges two paths bowed out to either side of the segment by up to `margin` (data units)
+        at its middle (zero at the ends, so a node next to a wall can still be left) and keeps the worst of the
+        three: a hop that grazes a wall's corner between two of the checked points is rejected."""
+        logit = self._soft_min(a, b, n_points, 0.0)
+        if margin > 0:
+            logit = torch.minimum(logit, torch.minimum(self._soft_min(a, b, n_points, margin),
+                                                       self._soft_min(a, b, n_points, -margin)))
         if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h(a, b) ...
-            step = (b - a)[:, self.one_way]
+            an, bn = a / self.scale, b / self.scale
+            step = (bn - an)[:, self.one_way]
             changed = (step.abs() > 1e-6).any(1)
-            h = self.change(torch.cat([a, b], 1)).squeeze(-1)
+            h = self.change(torch.cat([an, bn], 1)).squeeze(-1)
             both = torch.stack([logit, h], 1)
             logit = torch.where(changed, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS, logit)
             # ... and a change against the data's direction (dropping the key) never happens
@@ -113,11 +122,23 @@ class ReachabilityCritic(nn.Module):
             logit = torch.where(backwards, torch.full_like(logit, -30.0), logit)
         return logit
 
+    def _soft_min(self, a: Tensor, b: Tensor, n_points: int, offset: float) -> Tensor:
+        w = torch.linspace(0.0, 1.0, n_points, dtype=a.dtype, device=a.device)[None, :, None]
+        pts = a[:, None] * (1 - w) + b[:, None] * w
+        if offset != 0.0:  # bow the path sideways: offset · 4w(1-w) along the segment's normal in x, y
+            d = (b - a)[:, :2]
+            normal = torch.stack([-d[:, 1], d[:, 0]], 1) / d.norm(dim=1, keepdim=True).clamp_min(1e-12)
+            pts = torch.cat([pts[..., :2] + offset * 4 * w * (1 - w) * normal[:, None], pts[..., 2:]], -1)
+        # every dimension but x, y is a flag, not a place: a's value on the first half, b's on the second
+        first = (w[..., 0] <= 0.5)[..., None]
+        pts = torch.cat([pts[..., :2], torch.where(first, a[:, None, 2:], b[:, None, 2:])], -1) / self.scale
+        return -torch.logsumexp(-SOFTMIN_SHARPNESS * self.point(pts), 1) / SOFTMIN_SHARPNESS
+
     @torch.no_grad()
-    def probability(self, a: np.ndarray, b: np.ndarray, *, spacing: float = 0.01, chunk: int = 4096
-                    ) -> np.ndarray:
+    def probability(self, a: np.ndarray, b: np.ndarray, *, spacing: float = 0.01, margin: float = 0.0,
+                    chunk: int = 4096) -> np.ndarray:
         """C(a, b) ∈ (0, 1) for moves a → b (n, obs_dim), with points along each segment at most `spacing`
-        apart in x, y (and at least the training number). Batched; no gradient."""
+        apart in x, y (and at least the training number), `margin` as in `forward`. Batched; no gradient."""
         a = torch.as_tensor(np.asarray(a, dtype=np.float32)).reshape(-1, self.obs_dim)
         b = torch.as_tensor(np.asarray(b, dtype=np.float32)).reshape(-1, self.obs_dim)
         out = np.empty(len(a), dtype=np.float64)
@@ -131,7 +152,7 @@ class ReachabilityCritic(nn.Module):
             idx = torch.nonzero(bucket == k).squeeze(1)
             for s in range(0, len(idx), chunk):
                 j = idx[s:s + chunk]
-                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k)).double().numpy()
+                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k, margin=margin)).double().numpy()
         return out
 
 

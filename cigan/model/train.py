@@ -40,12 +40,13 @@ from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError, TrainingDiverged
 from cigan.model.config import TrainConfig
+from cigan.model.coverage import CoverageConfig, fit_coverage
 from cigan.model.critic import CriticConfig, ReachabilityCritic, fit_critic
 from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, OneHotLatent
 from cigan.model.networks import Discriminator, Generator, Posterior
 from cigan.model.train_state import TrainState
 
-__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs", "attach_critic"]
+__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs", "attach_critic", "attach_imagination"]
 
 
 class CausalInfoGANModel(nn.Module):
@@ -85,7 +86,7 @@ class CausalInfoGANModel(nn.Module):
         self.critic: ReachabilityCritic | None = None
         """The reachability critic C(o, o') of the imagined protocol (`cigan.model.critic`), trained after the GAN."""
         if config.network == "mlp" and config.critic_iterations > 0:
-            self.critic = ReachabilityCritic(obs_dim, CriticConfig(iterations=config.critic_iterations),
+            self.critic = ReachabilityCritic(obs_dim, CriticConfig.of(config.critic_iterations, config.critic_features),
                                              seed=config.seed)
         self.history: dict[str, list[float]] = {}
         """Losses recorded every `config.log_every` iterations (key "iteration" holds the x axis)."""
@@ -204,19 +205,36 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
                                                                  "data_sha256": digest.hexdigest()})
     model = fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
                       desc=f"cigan {config.latent} on {domain.name}", state=state)
-    if model.critic is not None:  # the reachability critic, on the walks' one-step moves (its own short loop)
+    if model.critic is not None:  # the imagined protocol's parts, each its own short loop after the GAN
         t0 = time.perf_counter()
-        attach_critic(model, data, min(config.critic_iterations, config.iterations))  # a short run, a short critic
+        attach_imagination(model, data, coverage_iterations=min(config.coverage_iterations, config.iterations // 20),
+                           critic_iterations=min(config.critic_iterations, config.iterations))  # short run: short
         model.train_time_s = (model.train_time_s or 0.0) + time.perf_counter() - t0
     return model
 
 
-def attach_critic(model: CausalInfoGANModel, data: Dataset, iterations: int) -> CausalInfoGANModel:
+def attach_imagination(model: CausalInfoGANModel, data: Dataset, *, coverage_iterations: int,
+                       critic_iterations: int, features: int | None = None) -> CausalInfoGANModel:
+    """What the imagined protocol needs, after the GAN: G fine-tuned to cover every state's region
+    (`cigan.model.coverage`; Q, T, D frozen, so the abstraction and the data protocol are unchanged), then the
+    reachability critic on the walks' one-step moves (`attach_critic`). Records both in the model's config."""
+    o = model.to_net(torch.as_tensor(data.o, dtype=torch.float32))
+    o_next = model.to_net(torch.as_tensor(data.o_next, dtype=torch.float32))
+    fit_coverage(model, o, o_next, CoverageConfig(iterations=coverage_iterations), seed=model.config.seed)
+    model.config.coverage_iterations = coverage_iterations
+    return attach_critic(model, data, critic_iterations, features)
+
+
+def attach_critic(model: CausalInfoGANModel, data: Dataset, iterations: int, features: int | None = None
+                  ) -> CausalInfoGANModel:
     """Train the reachability critic on `data`'s walks and set it as `model.critic` (G, Q, T are untouched, so
-    the data protocol plans as before); also records `critic_iterations` in the model's config."""
-    model.critic = fit_critic(data.trajectories, model.obs_scale, CriticConfig(iterations=iterations),
+    the data protocol plans as before); also records `critic_iterations` (and `features`, default: the model
+    config's `critic_features`) in the model's config."""
+    features = model.config.critic_features if features is None else features
+    model.critic = fit_critic(data.trajectories, model.obs_scale, CriticConfig.of(iterations, features),
                               seed=model.config.seed)
     model.config.critic_iterations = iterations
+    model.config.critic_features = features
     return model
 
 

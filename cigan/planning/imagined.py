@@ -29,8 +29,9 @@ __all__ = ["ImaginedConfig", "HallucinatedGraph"]
 class ImaginedConfig:
     """How the hallucinated graph is built and searched."""
 
-    n_nodes: int = 8000
-    """Generated observations (half G1's o, half G2's o'), the states cycled in turn."""
+    n_nodes: int = 16000
+    """Generated observations (half G1's o, half G2's o'), the states cycled in turn. With 8,000 the 0.06-wide
+    top tunnel got 11 nodes on the shipped tunnels model and its chain broke (dev 84%); 16,000: 38, dev 100%."""
     threshold: float = 0.4
     """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0)."""
     radius: float = 1.0
@@ -39,6 +40,13 @@ class ImaginedConfig:
     """... and only to their this many nearest nodes (the hop radius of door-key holds thousands)."""
     spacing: float = 0.005
     """The critic checks points along a hop at most this far apart (a quarter of the thinnest wall)."""
+    margin: float = 0.01
+    """The hops of a found plan are also checked bowed this far out to either side (`ReachabilityCritic.forward`);
+    a hop that fails is removed and the plan searched again (lazy checking, as in Lazy PRM: only the hops on
+    candidate paths pay for it). Without it the shortest paths cut the corners of walls between two checked
+    points (tunnels, uniform nodes, dev: most infeasible plans). 0: off."""
+    repair_rounds: int = 30
+    """At most this many rounds of search and removal per plan call; a pair still unresolved gets "no plan"."""
     uniform_transitions: bool = False
     """Discrete Causal InfoGAN: generate nodes for every pair (s, s') with T(s'|s) > `min_transition` in equal
     numbers instead of s' ~ T(s'|s). Measured on tunnels (dev, seed 0): the same 75% as s' ~ T, but the rare
@@ -137,33 +145,71 @@ class HallucinatedGraph:
         p, q = p[ok], q[ok]
         return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
 
+    def _accept_margin(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.critic.probability(a, b, spacing=self.config.spacing,
+                                       margin=self.config.margin) > self.config.threshold
+
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         n, q = len(self.nodes), len(starts)
         direct = (np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius) & self._accept(starts, goals)
+        if self.config.margin > 0 and direct.any():
+            direct[direct] = self._accept_margin(starts[direct], goals[direct])
         # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
         sp, sn, sl = self._links(starts, outgoing=True)
         gp, gn, gl = self._links(goals, outgoing=False)
         rows = np.concatenate([self.edges[:, 0], n + sp, gn])
         cols = np.concatenate([self.edges[:, 1], sn, n + q + gp])
         w = np.concatenate([self._length, sl, gl])
-        graph = coo_matrix((w, (rows, cols)), shape=(n + 2 * q, n + 2 * q)).tocsr()
-        todo = np.flatnonzero(~direct)
+        # every hop's state under the margin check: 0 not checked, 1 passed, -1 failed (base edges: kept across calls,
+        # so the graph searched is always "every hop that passes both checks", whatever was asked before)
+        if not hasattr(self, "_margin_state"):
+            self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
+        state = np.concatenate([self._margin_state, np.zeros(len(sp) + len(gp), dtype=np.int8)])
+        keys = rows * (n + 2 * q) + cols  # sorted lookup of a hop (u, v) → its index in rows/cols
+        order = np.argsort(keys, kind="stable")
+        points = np.concatenate([self.nodes, starts, goals])
         plans: list[np.ndarray | None] = [None] * q
         for i in np.flatnonzero(direct):
             plans[i] = np.stack([starts[i], goals[i]])
-        if len(todo) == 0:
-            return plans
-        dist, pred = dijkstra(graph, directed=True, indices=n + todo, return_predecessors=True)
-        for row, i in enumerate(todo):
-            target = n + q + i
-            if not np.isfinite(dist[row, target]):
-                continue
-            path, k = [], int(pred[row, target])
-            while k != n + i:
-                path.append(k)
-                k = int(pred[row, k])
-            plans[i] = np.concatenate([starts[i:i + 1], self.nodes[path[::-1]], goals[i:i + 1]])
+        todo = np.flatnonzero(~direct)
+        rounds = self.config.repair_rounds if self.config.margin > 0 else 1
+        for _ in range(rounds):
+            if len(todo) == 0:
+                break
+            keep = state >= 0
+            graph = coo_matrix((w[keep], (rows[keep], cols[keep])), shape=(n + 2 * q, n + 2 * q)).tocsr()
+            dist, pred = dijkstra(graph, directed=True, indices=n + todo, return_predecessors=True)
+            paths = {}
+            for row, i in enumerate(todo):
+                target = n + q + i
+                if not np.isfinite(dist[row, target]):
+                    continue
+                path, k = [target], int(pred[row, target])
+                while k != -9999:
+                    path.append(k)
+                    if k == n + i:
+                        break
+                    k = int(pred[row, k])
+                paths[i] = np.array(path[::-1])
+            if self.config.margin <= 0:
+                for i, path in paths.items():
+                    plans[i] = points[path]
+                break
+            hops = np.concatenate([order[np.searchsorted(keys[order], p[:-1] * (n + 2 * q) + p[1:])]
+                                   for p in paths.values()]) if paths else np.zeros(0, dtype=np.int64)
+            new = np.unique(hops[state[hops] == 0])
+            if len(new):
+                state[new] = np.where(self._accept_margin(points[rows[new]], points[cols[new]]), 1, -1)
+            failed = []
+            for i, path in paths.items():
+                h = order[np.searchsorted(keys[order], path[:-1] * (n + 2 * q) + path[1:])]
+                if (state[h] < 0).any():
+                    failed.append(i)
+                else:
+                    plans[i] = points[path]
+            todo = np.array(failed, dtype=np.int64)
+        self._margin_state = state[:len(self.edges)]
         return plans
