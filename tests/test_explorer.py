@@ -684,7 +684,7 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
 
     app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path, runs=imagined_runs,
                    left=_run_method(imagined_runs, "imagined"), right="kmeans")
-    app.registry.imagined_options = {"n_nodes": 600}  # the library's 8000 take tens of seconds on 2 busy cores
+    app.registry.imagined_options = {"n_nodes": 600}  # the library's 16,000 take tens of seconds on 2 busy cores
     try:
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=30)
