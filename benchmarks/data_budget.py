@@ -52,9 +52,7 @@ class Args:
 
 def subset(data: Dataset, domain, walks: int, seed: int) -> Dataset:
     """The first `walks` walks of the seed's data, with their own training pairs (never across walks)."""
-    traj = data.trajectories[:walks]
-    o, o_next, index = domain.training_pairs(traj, seed=seed + 7919)
-    return Dataset(traj, o, o_next, index, seed)
+    return Dataset.from_trajectories(domain, data.trajectories[:walks], seed)
 
 
 def _feasibility(domain, split, model) -> float:

@@ -25,10 +25,14 @@ class Dataset:
 
     @classmethod
     def generate(cls, domain: PlanarDomain, seed: int) -> "Dataset":
-        traj = domain.sample_trajectories(seed=seed)
+        return cls.from_trajectories(domain, domain.sample_trajectories(seed=seed), seed)
+
+    @classmethod
+    def from_trajectories(cls, domain: PlanarDomain, trajectories: np.ndarray, seed: int) -> "Dataset":
+        """The dataset of given walks (N, T, obs_dim), its training pairs drawn as `generate` draws them."""
         # The pair seed is derived from, but distinct from, the walk seed so that the two streams never align.
-        o, o_next, index = domain.training_pairs(traj, seed=seed + 7919)
-        return cls(traj, o, o_next, index, seed)
+        o, o_next, index = domain.training_pairs(trajectories, seed=seed + 7919)
+        return cls(trajectories, o, o_next, index, seed)
 
     @property
     def observations(self) -> np.ndarray:

@@ -212,8 +212,7 @@ def start_training(registry: ModelRegistry, domain_name: str, latent: str, itera
 
                 job.phase = "critic"
                 notify(on_progress)
-                attach_imagination(model.model_, data, critic_iterations=critic_iterations,
-                                   coverage_iterations=min(model.model_.config.coverage_iterations, iterations // 20))
+                attach_imagination(model.model_, data, critic_iterations=critic_iterations)
             model.save(out)
             job.method = registry.add_checkpoint(out, domain_name)
             job.status = "stopped" if job.stop_requested.is_set() and job.iteration < iterations else "done"

@@ -207,17 +207,24 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
                       desc=f"cigan {config.latent} on {domain.name}", state=state)
     if model.critic is not None:  # the imagined protocol's parts, each its own short loop after the GAN
         t0 = time.perf_counter()
-        attach_imagination(model, data, coverage_iterations=min(config.coverage_iterations, config.iterations // 20),
-                           critic_iterations=min(config.critic_iterations, config.iterations))  # short run: short
+        attach_imagination(model, data)
         model.train_time_s = (model.train_time_s or 0.0) + time.perf_counter() - t0
     return model
 
 
-def attach_imagination(model: CausalInfoGANModel, data: Dataset, *, coverage_iterations: int,
-                       critic_iterations: int, features: int | None = None) -> CausalInfoGANModel:
+def attach_imagination(model: CausalInfoGANModel, data: Dataset, *, coverage_iterations: int | None = None,
+                       critic_iterations: int | None = None, features: int | None = None) -> CausalInfoGANModel:
     """What the imagined protocol needs, after the GAN: G fine-tuned to cover every state's region
     (`cigan.model.coverage`; Q, T, D frozen, so the abstraction and the data protocol are unchanged), then the
-    reachability critic on the walks' one-step moves (`attach_critic`). Records both in the model's config."""
+    reachability critic on the walks' one-step moves (`attach_critic`). Records both in the model's config.
+
+    Steps left out come from the model's config, capped by its GAN iterations so that a short run gets short
+    phases: coverage at most a 20th of them, the critic at most as many."""
+    cfg = model.config
+    if coverage_iterations is None:
+        coverage_iterations = min(cfg.coverage_iterations, cfg.iterations // 20)
+    if critic_iterations is None:
+        critic_iterations = min(cfg.critic_iterations, cfg.iterations)
     o = model.to_net(torch.as_tensor(data.o, dtype=torch.float32))
     o_next = model.to_net(torch.as_tensor(data.o_next, dtype=torch.float32))
     fit_coverage(model, o, o_next, CoverageConfig(iterations=coverage_iterations), seed=model.config.seed)

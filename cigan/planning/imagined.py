@@ -87,6 +87,9 @@ class HallucinatedGraph:
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9
         self._graph = coo_matrix((self._length, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
+        self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
+        """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
+        the graph searched is always "every hop that passes both checks", whatever was asked before)."""
 
     @torch.no_grad()
     def _hallucinate(self) -> np.ndarray:
@@ -163,13 +166,11 @@ class HallucinatedGraph:
         rows = np.concatenate([self.edges[:, 0], n + sp, gn])
         cols = np.concatenate([self.edges[:, 1], sn, n + q + gp])
         w = np.concatenate([self._length, sl, gl])
-        # every hop's state under the margin check: 0 not checked, 1 passed, -1 failed (base edges: kept across calls,
-        # so the graph searched is always "every hop that passes both checks", whatever was asked before)
-        if not hasattr(self, "_margin_state"):
-            self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
+        # every hop's state under the margin check (the start and goal links are checked anew for each call)
         state = np.concatenate([self._margin_state, np.zeros(len(sp) + len(gp), dtype=np.int8)])
         keys = rows * (n + 2 * q) + cols  # sorted lookup of a hop (u, v) → its index in rows/cols
         order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
         points = np.concatenate([self.nodes, starts, goals])
         plans: list[np.ndarray | None] = [None] * q
         for i in np.flatnonzero(direct):
@@ -194,19 +195,14 @@ class HallucinatedGraph:
                         break
                     k = int(pred[row, k])
                 paths[i] = np.array(path[::-1])
-            if self.config.margin <= 0:
-                for i, path in paths.items():
-                    plans[i] = points[path]
-                break
-            hops = np.concatenate([order[np.searchsorted(keys[order], p[:-1] * (n + 2 * q) + p[1:])]
-                                   for p in paths.values()]) if paths else np.zeros(0, dtype=np.int64)
-            new = np.unique(hops[state[hops] == 0])
+            hops = {i: order[np.searchsorted(sorted_keys, p[:-1] * (n + 2 * q) + p[1:])] for i, p in paths.items()}
+            new = np.unique(np.concatenate([h[state[h] == 0] for h in hops.values()])) if hops else []
             if len(new):
-                state[new] = np.where(self._accept_margin(points[rows[new]], points[cols[new]]), 1, -1)
+                state[new] = (np.where(self._accept_margin(points[rows[new]], points[cols[new]]), 1, -1)
+                              if self.config.margin > 0 else 1)
             failed = []
             for i, path in paths.items():
-                h = order[np.searchsorted(keys[order], path[:-1] * (n + 2 * q) + path[1:])]
-                if (state[h] < 0).any():
+                if (state[hops[i]] < 0).any():
                     failed.append(i)
                 else:
                     plans[i] = points[path]
