@@ -58,15 +58,13 @@ class TrainConfig:
     batch: int = 128
     """Minibatch size, for real and for generated pairs (the paper gives none; the experiment used 128)."""
     iterations: int = 8000
-    """Number of (D step, G+Q+T step) iterations. Was 15000 (the experiment found a good tunnels model at
-    12.5–15k without real_mi_weight). With real_mi_weight 1, graph="data", decoder="routes", tunnels seeds 0–2:
-    8000 iterations dev 99.0/100/100%, test 98.5/100/100%, 179–191 s each on a shared 2-core machine; 15000
-    dev 99.5/100/100%, test 99.5/100/100%, 329–513 s. Measured on tunnels only (τ anneals over the run)."""
+    """Number of (D step, G+Q+T step) iterations (ours: the paper gives none; 8000 matched 15000 on the
+    data protocol at half the time, docs/decisions.md#training-defaults)."""
     lr_g: float = 3e-4
-    """Adam learning rate of G, Q and T together. The paper says 1e-4, but in the tunnels experiment that had
-    not converged after 20k iterations (17% feasible); 3× (3e-4) is the measured-better default."""
+    """Adam learning rate of G, Q and T together (3× the paper's 1e-4, which had not converged after 20k
+    iterations; docs/decisions.md#training-defaults)."""
     lr_d: float = 1e-3
-    """Adam learning rate of D. The paper says 5e-4; 3× (1e-3) is the measured-better default (see lr_g)."""
+    """Adam learning rate of D (3× the paper's 5e-4, as lr_g)."""
     beta1: float = 0.5
     """Adam β1 for both optimisers (0.5 as in the released rope code and DCGAN)."""
     mi_weight: float = 1.0
@@ -76,41 +74,28 @@ class TrainConfig:
     """Weight of -log T(s*(o')|s*(o)) on real pairs with s* = hard Q labels (Appendix A; needed for stable
     binary models in 2D). Only the causal variant has a T to train."""
     soft_self_consistency: bool = False
-    """Ours, experimental (discrete latents): compute the self-consistency loss with Q's soft posteriors,
-    -Σ_ij Q(i|o) Q(j|o') log T(j|i), so that it also trains Q to label real pairs consistently with T (the hard
-    version trains T only). Off by default: measured harmful — on tunnels seed 0 it made Q degenerate (43% of the
-    points in a state lying mostly in the other room; test feasibility 20% vs 66% without it)."""
+    """Ours, off (measured harmful): the self-consistency loss with Q's soft posteriors,
+    -Σ_ij Q(i|o) Q(j|o') log T(j|i), so that it also trains Q (the hard version trains T only)."""
     real_mi_weight: float = 1.0
     """Ours (discrete latents): weight of an IIC-style term (Ji et al. 2019) that trains Q on the REAL pairs:
-    -I(s; s') of the joint P(s, s') = E_pairs[Q(s|o) Q(s'|o')ᵀ] (symmetrised) over each minibatch. 0 disables
-    it (the paper: Q sees generated pairs only). Why: the GAN rarely generates low-density regions (tunnels
-    seed 0: 0.0% / 0.7% of generated samples in the bottom / top tunnel vs 2.7% of the data), so Q's states there
-    were extrapolated, and the two tunnels (0.02 apart across the meridian) fell into the same states (state 0:
-    3705 top-left + 420 bottom-left + 641 bottom-tunnel + 473 top-tunnel points): room straddling 2–3%, so the
-    data graph linked the rooms and T smoothed the tunnel edge away (T(12|0) < 0.005 though 17% of the moves out
-    of state 0 went to state 12). With 1.0: straddling 0.0 on seeds 0 and 1, every tunnel point in a state of
-    its own room, all 187 cross-room dev pairs answered "no plan". Dev feasibility, seeds 0/1/2, 15k iterations:
-    with it + graph="data" + decoder="routes" 99.5/100/100%; without it, same planner, 28.5/72.3/52.5%; with it
-    and the old planner (model graph, edges) 69.8/74.3/69.3%; old defaults 72.0/73.5/74.3%. Cost: ~10–15% more
-    time per iteration (one extra Q pass over 16 states; not measured cleanly, the machine was shared)."""
+    -I(s; s') of the symmetrised joint E_pairs[Q(s|o) Q(s'|o')ᵀ] over each minibatch (0: the paper, Q sees
+    generated pairs only). Why: without it Q's states straddle the thin walls of the low-density tunnels
+    (docs/decisions.md#training-defaults)."""
     coverage_weight: float = 0.0
-    """Ours (MLP networks, discrete latents): weight of a mode-covering term (implicit maximum likelihood, Li &
-    Malik 2018): each real pair (o, o') pulls the nearest of `coverage_samples` generated pairs
-    G(z, s*(o), s*(o')) towards itself (L2 distance in network units). 0: the paper's pure GAN. Why: the planner
-    of the imagined protocol plans through G's samples, and a GAN drops low-density regions (the tunnels) and
-    leaves gaps between the states (docs/decisions.md)."""
+    """Ours, off: weight of a mode-covering term (IMLE, Li & Malik 2018) during the GAN, each real pair pulling
+    the nearest of `coverage_samples` generated pairs; the coverage phase after the GAN replaced it
+    (`coverage_iterations`)."""
     critic_iterations: int = 1500
     """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
     the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans
     with it. 0: no critic (MLP networks only)."""
     coverage_iterations: int = 400
-    """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone fine-tuned by implicit maximum
-    likelihood so that its samples cover each state's region, the tunnels included; Q, T, D frozen), at most a
-    20th of `iterations`; run only when there is a critic (the imagined protocol is what needs it). 0: G as the GAN left
-    it (models saved before 2026-12-17)."""
+    """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone, so that its samples cover
+    each state's region; Q, T, D frozen), at most a 20th of `iterations`; run only with a critic. 0: none (models
+    saved before 2026-12-17)."""
     critic_features: int = 128
-    """Random Fourier features of the critic's point field, 32 per frequency scale: 128 uses the scales
-    (4, 16, 64, 128), 96 (critics saved before 2026-12-17) the first three (`cigan.model.critic.CriticConfig`)."""
+    """Random Fourier features of the critic's point field, 32 per frequency scale: 128 → scales (4, 16, 64,
+    128); 96 (critics saved before 2026-12-17) → the first three (`cigan.model.critic.CriticConfig`)."""
     coverage_samples: int = 8
     """Generated candidates per real pair for `coverage_weight`."""
     cont_weight: float = 0.1
@@ -119,28 +104,23 @@ class TrainConfig:
     """Relaxation temperature τ of the Gumbel-softmax / binary-concrete samples of s' at the start of training
     (not in the paper; the throwaway experiment used a fixed 0.5)."""
     temperature_final: float | None = 0.2
-    """If set, τ is annealed geometrically from `temperature` to this value over the run (None: fixed τ).
-    Measured on tunnels, seeds 0–2, 15k iterations, T's graph: τ 1.0 → 0.2 gave dev 72.0/73.5/74.3% and test
-    66.5/69.8/70.3% vs fixed τ 0.5 dev 67.8/59.0/68.5%, test 65.8/52.3/65.8%, hence the default."""
+    """If set, τ is annealed geometrically from `temperature` to this value over the run (None: fixed τ;
+    measured better than a fixed 0.5, docs/decisions.md#training-defaults)."""
     key_noise_std: float = 0.1
     """Door-key domains: std of Gaussian noise added to the key dimension of real observations during
     training, as a fraction of the domain's key_scale. The paper: ≤ 0.2·key scale (more is more stable but
     blurs boundaries). No effect on domains without a key."""
     residual: bool = True
-    """G2 predicts o' = o + 0.5·tanh(·) (ours; in the experiment it helped with lr ×3: 17% → 52–65% on T's
-    graph). False is the paper's plain G2."""
+    """G2 predicts o' = o + 0.5·tanh(·) (ours; measured better, docs/decisions.md#training-defaults). False
+    is the paper's plain G2."""
     variant: str = "causal"
     """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
     independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
     obs_scaling: str = "range"
-    """Ours (MLP networks): how observations are scaled before G, D and Q see them (stored in the checkpoint;
-    encoding and decoding convert). "range": each dimension divided by its data range over the largest range
-    (no shift), so every dimension spans the same width — tunnels is unchanged; door-key's key {0, 1} and
-    rescaled door-key's {0, 0.1} both become {0, 2}, as wide as the positions, so the two domains look the same
-    to the networks. "std": (o - mean) / std. "none": the paper's raw input. Why: the failing seeds on rescaled
-    door-key had states that mix the "no key" and "has key" layers (raw, dev seeds 1/4: 47.2/73.5%);
-    standardizing fixed those (94.5/97.5%) but broke door-key (dev seeds 0/1/2: 33/93/68% vs raw 99/98/95%).
-    The README's Table 1 section has the measurements with "range"."""
+    """Ours (MLP networks): how observations are scaled before G, D and Q see them (stored in the checkpoint).
+    "range": each dimension divided by its data range over the largest range (no shift), so door-key's and
+    rescaled door-key's keys look the same to the networks; "std": (o - mean) / std; "none": the paper's raw
+    input (docs/decisions.md#training-defaults)."""
     network: str = "mlp"
     """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
     Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
@@ -149,14 +129,10 @@ class TrainConfig:
     8× that. The paper and the released code use 64 (a GPU); 16 trains on 2 CPU cores (≈0.3 s per iteration in
     the rope experiment). Ignored by the MLP networks."""
     image_generator: str = "frame"
-    """DCGAN networks: "frame" (ours): one network g(z, s) renders ONE frame and G(z, s, s') = (g(z, s), g(z, s'));
-    "two-channel": the released code's G(z, s, s') → a 2-channel image (o, o'). Why: with the two-channel G the
-    two frames of a generated pair come from different output filters and look unrelated at initialisation, while
-    real pairs are near copies, so D separates them at once; on the rope (w = 16, CPU) D won within 1,000
-    iterations and G stayed mode-collapsed for 4,650 (loss_d 0.003, diversity 0.08–0.11 of the real frames'; MI
-    weight 0.01). With "frame" a pair of close codes is a near copy by construction (at 1,000 iterations, MI weight
-    0.1: diversity 0.64; D still ahead, see `instance_noise`). The image baselines (InfoGAN, DCGAN) are then
-    single-frame models, as in the paper: D sees (o, o) for real and (g(z, s), g(z, s)) for generated frames."""
+    """DCGAN networks: "frame" (ours): one network g(z, s) renders ONE frame and G(z, s, s') = (g(z, s),
+    g(z, s')), so a pair of close codes is a near copy by construction; "two-channel": the released code's
+    G(z, s, s') → a 2-channel image (o, o'), which D beat at once on the CPU rope model
+    (docs/decisions.md#training-defaults). The image baselines are single-frame models, as in the paper."""
     min_log_var: float | None = None
     """Continuous latent: lower bound of log σ²_θ(s) of the transition (None: unbounded). See ContinuousLatent:
     a learned σ² drifts to wherever the losses balance, so the rope model bounds it deliberately."""
@@ -170,11 +146,9 @@ class TrainConfig:
     real_label: float = 1.0
     """D's target for real pairs (one-sided label smoothing below 1; the paper: 1)."""
     posterior_log_var: float | None = None
-    """Continuous latent: fix log σ² of Q(s|o) (InfoGAN's fixed-std continuous posterior) instead of Q's own
-    log-variance output (None, the released rope code). Tried on the rope (w = 16, no instance noise) because a
-    learned variance lets the information term's pull on G grow as 1/σ²_Q: it did not help — log σ² fixed at 0 or
-    at log 0.1 gave sample diversity 0.22 / 0.24 of the real frames' at 500 iterations, as the learned variance
-    did (0.23); the D win was fixed by `instance_noise` instead. Kept as an option, off by default."""
+    """Continuous latent: fix log σ² of Q(s|o) (InfoGAN's fixed-std posterior) instead of Q's own
+    log-variance output (None, the released rope code). Off: it did not help on the rope
+    (docs/decisions.md#training-defaults)."""
     cont_squared: bool = False
     """Continuous latent: L_cont as E Σ σ⁴ (the released rope code) instead of E ‖Σ_θ(s)‖₂ (the paper, §4.3.3)."""
     seed: int = 0
