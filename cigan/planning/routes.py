@@ -29,6 +29,9 @@ ROUTE_RADIUS = 0.005
 """Links join observations closer than this; it must stay well below the thinnest wall (0.02). Tunnels dev:
 0.005 planned 99.25%, 0.01 92.0% (links cut wall corners), 0.003 96.75% (routes broke up)."""
 
+SEARCH_BOUND, SEARCH_SLACK = 4.0, 0.05
+"""A route search first looks no farther than SEARCH_BOUND × the straight distance + SEARCH_SLACK (`shortest_route`)."""
+
 __all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves", "shortest_route",
            "one_way_dims", "route_graph"]
 
@@ -100,8 +103,15 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
 
     if g.components[src] != g.components[dst]:
         return None
-    dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True)
-    if not np.isfinite(dist[dst]):
+    # First a search bounded to a few times the straight distance (most routes are short; a search of the
+    # whole 100,000-observation graph costs ~20 ms), then, if the goal lies beyond the bound, the full one.
+    # Dijkstra settles every node within the bound exactly as the full search does, so the route is the same.
+    bound = SEARCH_BOUND * float(np.linalg.norm(g.points[dst] - g.points[src])) + SEARCH_SLACK
+    for limit in (bound, np.inf):
+        dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
+        if np.isfinite(dist[dst]):
+            break
+    else:
         return None
     path = [dst]
     while path[-1] != src:
