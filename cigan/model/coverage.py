@@ -33,6 +33,13 @@ class CoverageConfig:
     """Real pairs per step."""
     lr: float = 1e-3
     """Adam learning rate, cosine-annealed to 0 so that the samples settle."""
+    balance: float = 1.0
+    """Real pairs are drawn with weight (pairs in their cell)^-balance, cells `cell` wide over o's position: 1
+    draws every occupied cell equally often, so G covers the support rather than the density; 0 draws them as
+    the data has them. Tunnels dev, same GAN: seed 2 75.5% → 99.5% with 1, seed 4 99.75% either way
+    (docs/decisions.md#planning-in-imagination)."""
+    cell: float = 0.05
+    """Cell width for `balance`, in network units."""
 
 
 def fit_coverage(model, o: Tensor, o_next: Tensor, config: CoverageConfig | None = None, *, seed: int = 0) -> float:
@@ -47,12 +54,14 @@ def fit_coverage(model, o: Tensor, o_next: Tensor, config: CoverageConfig | None
     gen = torch.Generator().manual_seed(seed + 31)
     opt = torch.optim.Adam(G.parameters(), lr=config.lr, betas=(0.5, 0.999))
     n, k = config.batch, config.samples
+    weights = _support_weights(o[:, :2], config.cell, config.balance)
     t0 = time.perf_counter()
     G.train()
     for it in range(config.iterations):
         for group in opt.param_groups:
             group["lr"] = config.lr * 0.5 * (1 + math.cos(math.pi * it / config.iterations))
-        i = torch.randint(len(o), (n,), generator=gen)
+        i = (torch.randint(len(o), (n,), generator=gen) if weights is None
+             else torch.multinomial(weights, n, replacement=True, generator=gen))
         c_o, c_next = G(model.noise(n * k, gen), s[i].repeat_interleave(k, 0), s_next[i].repeat_interleave(k, 0))
         real = torch.cat([o[i], o_next[i]], 1).repeat_interleave(k, 0)
         dist = (torch.cat([c_o, c_next], 1) - real).norm(dim=1).view(n, k)
@@ -62,3 +71,12 @@ def fit_coverage(model, o: Tensor, o_next: Tensor, config: CoverageConfig | None
         opt.step()
     G.eval()
     return time.perf_counter() - t0
+
+
+def _support_weights(position: Tensor, cell: float, balance: float) -> Tensor | None:
+    """Sampling weights (n,) ∝ (points in the same cell)^-balance; None for balance 0 (uniform draws)."""
+    if balance == 0:
+        return None
+    cells = torch.floor(position / cell).long()
+    _, inverse, counts = torch.unique(cells, dim=0, return_inverse=True, return_counts=True)
+    return counts[inverse].double().pow(-balance)
