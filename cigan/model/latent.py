@@ -68,9 +68,18 @@ class LatentSystem(nn.Module, abc.ABC):
         """(n, dim) samples s ~ P(s). The priors are fixed, so samples are hard codes unless a
         `temperature` asks for a relaxed sample (discrete systems only)."""
 
-    @abc.abstractmethod
     def sample_next(self, s: Tensor, temperature: float = DEFAULT_TAU, *, generator: Gen = None) -> Tensor:
         """(n, dim) reparametrised s' ~ T(s'|s), differentiable w.r.t. T's parameters and s."""
+        return self.next_from_noise(s, self.next_noise(s.shape[0], s, generator), temperature)
+
+    @abc.abstractmethod
+    def next_noise(self, n: int, like: Tensor, generator: Gen = None) -> tuple[Tensor, ...]:
+        """The random draws of `sample_next` for n states (in its order), apart from T: a batched ensemble
+        (`cigan.model.ensemble`) draws them per member from the member's own generator."""
+
+    @abc.abstractmethod
+    def next_from_noise(self, s: Tensor, noise: tuple[Tensor, ...], temperature: float = DEFAULT_TAU) -> Tensor:
+        """The deterministic, differentiable part of `sample_next`, given `next_noise`'s draws."""
 
     @abc.abstractmethod
     def log_prob_next(self, s: Tensor, s_next: Tensor) -> Tensor:
@@ -142,7 +151,10 @@ class OneHotLatent(DiscreteLatent):
         self.theta = nn.Parameter(0.01 * torch.randn(n_states, n_states))
 
     def _gumbel_softmax(self, logits: Tensor, temperature: float, generator: Gen) -> Tensor:
-        gumbel = -torch.log(-torch.log(_uniform(tuple(logits.shape), logits, generator)))
+        return self._gumbel_softmax_from(logits, _uniform(tuple(logits.shape), logits, generator), temperature)
+
+    def _gumbel_softmax_from(self, logits: Tensor, u: Tensor, temperature: float) -> Tensor:
+        gumbel = -torch.log(-torch.log(u))
         soft = F.softmax((logits + gumbel) / temperature, dim=-1)
         if not self.straight_through:
             return soft
@@ -159,8 +171,11 @@ class OneHotLatent(DiscreteLatent):
         """(n, N) logits sᵀθ of T(·|s)."""
         return s @ self.theta
 
-    def sample_next(self, s: Tensor, temperature: float = DEFAULT_TAU, *, generator: Gen = None) -> Tensor:
-        return self._gumbel_softmax(self.transition_logits(s), temperature, generator)
+    def next_noise(self, n: int, like: Tensor, generator: Gen = None) -> tuple[Tensor, ...]:
+        return (_uniform((n, self.num_states), like, generator),)
+
+    def next_from_noise(self, s: Tensor, noise: tuple[Tensor, ...], temperature: float = DEFAULT_TAU) -> Tensor:
+        return self._gumbel_softmax_from(self.transition_logits(s), noise[0], temperature)
 
     def log_prob_next(self, s: Tensor, s_next: Tensor) -> Tensor:
         return (s_next * F.log_softmax(self.transition_logits(s), dim=-1)).sum(-1)
@@ -210,7 +225,9 @@ class BinaryLatent(DiscreteLatent):
 
     def _concrete(self, logits: Tensor, temperature: float, generator: Gen) -> Tensor:
         """Binary-concrete (logistic) relaxation of Bern(σ(logits)), element-wise."""
-        u = _uniform(tuple(logits.shape), logits, generator)
+        return self._concrete_from(logits, _uniform(tuple(logits.shape), logits, generator), temperature)
+
+    def _concrete_from(self, logits: Tensor, u: Tensor, temperature: float) -> Tensor:
         soft = torch.sigmoid((logits + torch.log(u) - torch.log1p(-u)) / temperature)
         return _straight_through(soft, (soft > 0.5).to(soft.dtype)) if self.straight_through else soft
 
@@ -224,9 +241,13 @@ class BinaryLatent(DiscreteLatent):
         """MLP(s, a): the logits of T(s'_i = 1 | s, a)."""
         return self.mlp(torch.cat([s, a], dim=-1))
 
-    def sample_next(self, s: Tensor, temperature: float = DEFAULT_TAU, *, generator: Gen = None) -> Tensor:
-        a = (_uniform((s.shape[0], self.n_action_bits), s, generator) < 0.5).to(s.dtype)
-        return self._concrete(self.transition_logits(s, a), temperature, generator)
+    def next_noise(self, n: int, like: Tensor, generator: Gen = None) -> tuple[Tensor, ...]:
+        a = (_uniform((n, self.n_action_bits), like, generator) < 0.5).to(like.dtype)  # the action, then
+        return a, _uniform((n, self.dim), like, generator)  # the concrete relaxation's uniforms
+
+    def next_from_noise(self, s: Tensor, noise: tuple[Tensor, ...], temperature: float = DEFAULT_TAU) -> Tensor:
+        a, u = noise
+        return self._concrete_from(self.transition_logits(s, a), u, temperature)
 
     def _logits_all_actions(self, s: Tensor) -> Tensor:
         """(n, 2^M, N) logits of T(s'|s, a) for every action a."""
@@ -320,10 +341,12 @@ class ContinuousLatent(LatentSystem):
         ref = self._ref()
         return 2.0 * torch.rand(n, self.dim, generator=generator, device=ref.device, dtype=ref.dtype) - 1.0
 
-    def sample_next(self, s: Tensor, temperature: float = DEFAULT_TAU, *, generator: Gen = None) -> Tensor:
+    def next_noise(self, n: int, like: Tensor, generator: Gen = None) -> tuple[Tensor, ...]:
+        return (torch.randn((n, self.dim), generator=generator, device=like.device, dtype=like.dtype),)
+
+    def next_from_noise(self, s: Tensor, noise: tuple[Tensor, ...], temperature: float = DEFAULT_TAU) -> Tensor:
         del temperature  # Gaussian reparametrisation needs no temperature
-        eps = torch.randn(s.shape, generator=generator, device=s.device, dtype=s.dtype)
-        return s + eps * torch.exp(0.5 * self.log_var(s))
+        return s + noise[0] * torch.exp(0.5 * self.log_var(s))
 
     @staticmethod
     def _gaussian_log_prob(x: Tensor, mean: Tensor, log_var: Tensor) -> Tensor:

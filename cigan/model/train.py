@@ -32,13 +32,13 @@ from typing import Callable
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 from tqdm import tqdm
 
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError, TrainingDiverged
+from cigan.model import step
 from cigan.model.config import TrainConfig
 from cigan.model.coverage import CoverageConfig, fit_coverage
 from cigan.model.critic import CriticConfig, ReachabilityCritic, fit_critic
@@ -96,14 +96,23 @@ class CausalInfoGANModel(nn.Module):
     def sample_codes(self, n: int, temperature: float, generator: torch.Generator | None = None
                      ) -> tuple[Tensor, Tensor]:
         """(s, s'): s ~ P(s) hard; s' ~ T(s'|s) relaxed (causal) or ~ P(s') relaxed, independent (infogan/gan)."""
+        return self.codes_from_draws(self.code_draws(n, temperature, generator), temperature)
+
+    def code_draws(self, n: int, temperature: float, generator: torch.Generator | None = None) -> dict:
+        """The random part of `sample_codes`: s ~ P(s), and T's noise (causal) or s' itself (infogan / gan)."""
         s = self.latent.sample_prior(n, generator)
         if self.config.variant == "causal":
-            s_next = self.latent.sample_next(s, temperature, generator=generator)
-        elif self.latent.discrete:
-            s_next = self.latent.sample_prior(n, generator, temperature=temperature)
-        else:
-            s_next = self.latent.sample_prior(n, generator)
-        return s, s_next
+            return {"s": s, "next_noise": self.latent.next_noise(n, s, generator)}
+        if self.latent.discrete:
+            return {"s": s, "s_next": self.latent.sample_prior(n, generator, temperature=temperature)}
+        return {"s": s, "s_next": self.latent.sample_prior(n, generator)}
+
+    def codes_from_draws(self, draws: dict, temperature: float) -> tuple[Tensor, Tensor]:
+        """(s, s') from `code_draws`: s' through T where there is one (differentiable w.r.t. T)."""
+        s = draws["s"]
+        if "next_noise" in draws:
+            return s, self.latent.next_from_noise(s, draws["next_noise"], temperature)
+        return s, draws["s_next"]
 
     def noise(self, n: int, generator: torch.Generator | None = None) -> Tensor:
         ref = next(self.parameters())
@@ -141,24 +150,6 @@ def build_model(domain: PlanarDomain, config: TrainConfig) -> CausalInfoGANModel
     """A freshly initialised model for `domain` (seeded with config.seed)."""
     torch.manual_seed(config.seed)
     return CausalInfoGANModel(config, domain_name=domain.name, obs_dim=domain.obs_dim, key_scale=domain.key_scale)
-
-
-def _bce(logits: Tensor, target: float) -> Tensor:
-    return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
-
-
-def _noisy(x: Tensor, std: float, gen: torch.Generator) -> Tensor:
-    return x + std * torch.randn(x.shape, generator=gen, dtype=x.dtype)
-
-
-def _pair_mi_loss(latent: LatentSystem, params: Tensor, params_next: Tensor) -> Tensor:
-    """-I(s; s') of the symmetrised joint P(s, s') = mean over the pairs of Q(s|o) Q(s'|o')ᵀ (IIC)."""
-    q, q_next = latent.posterior_log_prob_all(params).softmax(-1), latent.posterior_log_prob_all(params_next).softmax(-1)
-    joint = q.T @ q_next / q.shape[0]
-    joint = ((joint + joint.T) / 2).clamp_min(1e-8)
-    joint = joint / joint.sum()
-    marg = joint.sum(1)
-    return -(joint * (joint.log() - marg.log()[:, None] - marg.log()[None, :])).sum()
 
 
 RealPairs = Callable[[Tensor], tuple[Tensor, Tensor]]
@@ -275,16 +266,6 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     gen = torch.Generator().manual_seed(config.seed + 1)  # batches, noise, codes
     latent, G, D, Q = model.latent, model.generator, model.discriminator, model.posterior
     causal = config.variant == "causal"
-    mi_weight = 0.0 if config.variant == "gan" else config.mi_weight
-    sc_weight = config.self_consistency_weight if causal else 0.0
-    real_mi_weight = config.real_mi_weight if latent.discrete else 0.0
-    cont_weight = config.cont_weight if causal else 0.0
-    coverage_weight = config.coverage_weight if latent.discrete and config.network == "mlp" else 0.0
-    n = config.batch
-    # Image baselines with a frame generator are single-frame models (the paper's DCGAN / InfoGAN): D sees (o, o)
-    # for a real frame and (g(z, s), g(z, s)) for a generated one. Pairs of unrelated codes would never pass as
-    # real pairs (TrainConfig.image_generator).
-    single_frame = config.network == "dcgan" and config.image_generator == "frame" and not causal
 
     # foreach: one fused update per optimiser instead of a Python loop over parameters (CPU default is off)
     betas = (config.beta1, 0.999)
@@ -292,7 +273,7 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     g_params = list(G.parameters()) + list(Q.parameters()) + (list(latent.parameters()) if causal else [])
     opt_g = torch.optim.Adam(g_params, lr=config.lr_g, betas=betas, foreach=True)
 
-    names = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
+    names = step.LOSS_NAMES
     history: dict[str, list[float]] = {k: [] for k in ("iteration", *names, "temperature")}
     acc = torch.zeros(len(names))
     n_acc, start, elapsed = 0, 0, 0.0
@@ -314,95 +295,26 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     for it in bar:
         tau = config.temperature_at(it)
 
-        # ---------------------------------------------------------------- real and generated pairs
-        o_real, o_next_real = sample(torch.randint(n_pairs, (n,), generator=gen), gen)
-        s, s_next = model.sample_codes(n, tau, gen)
-        z = model.noise(n, gen)
-        if single_frame:
-            s_next, o_next_real = s, o_real
-            o_fake = o_next_fake = G.frames(z, s)
-        else:
-            o_fake, o_next_fake = G(z, s, s_next)
+        # ---------------------------------------------------------------- this iteration's randomness, then pairs
+        draws = step.draw(model, sample, n_pairs, config, it, tau, gen)
+        pairs = step.generate(model, draws, tau, config)
+        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it))
 
         # ---------------------------------------------------------------- D step: BCE, real → 1, generated → 0
-        d_real, d_real_next, d_fake, d_fake_next = o_real, o_next_real, o_fake, o_next_fake  # what D sees
-        if config.instance_noise > 0:  # the same noise level on real and generated inputs, annealed to 0
-            span = config.instance_noise_iterations or config.iterations
-            std = config.instance_noise * max(0.0, 1.0 - it / span)
-            if std > 0:
-                d_real, d_real_next, d_fake, d_fake_next = (_noisy(x, std, gen) for x in
-                                                            (o_real, o_next_real, o_fake, o_next_fake))
-        if config.network == "dcgan":  # batch norm: pure real and generated batches, as DCGAN and the released
-            # rope code. One mixed batch here vs a generated-only batch in the G step normalise differently, and D
-            # then called every generated-only batch real (loss_d ≈ 0 and loss_gan ≈ 0.01: G got no signal).
-            logits = torch.cat([D(d_real, d_real_next), D(d_fake.detach(), d_fake_next.detach())])
-        else:
-            logits = D(torch.cat([d_real, d_fake.detach()]), torch.cat([d_real_next, d_fake_next.detach()]))
-        loss_d = _bce(logits[:n], config.real_label) + _bce(logits[n:], 0.0)
+        loss_d = step.loss_d(model, seen, config)
         opt_d.zero_grad(set_to_none=True)
         loss_d.backward()
         opt_d.step()
 
-        # ---------------------------------------------------------------- G + T step: non-saturating GAN loss
-        loss_gan = _bce(D(d_fake, d_fake_next), 1.0)
-
-        # ---------------------------------------------------------------- mutual information (variational bound)
-        # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).
-        if single_frame:  # o' = o and s' = s: one pass, the term counted twice
-            loss_mi = -2 * latent.posterior_log_prob(Q(o_fake), s).mean()
-        else:
-            q_fake = Q(torch.cat([o_fake, o_next_fake]))
-            loss_mi = -(latent.posterior_log_prob(q_fake[:n], s)
-                        + latent.posterior_log_prob(q_fake[n:], s_next)).mean()
-
-        # ---------------------------------------------------------------- L_cont (continuous latent only)
-        if cont_weight > 0 and not latent.discrete:
-            loss_cont = latent.regulariser(s, squared=config.cont_squared)
-        else:
-            loss_cont = o_fake.new_zeros(())
-
-        # ---------------------------------------------------------------- Q on the real pairs
-        q_real = (Q(torch.cat([o_real, o_next_real]))
-                  if (sc_weight > 0 or real_mi_weight > 0 or coverage_weight > 0) else None)
-
-        # ---------------------------------------------------------------- self-consistency on real pairs
-        # -log T(s*(o')|s*(o)), s* = hard Q labels of the real observations (trains T, not Q).
-        if sc_weight > 0 and config.soft_self_consistency and latent.discrete:
-            q_all = latent.posterior_log_prob_all(q_real).exp()  # (2n, S)
-            loss_sc = -((q_all[:n] @ latent.log_transition_matrix()) * q_all[n:]).sum(-1).mean()
-        elif sc_weight > 0:
-            s_star = latent.posterior_hard(q_real.detach())
-            loss_sc = -latent.log_prob_next(s_star[:n], s_star[n:]).mean()
-        else:
-            loss_sc = o_fake.new_zeros(())
-
-        # ---------------------------------------------------------------- IIC term on real pairs (trains Q)
-        if real_mi_weight > 0:
-            loss_real_mi = _pair_mi_loss(latent, q_real[:n], q_real[n:])
-        else:
-            loss_real_mi = o_fake.new_zeros(())
-
-        # ---------------------------------------------------------------- coverage (IMLE) on real pairs
-        # each real pair pulls the nearest of K pairs generated for its own states s*(o), s*(o')
-        if coverage_weight > 0:
-            k = config.coverage_samples
-            s_star = latent.posterior_hard(q_real.detach())
-            z_k = model.noise(n * k, gen)
-            c_o, c_next = G(z_k, s_star[:n].repeat_interleave(k, 0), s_star[n:].repeat_interleave(k, 0))
-            real_pair = torch.cat([o_real, o_next_real], 1).repeat_interleave(k, 0)
-            dist = (torch.cat([c_o, c_next], 1) - real_pair).norm(dim=1).view(n, k)
-            loss_cover = dist.min(1).values.mean()
-        else:
-            loss_cover = o_fake.new_zeros(())
-
-        loss_g = (loss_gan + mi_weight * loss_mi + cont_weight * loss_cont + sc_weight * loss_sc
-                  + real_mi_weight * loss_real_mi + coverage_weight * loss_cover)
+        # ---------------------------------------------------------------- G + Q + T step (GAN, MI, L_cont,
+        # self-consistency, IIC, coverage terms: `cigan.model.step.losses_g`)
+        loss_g, terms = step.losses_g(model, pairs, seen, draws, config)
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
 
         # ---------------------------------------------------------------- divergence guard, logging, state
-        acc += torch.stack([loss_d, loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont, loss_cover]).detach()
+        acc += torch.cat([loss_d[None], terms]).detach()
         n_acc += 1
         at_log = (it + 1) % config.log_every == 0 or it + 1 == config.iterations
         at_save = state is not None and ((it + 1) % state.every == 0 or it + 1 == config.iterations)
