@@ -212,24 +212,58 @@ class CausalInfoGAN(Abstraction):
         `restarts` > 1, the best of the restarts on the dev pairs (see the class doc). `state_dir`: a folder for
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
         continues where one was killed."""
-        best: tuple[float, CausalInfoGANModel, PlanningTables | None] | None = None
-        self.restart_dev_ = []
+        self.restart_dev_, self._best = [], None
         for k in range(self.restarts):
-            config = replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
-            model = train(self.domain, data, config, log_dir=log_dir, progress=self.progress, callback=callback,
-                          state_path=state, checkpoint_every=checkpoint_every)
-            self._attach(model, self._tables(model, data))
-            if self.restarts == 1:
-                return self
-            feasibility = self.dev_feasibility()
-            self.restart_dev_.append(feasibility)
-            if best is None or feasibility > best[0]:
-                best = (feasibility, model, self.planning_tables_)
-            if feasibility >= self.restart_target:
+            model = train(self.domain, data, self._restart_config(k), log_dir=log_dir, progress=self.progress,
+                          callback=callback, state_path=state, checkpoint_every=checkpoint_every)
+            if self._keep_restart(model, data):
                 break
-        return self._attach(best[1], best[2])
+        return self._finish_restarts()
+
+    @classmethod
+    def fit_together(cls, abstractions: list["CausalInfoGAN"], datas: list[Dataset]) -> list["CausalInfoGAN"]:
+        """Fit several (one per seed, say) at once: each round of restarts trains every model still short of its
+        target as one batched ensemble (`cigan.model.ensemble`), which gives each model bit for bit what `fit`
+        gives it. They must share the domain and differ in their seed only."""
+        from cigan.model.ensemble import train_ensemble  # torch.func: only the batched path needs it
+
+        if any(a.domain.name != abstractions[0].domain.name for a in abstractions):
+            raise CiganError("fit_together: every model must be of the same domain")
+        for a in abstractions:
+            a.restart_dev_, a._best = [], None
+        todo = list(range(len(abstractions)))
+        for k in range(max(a.restarts for a in abstractions)):
+            todo = [i for i in todo if k < abstractions[i].restarts]
+            if not todo:
+                break
+            models = train_ensemble(abstractions[0].domain, [datas[i] for i in todo],
+                                    [abstractions[i]._restart_config(k) for i in todo])
+            todo = [i for i, m in zip(todo, models) if not abstractions[i]._keep_restart(m, datas[i])]
+        return [a._finish_restarts() for a in abstractions]
+
+    def _restart_config(self, k: int) -> TrainConfig:
+        return replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
+
+    def _keep_restart(self, model: CausalInfoGANModel, data: Dataset) -> bool:
+        """Score a trained restart on dev and keep it if it is the best so far; True when no further restart is
+        needed (one restart only, or this one reached `restart_target`)."""
+        self._attach(model, self._tables(model, data))
+        if self.restarts == 1:
+            self._best = (None, model, self.planning_tables_)
+            return True
+        feasibility = self.dev_feasibility()
+        self.restart_dev_.append(feasibility)
+        if self._best is None or feasibility > self._best[0]:
+            self._best = (feasibility, model, self.planning_tables_)
+        return feasibility >= self.restart_target
+
+    def _finish_restarts(self) -> "CausalInfoGAN":
+        """Attach the best restart (unless it is the one attached last)."""
+        _, model, tables = self._best
+        del self._best
+        return self if model is self.model_ else self._attach(model, tables)
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""

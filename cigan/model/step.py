@@ -20,14 +20,14 @@ from torch import Tensor
 
 from cigan.model.config import TrainConfig
 
-__all__ = ["Sample", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
+__all__ = ["Sample", "bce", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
 
 Sample = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
 """sample(idx, gen) -> (o, o'): the real training pairs idx (n,), augmented with `gen` if need be."""
 LOSS_NAMES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
 
 
-def _bce(logits: Tensor, target: float) -> Tensor:
+def bce(logits: Tensor, target: float) -> Tensor:
     return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
 
 
@@ -101,8 +101,8 @@ def what_d_sees(pairs: dict, draws: dict, std: float) -> tuple[Tensor, Tensor, T
     return x
 
 
-def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConfig) -> Tensor:
-    """D step: BCE, real → 1 (or the smoothed label), generated → 0."""
+def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConfig, bce=bce) -> Tensor:
+    """D step: BCE, real → 1 (or the smoothed label), generated → 0. `bce(logits, target)`: the ensemble's own."""
     D = model.discriminator
     d_real, d_real_next, d_fake, d_fake_next = seen
     n = d_real.shape[0]
@@ -112,10 +112,10 @@ def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConf
         logits = torch.cat([D(d_real, d_real_next), D(d_fake.detach(), d_fake_next.detach())])
     else:
         logits = D(torch.cat([d_real, d_fake.detach()]), torch.cat([d_real_next, d_fake_next.detach()]))
-    return _bce(logits[:n], config.real_label) + _bce(logits[n:], 0.0)
+    return bce(logits[:n], config.real_label) + bce(logits[n:], 0.0)
 
 
-def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig) -> tuple[Tensor, Tensor]:
+def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, bce=bce) -> tuple[Tensor, Tensor]:
     """G + Q + T step: (the weighted loss, its six terms stacked in LOSS_NAMES[1:]'s order)."""
     latent, G, Q = model.latent, model.generator, model.posterior
     w = loss_weights(config, latent)
@@ -124,7 +124,7 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig) 
     n = o_fake.shape[0]
 
     # ---------------------------------------------------------------- non-saturating GAN loss
-    loss_gan = _bce(model.discriminator(seen[2], seen[3]), 1.0)
+    loss_gan = bce(model.discriminator(seen[2], seen[3]), 1.0)
 
     # ---------------------------------------------------------------- mutual information (variational bound)
     # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).

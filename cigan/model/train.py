@@ -46,7 +46,7 @@ from cigan.model.latent import BinaryLatent, ContinuousLatent, LatentSystem, One
 from cigan.model.networks import Discriminator, Generator, Posterior
 from cigan.model.train_state import TrainState
 
-__all__ = ["CausalInfoGANModel", "build_model", "train", "fit_pairs", "attach_critic", "attach_imagination"]
+__all__ = ["CausalInfoGANModel", "build_model", "prepare", "train", "fit_pairs", "attach_critic", "attach_imagination"]
 
 
 class CausalInfoGANModel(nn.Module):
@@ -152,22 +152,15 @@ def build_model(domain: PlanarDomain, config: TrainConfig) -> CausalInfoGANModel
     return CausalInfoGANModel(config, domain_name=domain.name, obs_dim=domain.obs_dim, key_scale=domain.key_scale)
 
 
-RealPairs = Callable[[Tensor], tuple[Tensor, Tensor]]
-"""sample(idx) -> (o, o'): the real training pairs with indices idx (LongTensor (n,)), augmented if need be."""
+RealPairs = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
+"""sample(idx, gen) -> (o, o'): the real training pairs with indices idx (LongTensor (n,)), augmented with gen."""
 Callback = Callable[["CausalInfoGANModel", int, dict[str, float]], object]
 """callback(model, iteration, losses) after every `log_every` iterations; returning False stops training."""
 
 
-def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
-          progress: bool = True, callback: Callback | None = None, state_path: str | Path | None = None,
-          checkpoint_every: int = 500) -> CausalInfoGANModel:
-    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed.
-
-    state_path: a file for the resumable training state, saved every `checkpoint_every` iterations; if it holds the
-    state of this run (same config, domain and data), training continues from it (see the module doc)."""
-    config = (config or TrainConfig()).validate()
-    if data.o.shape[1] != domain.obs_dim:
-        raise CiganError(f"data has observations of size {data.o.shape[1]}, domain {domain.name!r} has {domain.obs_dim}")
+def prepare(domain: PlanarDomain, data: Dataset, config: TrainConfig) -> tuple[CausalInfoGANModel, RealPairs]:
+    """A freshly initialised model, its observation scaling fitted to `data`, and `sample(idx, gen)` for `data`'s
+    training pairs as the networks see them (the key dimension noised on door-key domains)."""
     model = build_model(domain, config)  # torch.manual_seed(config.seed) inside: the initialisation
     real_o = torch.as_tensor(data.o, dtype=torch.float32)
     real_o_next = torch.as_tensor(data.o_next, dtype=torch.float32)
@@ -189,12 +182,27 @@ def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None
             o_next[:, 2] += key_std * torch.randn(len(idx), generator=gen)
         return model.to_net(o), model.to_net(o_next)
 
+    return model, sample
+
+
+def train(domain: PlanarDomain, data: Dataset, config: TrainConfig | None = None, *, log_dir: str | Path | None = None,
+          progress: bool = True, callback: Callback | None = None, state_path: str | Path | None = None,
+          checkpoint_every: int = 500) -> CausalInfoGANModel:
+    """Train Causal InfoGAN (or the InfoGAN / GAN variant) on `data`'s training pairs. Seeded by config.seed.
+
+    state_path: a file for the resumable training state, saved every `checkpoint_every` iterations; if it holds the
+    state of this run (same config, domain and data), training continues from it (see the module doc)."""
+    config = (config or TrainConfig()).validate()
+    if data.o.shape[1] != domain.obs_dim:
+        raise CiganError(f"data has observations of size {data.o.shape[1]}, domain {domain.name!r} has {domain.obs_dim}")
+    model, sample = prepare(domain, data, config)
+
     state = None
     if state_path is not None:
         digest = hashlib.sha256(np.ascontiguousarray(data.o).tobytes() + np.ascontiguousarray(data.o_next).tobytes())
         state = TrainState(Path(state_path), checkpoint_every, {"config": config.to_dict(), "domain": domain.name,
                                                                  "data_sha256": digest.hexdigest()})
-    model = fit_pairs(model, sample, len(real_o), config, log_dir=log_dir, progress=progress, callback=callback,
+    model = fit_pairs(model, sample, len(data.o), config, log_dir=log_dir, progress=progress, callback=callback,
                       desc=f"cigan {config.latent} on {domain.name}", state=state)
     if model.critic is not None:  # the imagined protocol's parts, each its own short loop after the GAN
         t0 = time.perf_counter()

@@ -1,0 +1,68 @@
+"""The batched ensemble (`cigan.model.ensemble`) trains each member bit for bit as `train()` trains it alone: same
+weights, same loss history, same plans — for the default recipe, door-key's key noise, the other latents and
+variants, and restarts through `CausalInfoGAN.fit_together`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from cigan.causal_infogan import CausalInfoGAN
+from cigan.data import Dataset
+from cigan.domains import make_domain
+from cigan.errors import CiganError
+from cigan.model.config import TrainConfig
+from cigan.model.ensemble import train_ensemble
+from cigan.model.train import train
+
+SEEDS = (0, 7)
+
+
+def assert_same_model(a, b):
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys()
+    for k in sa:
+        assert torch.equal(sa[k], sb[k]), f"{k}: max diff {(sa[k] - sb[k]).abs().max().item()}"
+    assert a.history == b.history
+
+
+@pytest.mark.parametrize("domain_name,options", [
+    ("tunnels", {}),  # the default recipe (binary latent, IIC term, self-consistency)
+    ("door-key", {}),  # key noise drawn from each member's generator
+    ("tunnels", {"latent": "onehot", "instance_noise": 0.1, "coverage_weight": 0.5}),
+    ("tunnels", {"latent": "continuous", "variant": "infogan"}),
+], ids=["tunnels", "door-key", "onehot-noise-coverage", "continuous-infogan"])
+def test_each_member_is_bit_for_bit_its_own_run(domain_name, options):
+    domain = make_domain(domain_name)
+    datas = [Dataset.generate(domain, s) for s in SEEDS]
+    configs = [TrainConfig(seed=s, iterations=40, log_every=20, critic_iterations=0, **options) for s in SEEDS]
+    alone = [train(domain, d, c, progress=False) for d, c in zip(datas, configs)]
+    together = train_ensemble(domain, datas, configs)
+    for a, b in zip(alone, together):
+        assert_same_model(a, b)
+    assert not torch.equal(together[0].generator.g1[0].weight, together[1].generator.g1[0].weight)
+
+
+def test_fit_together_keeps_the_same_restarts_and_plans_as_fit():
+    domain = make_domain("tunnels")
+    datas = [Dataset.generate(domain, s) for s in SEEDS]
+    # the edges decoder: dev scoring of each restart in a second or so (routes build per-state graphs)
+    kw = dict(iterations=40, critic_iterations=0, restarts=2, restart_target=0.99, progress=False, decoder="edges")
+    alone = [CausalInfoGAN(domain, seed=s, **kw).fit(d) for s, d in zip(SEEDS, datas)]
+    together = CausalInfoGAN.fit_together([CausalInfoGAN(domain, seed=s, **kw) for s in SEEDS], datas)
+    starts, goals = datas[0].o[:40], datas[1].o[:40]
+    for a, b in zip(alone, together):
+        assert a.restart_dev_ == b.restart_dev_ and len(a.restart_dev_) == 2  # 40 iterations never reach 99%
+        assert_same_model(a.model_, b.model_)
+        for p, q in zip(a.plan_observations(starts, goals), b.plan_observations(starts, goals)):
+            assert (p is None and q is None) or np.array_equal(p, q)
+
+
+def test_members_must_differ_in_their_seed_only():
+    domain = make_domain("tunnels")
+    data = Dataset.generate(domain, 0)
+    with pytest.raises(CiganError, match="seed only"):
+        train_ensemble(domain, [data, data], [TrainConfig(seed=0, iterations=5), TrainConfig(seed=1, iterations=6)])
+    with pytest.raises(CiganError, match="MLP"):
+        train_ensemble(domain, [data], [TrainConfig(seed=0, iterations=5, network="dcgan")])
