@@ -78,7 +78,8 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
     t = np.array(times)
     return {"domain": domain, "methods": app.methods, "ready_s": ready_s, "launch_s": time.perf_counter() - t0,
             "cold_cache": args.cold, "clicks": len(t), "goal_ms_median": float(np.median(t)),
-            "goal_ms_p90": float(np.percentile(t, 90)), "goal_ms_max": float(t.max()),
+            "goal_ms_p90": float(np.percentile(t, 90)), "goal_ms_p95": float(np.percentile(t, 95)),
+            "goal_ms_max": float(t.max()),
             "verdicts": {h: headlines.count(h) for h in sorted(set(headlines))}}
 
 

@@ -4,6 +4,8 @@ seeds on the fixed test sets.
     python benchmarks/table1.py --seeds 5                       # runs what is missing, then writes the table
     python benchmarks/table1.py --domains tunnels --methods cigan   # one cell (e.g. two processes, one per core)
     python benchmarks/table1.py --table-only                    # rebuild results/table1.md from the JSON files
+    python benchmarks/table1.py --workers 2                     # the fits on two local Ray workers
+    python benchmarks/table1.py --ray HEAD:6379                 # ... or on a Ray cluster
 
 Blocks (`cigan.protocols`):
   * imagined — the paper's claim, nothing but trained networks at plan time. Causal InfoGAN's row is read from
@@ -80,6 +82,10 @@ class Args:
     """Rerun a (domain, method) even if its JSON already has enough seeds."""
     table_only: bool = False
     """Only rebuild table1.md from the JSON files in --out."""
+    workers: int | None = None
+    """Run each cell's (seed × candidate) fits on this many local Ray workers (pip install -e ".[ray]")."""
+    ray: str | None = None
+    """Run them on the Ray cluster at this address (HOST:PORT) instead."""
 
 
 def _protocol(method: str, data_block: bool) -> str:
@@ -138,7 +144,7 @@ def run(args: Args) -> None:
                         print(f"{name:20s} {method:20s} {protocol:8s} kept {path.name}", flush=True)
                         continue
                 t0 = time.perf_counter()
-                r = evaluate(domain, method, args.seeds, protocol=protocol)
+                r = evaluate(domain, method, args.seeds, protocol=protocol, workers=args.workers, ray_address=args.ray)
                 r["wall_time_s"] = time.perf_counter() - t0
                 write_json(path, r)
                 print(f"{name:20s} {method:20s} {protocol:8s} {_cell(r)}  train {_time(r)}  [{r['wall_time_s']:.0f} s]",

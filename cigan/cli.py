@@ -23,6 +23,7 @@ from cigan.errors import CiganError, TrainingDiverged
 from cigan.model.config import MAX_SEED, TrainConfig
 
 MAX_SEEDS = 1000
+MAX_WORKERS = 1024  # local Ray workers; a cluster is sized by --ray
 MAX_CLUSTERS = 4096
 MAX_RESTARTS = 20
 
@@ -64,6 +65,11 @@ class Evaluate:
     """Replace an existing --out file."""
     save_plans: bool = False
     """Also write, per test pair, the start, goal, planned waypoints (or null) and the oracle's verdict."""
+    workers: int | None = None
+    """Spread the (seed × candidate) fits over this many local Ray workers (pip install -e ".[ray]"); the
+    results are the same as serially."""
+    ray: str | None = None
+    """Run the fits on the Ray cluster at this address (HOST:PORT, from `ray start --head`)."""
 
     def run(self) -> None:
         from cigan.domains import make_domain
@@ -71,12 +77,14 @@ class Evaluate:
         from cigan.io import PendingFile, json_bytes
 
         check_range("--seeds", self.seeds, 1, MAX_SEEDS)
+        check_range("--workers", self.workers, 1, MAX_WORKERS)
         domain = make_domain(self.domain)
         method_options(self.method, self.protocol)
         # the output is reserved (a temporary beside it) before the run, so a bad --out fails in a second
         pending = PendingFile(self.out, overwrite=self.overwrite) if self.out is not None else None
         try:
-            result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
+            result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans,
+                              workers=self.workers, ray_address=self.ray)
             print(format_table(result))
             if pending is not None:
                 pending.commit(json_bytes(result))

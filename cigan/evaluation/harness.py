@@ -7,11 +7,11 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.evaluation.methods import method_options, method_spec
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
+from cigan.evaluation.sweep import FitTask, run_tasks
 
 
 def _mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
@@ -20,30 +20,36 @@ def _mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
 
 
 def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str = "data", save_plans: bool = False,
-             progress: bool = True) -> dict:
+             progress: bool = True, grid: list[dict] | None = None, workers: int | None = None,
+             ray_address: str | None = None, batch_seeds: bool = True) -> dict:
     """Fit `method` once per (seed, candidate) under `protocol` ("imagined" or "data", see `cigan.protocols`),
     pick the candidate with the best mean dev feasibility, and score every seed's model of that candidate on the
-    test pairs. Returns a JSON-ready dict."""
+    test pairs. Returns a JSON-ready dict.
+
+    grid: candidate hyper-parameters instead of the method's own. workers / ray_address: run the fits on Ray
+    (`cigan.evaluation.sweep`; the same results as serially). batch_seeds: a method that can fit several seeds
+    at once (Causal InfoGAN: `fit_together`, bit for bit as one by one) does so, one batch per worker."""
     spec = method_spec(method)
     options = method_options(method, protocol)
+    grid = spec.grid if grid is None else grid
     dev, test = evaluation_set(domain, "dev"), evaluation_set(domain, "test")
     seed_list = list(range(seeds)) if spec.seeded else [0]
-    models, fit_time, dev_scores = {}, {}, {}
-    bar = tqdm(total=len(seed_list) * len(spec.grid), desc=f"{method} on {domain.name}", disable=not progress,
-               leave=False)
-    for seed in seed_list:
-        data = Dataset.generate(domain, seed)
-        for c, params in enumerate(spec.grid):
-            t0 = time.perf_counter()
-            model = spec.make(domain, seed=seed, **params, **options).fit(data)
-            fit_time[seed, c] = time.perf_counter() - t0
-            models[seed, c] = model
-            dev_scores[seed, c] = score(domain, dev, model.plan_observations(dev.starts, dev.goals))[0]["feasibility"]
-            bar.update()
+    groups = [[s] for s in seed_list]
+    if batch_seeds and spec.batched and len(seed_list) > 1:
+        n = max(1, min(workers or 1, len(seed_list)))  # one ensemble per worker
+        groups = [seed_list[i::n] for i in range(n)]
+    tasks = [FitTask(domain.name, method, tuple(g), c, params, options) for c, params in enumerate(grid)
+             for g in groups]
+    bar = tqdm(total=len(tasks), desc=f"{method} on {domain.name}", disable=not progress, leave=False)
+    results = run_tasks(tasks, workers=workers, address=ray_address, progress=bar.update)
     bar.close()
+    models = {(r.seed, r.candidate): r.model for r in results}
+    fit_time = {(r.seed, r.candidate): r.fit_time_s for r in results}
+    dev_scores = {(r.seed, r.candidate): r.dev_feasibility for r in results}
+    batch = {(r.seed, r.candidate): r.batch_size for r in results}
     dev_sweep = [{"params": p, "dev_feasibility_mean": float(np.mean([dev_scores[s, c] for s in seed_list])),
                   "dev_feasibility_std": float(np.std([dev_scores[s, c] for s in seed_list]))}
-                 for c, p in enumerate(spec.grid)]
+                 for c, p in enumerate(grid)]
     best = int(np.argmax([d["dev_feasibility_mean"] for d in dev_sweep]))  # ties: the first (smallest) wins
     per_seed = []
     for seed in seed_list:
@@ -54,6 +60,8 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str
         metrics, verdicts = score(domain, test, plans)
         entry = {"seed": seed, **metrics, "dev_feasibility": dev_scores[seed, best],
                  "fit_time_s": fit_time[seed, best], "plan_time_s": plan_time}
+        if batch[seed, best] > 1:  # fit_time_s is then the batch's time split evenly
+            entry["fitted_together"] = batch[seed, best]
         if getattr(model, "restart_dev_", None):  # Causal InfoGAN's restarts (their time is in fit_time_s)
             entry["restart_dev_feasibility"] = list(model.restart_dev_)
         if save_plans:
@@ -62,7 +70,7 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str
                               for s, g, p, v in zip(test.starts, test.goals, plans, verdicts)]
         per_seed.append(entry)
     result = {"domain": domain.name, "method": method, "protocol": protocol, "split": "test",
-              "selected": spec.grid[best], "selected_on": "dev", "n_seeds": len(seed_list), "dev_sweep": dev_sweep}
+              "selected": grid[best], "selected_on": "dev", "n_seeds": len(seed_list), "dev_sweep": dev_sweep}
     for key in ("feasibility", "reach_rate", "no_plan_correct", "unreachable_detected", "path_length_ratio"):
         result[f"{key}_mean"], result[f"{key}_std"] = _mean_std([e[key] for e in per_seed])
     result["seeds"] = per_seed

@@ -22,6 +22,8 @@ class MethodSpec:
     """Candidate hyper-parameters, chosen on dev."""
     seeded: bool = True
     """False for deterministic references: one run stands for every seed."""
+    batched: bool = False
+    """True when the made objects can fit several seeds at once (`type(obj).fit_together(objs, datas)`)."""
     protocols: dict[str, dict] | None = None
     """Constructor options per protocol; a protocol missing here is one the method cannot plan in. None: the
     method reads nothing at plan time that a protocol governs (the trivial references), so any protocol."""
@@ -69,9 +71,9 @@ data at fit time), routes through the training observations in the data protocol
 CLUSTER_GRID = [{"n_clusters": k} for k in CLUSTER_COUNTS]
 
 METHODS: dict[str, MethodSpec] = {
-    "cigan": MethodSpec(_causal_infogan, protocols=GENERATIVE_PROTOCOLS),
-    "cigan-paper": MethodSpec(_paper_faithful, protocols=GENERATIVE_PROTOCOLS),
-    "infogan": MethodSpec(_infogan, protocols=GENERATIVE_PROTOCOLS),
+    "cigan": MethodSpec(_causal_infogan, protocols=GENERATIVE_PROTOCOLS, batched=True),
+    "cigan-paper": MethodSpec(_paper_faithful, protocols=GENERATIVE_PROTOCOLS, batched=True),
+    "infogan": MethodSpec(_infogan, protocols=GENERATIVE_PROTOCOLS, batched=True),
     "kmeans": MethodSpec(KMeansAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),
     "temporal-kmeans": MethodSpec(TemporalKMeansAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),
     "spectral": MethodSpec(SpectralAbstraction, CLUSTER_GRID, protocols=CLUSTER_PROTOCOLS),

@@ -1,0 +1,241 @@
+"""The benchmark suite in one run, on the machine it runs on: writes benchmarks/results/bench.json and bench.md (the
+README's table, with the machine described).
+
+    python benchmarks/run.py            # the full suite
+    python benchmarks/run.py --quick    # fewer iterations, clicks and domains (a minute or two)
+
+Measured, in one process, in this order:
+  * 2D training (tunnels, the default TrainConfig, GAN phase): iterations per second of the plain PyTorch reference
+    (`benchmarks/reference_step.py`), of `cigan.model.train` (one model), of 5 seeds trained one after another and
+    of the same 5 seeds as one batched ensemble (`cigan.model.ensemble`, bit for bit the same models). Each is
+    timed `--rounds` times, interleaved, and the best round kept, since the machine may be shared; the claims are
+    the ratios between them, measured in the same run.
+  * with `--table1`: Table 1's 5 seeds of Causal InfoGAN on tunnels at the full 8,000 iterations as one ensemble,
+    the GAN phase and the post-GAN phases (coverage, critic) timed separately.
+  * click to plan: the explorer's default planners on every shipped 2D domain (`explorer_latency.measure`: the
+    server time of a goal click, both plans computed, judged and drawn), p50 and p95;
+  * explorer launch to ready to click (`explorer_launch.launch_once`, the README's command, an empty fit cache);
+  * data generation: training transitions per second of `Dataset.generate` per domain;
+  * peak memory: the largest resident set of this process (training, planning) and of its children (launches).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import tyro
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
+
+from cigan.data import Dataset  # noqa: E402
+from cigan.domains import make_domain  # noqa: E402
+from cigan.io import write_atomic, write_json  # noqa: E402
+from cigan.model.config import TrainConfig  # noqa: E402
+from cigan.model.ensemble import train_ensemble  # noqa: E402
+from cigan.model.train import train  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results"
+SEEDS = (0, 1, 2, 3, 4)
+
+
+@dataclass
+class Args:
+    quick: bool = False
+    """Fewer iterations (60), clicks (10) and domains (tunnels, maze:serpentine), one launch."""
+    iterations: int = 300
+    """Training iterations per timed run (the per-iteration cost does not depend on the run's length)."""
+    rounds: int = 2
+    """Timed rounds of each training measurement, interleaved; the best is kept."""
+    clicks: int = 30
+    """Goal clicks per domain."""
+    launches: int = 3
+    """Explorer launches (the median is kept)."""
+    table1: bool = False
+    """Also train Table 1's 5 seeds on tunnels at the full default iterations as one ensemble (minutes)."""
+    out: Path = RESULTS
+    """Folder of bench.json and bench.md."""
+
+
+def machine() -> dict:
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or "unknown"
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
+            "platform": platform.platform(), "load_at_start": os.getloadavg()}
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def training(args: Args) -> dict:
+    """Iterations per second of the reference, train(), 5 seeds serially and 5 seeds as one ensemble."""
+    from reference_step import Reference
+
+    domain = make_domain("tunnels")
+    datas = [Dataset.generate(domain, s) for s in SEEDS]
+    n = args.iterations
+    cfg = dict(iterations=n, critic_iterations=0, log_every=max(1, n // 4))  # the GAN phase only
+    ref = Reference(torch.as_tensor(datas[0].o, dtype=torch.float32), torch.as_tensor(datas[0].o_next, dtype=torch.float32))
+
+    def reference():
+        for it in range(n):
+            ref.step(TrainConfig(iterations=n).temperature_at(it))
+
+    torch.set_num_threads(1)  # as train() runs (TrainConfig.num_threads)
+    runs = {"reference": reference,
+            "cigan": lambda: train(domain, datas[0], TrainConfig(seed=0, **cfg), progress=False),
+            "serial_5": lambda: [train(domain, d, TrainConfig(seed=s, **cfg), progress=False)
+                                 for s, d in zip(SEEDS, datas)],
+            "ensemble_5": lambda: train_ensemble(domain, datas, [TrainConfig(seed=s, **cfg) for s in SEEDS])}
+    best = {k: float("inf") for k in runs}
+    for _ in range(args.rounds):
+        for k, fn in runs.items():
+            best[k] = min(best[k], _timed(fn))
+    its = {"reference": n / best["reference"], "cigan": n / best["cigan"],
+           "serial_5": len(SEEDS) * n / best["serial_5"], "ensemble_5": len(SEEDS) * n / best["ensemble_5"]}
+    return {"iterations": n, "rounds": args.rounds, "best_s": best, "model_iterations_per_s": its,
+            "cigan_vs_reference": its["cigan"] / its["reference"],
+            "ensemble_vs_reference": its["ensemble_5"] / its["reference"],
+            "ensemble_vs_serial": its["ensemble_5"] / its["serial_5"],
+            "seeds_per_hour_at_8000": 3600 * its["ensemble_5"] / TrainConfig().iterations}
+
+
+def table1_seeds() -> dict:
+    """Table 1's 5 seeds of Causal InfoGAN on tunnels, default config, as one ensemble: GAN phase, then the
+    post-GAN phases of each seed (`attach_imagination`)."""
+    from cigan.model.train import attach_imagination
+
+    domain = make_domain("tunnels")
+    datas = [Dataset.generate(domain, s) for s in SEEDS]
+    t0 = time.perf_counter()
+    models = train_ensemble(domain, datas, [TrainConfig(seed=s) for s in SEEDS], imagination=False)
+    gan = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    for m, d in zip(models, datas):
+        attach_imagination(m, d)
+    return {"iterations": TrainConfig().iterations, "gan_phase_s": gan, "post_gan_s": time.perf_counter() - t1}
+
+
+def clicks(args: Args, domains: list[str]) -> list[dict]:
+    from explorer import fitcache
+    from explorer.app import Explorer
+    import explorer_latency
+
+    out = []
+    for domain in domains:
+        la = explorer_latency.Args(domains=[domain], clicks=args.clicks)
+        first = Explorer(domain, port=0, cache_dir=fitcache.DEFAULT_DIR)  # fills the fit cache: a second launch
+        first.wait_ready(600)
+        first.stop()
+        r = explorer_latency.measure(domain, la, fitcache.DEFAULT_DIR)
+        out.append({k: r[k] for k in ("domain", "methods", "clicks", "goal_ms_median", "goal_ms_p95", "goal_ms_max")})
+        print(f"  click {domain}: p50 {r['goal_ms_median']:.1f} ms, p95 {r['goal_ms_p95']:.1f} ms", flush=True)
+    return out
+
+
+def launch(args: Args) -> dict:
+    import explorer_launch
+
+    la = explorer_launch.Args(domain="tunnels", repeats=args.launches)
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="cigan-bench-") as tmp:
+        for r in range(args.launches):
+            runs.append(explorer_launch.launch_once(la, Path(tmp) / f"cache{r}"))
+    return {"domain": "tunnels", "launches": len(runs),
+            "ready_to_click_s_median": statistics.median(t["drawn"] for t in runs),
+            "http_s_median": statistics.median(t["http"] for t in runs)}
+
+
+def data_rate(domains: list[str]) -> list[dict]:
+    out = []
+    for name in domains:
+        domain = make_domain(name)
+        t0 = time.perf_counter()
+        data = Dataset.generate(domain, 0)
+        dt = time.perf_counter() - t0
+        out.append({"domain": name, "transitions": int(data.trajectories.shape[0] * (data.trajectories.shape[1] - 1)),
+                    "seconds": dt, "transitions_per_s": data.trajectories.shape[0] * (data.trajectories.shape[1] - 1) / dt})
+    return out
+
+
+def markdown(r: dict) -> str:
+    m, t = r["machine"], r["training"]
+    its = t["model_iterations_per_s"]
+    lines = [f"Made by `python benchmarks/run.py{' --quick' if r['quick'] else ''}{' --table1' if 'table1' in r else ''}`"
+             f" on {m['cpu']} ({m['cores']} cores), torch {m['torch']}, Python {m['python']}; load average "
+             f"{m['load_at_start'][0]:.1f} at the start (the machine may be shared: compare the ratios, measured in "
+             "the same run, not the absolute numbers).", "",
+             "| measure | value |", "|---|---|",
+             f"| 2D training, plain PyTorch reference (one model) | {its['reference']:.1f} it/s |",
+             f"| 2D training, `cigan.model.train` (one model) | {its['cigan']:.1f} it/s (**{t['cigan_vs_reference']:.2f}×** "
+             "the reference) |",
+             f"| 2D training, 5 seeds one after another | {its['serial_5']:.1f} model-it/s |",
+             f"| 2D training, 5 seeds as one batched ensemble | {its['ensemble_5']:.1f} model-it/s (**"
+             f"{t['ensemble_vs_serial']:.2f}×** serial, **{t['ensemble_vs_reference']:.2f}×** the reference) |",
+             f"| ensemble: seeds of {TrainConfig().iterations:,} iterations per hour (GAN phase) | "
+             f"{t['seeds_per_hour_at_8000']:.0f} |"]
+    if "table1" in r:
+        x = r["table1"]
+        lines.append(f"| Table 1's 5 seeds on tunnels, {x['iterations']:,} iterations, one ensemble | GAN phase "
+                     f"{x['gan_phase_s']:.0f} s; coverage + critic phases {x['post_gan_s']:.0f} s |")
+    for c in r["clicks"]:
+        lines.append(f"| click to plan, {c['domain']} ({' / '.join(c['methods'])}), {c['clicks']} clicks | p50 "
+                     f"{c['goal_ms_median']:.1f} ms, p95 {c['goal_ms_p95']:.1f} ms |")
+    lines.append(f"| explorer launch to ready to click (tunnels, empty fit cache, median of {r['launch']['launches']}) | "
+                 f"{r['launch']['ready_to_click_s_median']:.2f} s |")
+    for d in r["data"]:
+        lines.append(f"| data generation, {d['domain']} | {d['transitions_per_s'] / 1e3:.0f}k transitions/s |")
+    lines.append(f"| peak memory: this process / explorer launches | {r['peak_rss_mb']['self']:.0f} MB / "
+                 f"{r['peak_rss_mb']['children']:.0f} MB |")
+    return "\n".join(lines) + "\n"
+
+
+def main(args: Args) -> dict:
+    if args.quick:
+        args.iterations, args.rounds, args.clicks, args.launches = 60, 1, 10, 1
+    from explorer.registry import shipped_domains
+
+    domains = ["tunnels", "maze:serpentine"] if args.quick else shipped_domains()
+    r = {"quick": args.quick, "machine": machine()}
+    print("training ...", flush=True)
+    r["training"] = training(args)
+    if args.table1:
+        print("Table 1's 5 seeds ...", flush=True)
+        r["table1"] = table1_seeds()
+    print("data generation ...", flush=True)
+    r["data"] = data_rate(domains)
+    print("click to plan ...", flush=True)
+    r["clicks"] = clicks(args, domains)
+    print("launch ...", flush=True)
+    r["launch"] = launch(args)
+    kb = 1024  # ru_maxrss is in kB on Linux
+    r["peak_rss_mb"] = {"self": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / kb,
+                        "children": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / kb}
+    r["machine"]["load_at_end"] = os.getloadavg()
+    args.out.mkdir(parents=True, exist_ok=True)
+    name = "bench-quick" if args.quick else "bench"
+    write_json(args.out / f"{name}.json", r)
+    text = markdown(r)
+    write_atomic(args.out / f"{name}.md", text.encode())
+    print(text)
+    return r
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
