@@ -16,7 +16,7 @@ Measured, in one process, in this order:
     server time of a goal click, both plans computed, judged and drawn), p50 and p95;
   * explorer launch to ready to click (`explorer_launch.launch_once`, the README's command, an empty fit cache);
   * data generation: training transitions per second of `Dataset.generate` per domain;
-  * peak memory: the largest resident set of this process (training, planning) and of its children (launches).
+  * peak memory: the largest resident set of this process (training, the explorers of the click measure).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import os
 import platform
 import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -201,8 +200,8 @@ def markdown(r: dict) -> str:
                  f"{r['launch']['ready_to_click_s_median']:.2f} s |")
     for d in r["data"]:
         lines.append(f"| data generation, {d['domain']} | {d['transitions_per_s'] / 1e3:.0f}k transitions/s |")
-    lines.append(f"| peak memory: this process / explorer launches | {r['peak_rss_mb']['self']:.0f} MB / "
-                 f"{r['peak_rss_mb']['children']:.0f} MB |")
+    lines.append(f"| peak memory (resident) of the benchmark process: training, 2 explorers per domain, planning | "
+                 f"{r['peak_rss_mb']:.0f} MB |")
     return "\n".join(lines) + "\n"
 
 
@@ -224,9 +223,9 @@ def main(args: Args) -> dict:
     r["clicks"] = clicks(args, domains)
     print("launch ...", flush=True)
     r["launch"] = launch(args)
-    kb = 1024  # ru_maxrss is in kB on Linux
-    r["peak_rss_mb"] = {"self": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / kb,
-                        "children": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / kb}
+    # ru_maxrss is in kB on Linux. Only this process: a launched explorer forks from it, so the children's
+    # figure would count this process's pages too.
+    r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     r["machine"]["load_at_end"] = os.getloadavg()
     args.out.mkdir(parents=True, exist_ok=True)
     name = "bench-quick" if args.quick else "bench"

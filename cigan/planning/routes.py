@@ -29,6 +29,10 @@ ROUTE_RADIUS = 0.005
 """Links join observations closer than this; it must stay well below the thinnest wall (0.02). Tunnels dev:
 0.005 planned 99.25%, 0.01 92.0% (links cut wall corners), 0.003 96.75% (routes broke up)."""
 
+ROUTE_SEARCH_BALL = 2.0
+"""`shortest_route` first searches the nodes within this many times the straight-line distance, then widens the
+search by this factor until the goal is in it."""
+
 __all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves", "shortest_route",
            "one_way_dims", "route_graph"]
 
@@ -100,9 +104,18 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
 
     if g.components[src] != g.components[dst]:
         return None
-    dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True)
-    if not np.isfinite(dist[dst]):
-        return None
+    # Dijkstra settles nodes in order of distance and, with `limit`, stops there; every edge costs at least its
+    # length, so the route is at least the straight line long. Searching a ball of a few times that first, and a
+    # wider one only if dst is not in it, finds the same route without settling all the graph's nodes (a click on
+    # the full-data graph of 10⁵ observations: from ~23 ms to a few).
+    limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
+    while True:
+        dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
+        if np.isfinite(dist[dst]):
+            break
+        if limit == np.inf:
+            return None
+        limit = limit * ROUTE_SEARCH_BALL if np.isfinite(dist).sum() < g.edges.shape[0] else np.inf
     path = [dst]
     while path[-1] != src:
         path.append(int(pred[path[-1]]))
