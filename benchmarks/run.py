@@ -64,6 +64,8 @@ class Args:
     """Also train Table 1's 5 seeds on tunnels at the full default iterations as one ensemble (minutes)."""
     out: Path = RESULTS
     """Folder of bench.json and bench.md."""
+    table_only: bool = False
+    """Only rebuild bench.md (bench-quick.md with --quick) from its JSON."""
 
 
 def machine() -> dict:
@@ -178,7 +180,8 @@ def markdown(r: dict) -> str:
     its = t["model_iterations_per_s"]
     lines = [f"Made by `python benchmarks/run.py{' --quick' if r['quick'] else ''}{' --table1' if 'table1' in r else ''}`"
              f" on {m['cpu']} ({m['cores']} cores), torch {m['torch']}, Python {m['python']}; load average "
-             f"{m['load_at_start'][0]:.1f} at the start (the machine may be shared: compare the ratios, measured in "
+             f"{m['load_at_start'][0]:.1f} at the start, {m.get('load_at_end', [float('nan')])[0]:.1f} at the end "
+             "(the machine may be shared: compare the ratios, measured in "
              "the same run, not the absolute numbers).", "",
              "| measure | value |", "|---|---|",
              f"| 2D training, plain PyTorch reference (one model) | {its['reference']:.1f} it/s |",
@@ -188,7 +191,10 @@ def markdown(r: dict) -> str:
              f"| 2D training, 5 seeds as one batched ensemble | {its['ensemble_5']:.1f} model-it/s (**"
              f"{t['ensemble_vs_serial']:.2f}×** serial, **{t['ensemble_vs_reference']:.2f}×** the reference) |",
              f"| ensemble: seeds of {TrainConfig().iterations:,} iterations per hour (GAN phase) | "
-             f"{t['seeds_per_hour_at_8000']:.0f} |"]
+             f"{t['seeds_per_hour_at_8000']:.0f} |",
+             f"| Table 1's 5 seeds × {TrainConfig().iterations:,} iterations, GAN phase, at the ensemble's measured rate "
+             f"(projected, not timed) | {5 * TrainConfig().iterations / its['ensemble_5']:.0f} s (serially "
+             f"{5 * TrainConfig().iterations / its['serial_5']:.0f} s) |"]
     if "table1" in r:
         x = r["table1"]
         lines.append(f"| Table 1's 5 seeds on tunnels, {x['iterations']:,} iterations, one ensemble | GAN phase "
@@ -206,6 +212,12 @@ def markdown(r: dict) -> str:
 
 
 def main(args: Args) -> dict:
+    name = "bench-quick" if args.quick else "bench"
+    if args.table_only:
+        text = markdown(json.loads((args.out / f"{name}.json").read_text()))
+        write_atomic(args.out / f"{name}.md", text.encode())
+        print(text)
+        return {}
     if args.quick:
         args.iterations, args.rounds, args.clicks, args.launches = 60, 1, 10, 1
     from explorer.registry import shipped_domains
@@ -228,7 +240,6 @@ def main(args: Args) -> dict:
     r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     r["machine"]["load_at_end"] = os.getloadavg()
     args.out.mkdir(parents=True, exist_ok=True)
-    name = "bench-quick" if args.quick else "bench"
     write_json(args.out / f"{name}.json", r)
     text = markdown(r)
     write_atomic(args.out / f"{name}.md", text.encode())
