@@ -178,7 +178,9 @@ def data_rate(domains: list[str]) -> list[dict]:
 def markdown(r: dict) -> str:
     m, t = r["machine"], r["training"]
     its = t["model_iterations_per_s"]
-    lines = [f"Made by `python benchmarks/run.py{' --quick' if r['quick'] else ''}{' --table1' if 'table1' in r else ''}`"
+    flags = " --quick" if r["quick"] else (f" --rounds {t['rounds']}" * (t["rounds"] != Args.rounds)
+                                          + f" --clicks {r['clicks'][0]['clicks']}" * (r["clicks"][0]["clicks"] != Args.clicks))
+    lines = [f"Made by `python benchmarks/run.py{flags}{' --table1' if 'table1' in r else ''}`"
              f" on {m['cpu']} ({m['cores']} cores), torch {m['torch']}, Python {m['python']}; load average "
              f"{m['load_at_start'][0]:.1f} at the start, {m.get('load_at_end', [float('nan')])[0]:.1f} at the end "
              "(the machine may be shared: compare the ratios, measured in "
