@@ -180,6 +180,9 @@ class CausalInfoGAN(Abstraction):
                              f"decoder={self.decoder!r} read the training data (use protocol='data')")
         if restarts < 1:
             raise CiganError(f"restarts must be ≥ 1, got {restarts}")
+        if restarts > 1 and not domain.has_oracle:
+            raise CiganError(f"restarts keep the best model on the dev pairs' feasibility, which {domain.name!r} "
+                             "cannot measure (recorded data has no oracle): use 1 restart")
         if "seed" in config:
             raise CiganError("give the seed as CausalInfoGAN(seed=...), not inside the training config")
         self.train_config = TrainConfig(seed=seed, **config).validate()
@@ -302,7 +305,8 @@ class CausalInfoGAN(Abstraction):
         tables = self.planning_tables_
         extras = {} if tables is None else {k: torch.from_numpy(v) for k, v in tables.to_arrays().items()}
         return checkpoint.save(model, directory, extras=extras, meta={
-            "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_})
+            "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_,
+            **self.domain.checkpoint_meta()})
 
     @classmethod
     def load(cls, directory: str | Path, domain: PlanarDomain, *, latent: str | None = None, **options
@@ -310,6 +314,7 @@ class CausalInfoGAN(Abstraction):
         """Load a checkpoint saved by `save`; planning options default to the saved ones, `options` override (a
         new protocol brings its own graph and decoder unless they are given too)."""
         model = checkpoint.load(directory, domain, latent=latent)
+        domain.check_checkpoint_meta(model.meta, repr(str(directory)))
         planning = _override({"protocol": "data", **model.meta.get("planning", {})}, options)
         self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
         tables = None

@@ -25,6 +25,8 @@ from cigan.model.config import MAX_SEED, TrainConfig
 MAX_SEEDS = 1000
 MAX_CLUSTERS = 4096
 MAX_RESTARTS = 20
+DEFAULT_DATA_CLUSTERS = 64
+"""Clusters of the baselines on --data without --n-clusters (no dev feasibility to choose on)."""
 
 
 def parse_point(text: str, what: str) -> np.ndarray:
@@ -44,15 +46,65 @@ def check_range(flag: str, value: int | None, lo: int, hi: int, what: str = "") 
 
 
 @dataclass
-class Evaluate:
-    """Score a method on a domain's fixed test pairs: hyper-parameters chosen on dev, every seed reported."""
+class DataFlags:
+    """Your own trajectories instead of a built-in domain (README "Your own trajectories", `cigan.sources`)."""
 
-    domain: str
-    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
+    data: str | None = None
+    """Recorded episodes instead of --domain: PATH.npz (an array "observations" (N, T, D), or (M, D) with
+    "episode_lengths" or "episode_starts") or minari:DATASET_ID (the local Minari store, $MINARI_DATASETS_PATH)."""
+    obs_field: str | None = None
+    """--data only: the observations to learn from (.npz: the array's key, default "observations"; Minari dict
+    observations: the entry, default "observation")."""
+    dims: str | None = None
+    """--data only: the observation dimensions to keep, e.g. 0,1 (PointMaze: the ball's x, y); default all."""
+    pair_k: str = "1"
+    """--data only: training pairs (o_t, o_t+k) with k ~ U{A..B}, given as K or A,B."""
+
+    def domain_name(self, domain: str | None, required: bool = True) -> str | None:
+        """--domain, or the domain name of --data (exactly one of them)."""
+        from cigan.sources.domain import data_name, parse_pair_k
+
+        if self.data is None:
+            if self.obs_field is not None or self.dims is not None or self.pair_k != "1":
+                raise CiganError("--obs-field, --dims and --pair-k apply to --data only")
+            if domain is None and required:
+                raise CiganError("give --domain (a built-in domain) or --data (your own trajectories)")
+            return domain
+        if domain is not None:
+            raise CiganError(f"give --domain or --data, not both (got --domain {domain} and --data {self.data})")
+        return data_name(self.data, self.obs_field, self.dims, parse_pair_k(self.pair_k))
+
+    def make(self, domain: str | None):
+        """The domain of --domain or --data; recorded data prints what was loaded (and what was skipped)."""
+        from cigan.domains import make_domain
+
+        made = make_domain(self.domain_name(domain))
+        if not made.has_oracle:
+            print(made.summary(), file=sys.stderr)
+        return made
+
+
+def to_network_units(domain, text: str, what: str) -> np.ndarray:
+    """--start / --goal: in the data's own units for recorded data (converted), else the domain's checked point."""
+    point = parse_point(text, what)
+    return domain.check_observation(point, what) if domain.has_oracle else domain.from_data(point, what)
+
+
+DataSource = Annotated[DataFlags, tyro.conf.OmitArgPrefixes]
+
+
+@dataclass
+class Evaluate:
+    """Score a method on a domain's fixed test pairs: hyper-parameters chosen on dev, every seed reported. On
+    --data (no oracle): held-out transition likelihood, paths found and plan lengths for every candidate."""
+
     method: str
     """cigan (Causal InfoGAN, best of 3 restarts on dev), cigan-paper (the paper's recipe as written), infogan,
     kmeans, temporal-kmeans, spectral, replay-graph (Dijkstra over the training observations, no learning), or a
     reference: no-plan, straight, reachable-straight."""
+    domain: str | None = None
+    """tunnels, door-key, rescaled-door-key, or maze:PATH (or --data)."""
+    source: DataSource = field(default_factory=DataFlags)
     seeds: int = 3
     """Number of training seeds (0 .. seeds-1); each seed has its own training data."""
     protocol: str = "data"
@@ -66,18 +118,28 @@ class Evaluate:
     """Also write, per test pair, the start, goal, planned waypoints (or null) and the oracle's verdict."""
 
     def run(self) -> None:
-        from cigan.domains import make_domain
         from cigan.evaluation import evaluate, format_table, method_options
         from cigan.io import PendingFile, json_bytes
 
         check_range("--seeds", self.seeds, 1, MAX_SEEDS)
-        domain = make_domain(self.domain)
+        domain = self.source.make(self.domain)
         method_options(self.method, self.protocol)
+        if not domain.has_oracle and (self.method == "reachable-straight" or self.save_plans):
+            raise CiganError(f"{'--save-plans' if self.save_plans else 'reachable-straight'} needs an oracle, which "
+                             "recorded data (--data) has not")
+        if not domain.has_oracle:
+            domain.held_out_pairs()  # one episode only: nothing to evaluate on, said before any fit
         # the output is reserved (a temporary beside it) before the run, so a bad --out fails in a second
         pending = PendingFile(self.out, overwrite=self.overwrite) if self.out is not None else None
         try:
-            result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
-            print(format_table(result))
+            if domain.has_oracle:
+                result = evaluate(domain, self.method, self.seeds, protocol=self.protocol, save_plans=self.save_plans)
+                print(format_table(result))
+            else:
+                from cigan.evaluation.held_out import evaluate_held_out, format_held_out
+
+                result = evaluate_held_out(domain, self.method, self.seeds, protocol=self.protocol)
+                print(format_held_out(result))
             if pending is not None:
                 pending.commit(json_bytes(result))
                 print(f"wrote {self.out}")
@@ -88,17 +150,20 @@ class Evaluate:
 
 @dataclass
 class Plan:
-    """Plan from a start to a goal with one method and print the plan and the oracle's verdict."""
+    """Plan from a start to a goal with one method and print the plan and the oracle's verdict (on --data: the
+    plan in the data's own units; feasibility is not measured)."""
 
-    domain: str
-    """tunnels, door-key, rescaled-door-key, or maze:PATH."""
     method: str
     """cigan, kmeans, temporal-kmeans, spectral, replay-graph, or a reference (no-plan, straight,
     reachable-straight)."""
     start: str
-    """X,Y (or X,Y,KEY on door-key domains; KEY is 0 or the key scale)."""
+    """X,Y (or X,Y,KEY on door-key domains; KEY is 0 or the key scale); on --data one value per dimension, in
+    the data's own units."""
     goal: str
-    """X,Y (or X,Y,KEY)."""
+    """X,Y (or X,Y,KEY), or the data's dimensions."""
+    domain: str | None = None
+    """tunnels, door-key, rescaled-door-key, or maze:PATH (or --data)."""
+    source: DataSource = field(default_factory=DataFlags)
     seed: int = 0
     """Training seed (data and model)."""
     n_clusters: int | None = None
@@ -112,24 +177,25 @@ class Plan:
 
     def run(self) -> None:
         from cigan.data import Dataset
-        from cigan.domains import make_domain
         from cigan.evaluation import evaluation_set, method_options, method_spec
         from cigan.evaluation.metrics import score
 
         check_range("--seed", self.seed, 0, MAX_SEED)
         check_range("--n-clusters", self.n_clusters, 1, MAX_CLUSTERS)
-        domain = make_domain(self.domain)
+        domain = self.source.make(self.domain)
         spec = method_spec(self.method)
         options = method_options(self.method, self.protocol)
-        start = domain.check_observation(parse_point(self.start, "--start"), "start")
-        goal = domain.check_observation(parse_point(self.goal, "--goal"), "goal")
+        start = to_network_units(domain, self.start, "start")
+        goal = to_network_units(domain, self.goal, "goal")
+        if not domain.has_oracle and self.method in ("reachable-straight",):
+            raise CiganError("reachable-straight needs an oracle, which recorded data (--data) has not")
         data = Dataset.generate(domain, self.seed)
         if self.method == "cigan":
             from cigan.causal_infogan import CausalInfoGAN
             from cigan.domains import ASSETS
 
             shipped = ASSETS / "models" / f"{domain.name.replace('maze:', '')}-cigan"
-            ckpt = self.checkpoint or (shipped if (shipped / "config.json").exists() else None)
+            ckpt = self.checkpoint or (shipped if domain.has_oracle and (shipped / "config.json").exists() else None)
             model = CausalInfoGAN.load(ckpt, domain, **options) if ckpt else \
                 CausalInfoGAN(domain, seed=self.seed, **options).fit(data)
             self._report(domain, model, start, goal, {"checkpoint": str(ckpt) if ckpt else None})
@@ -139,6 +205,8 @@ class Plan:
             if self.n_clusters < 1:
                 raise CiganError(f"--n-clusters must be at least 1, got {self.n_clusters}")
             candidates = [{"n_clusters": self.n_clusters}] if "n_clusters" in spec.grid[0] else spec.grid
+        if not domain.has_oracle and len(candidates) > 1:  # nothing to choose on without an oracle
+            candidates = [{"n_clusters": self.n_clusters or DEFAULT_DATA_CLUSTERS}]
         models = [spec.make(domain, seed=self.seed, **p, **options).fit(data) for p in candidates]
         if len(models) > 1:
             dev = evaluation_set(domain, "dev")
@@ -151,7 +219,12 @@ class Plan:
     def _report(self, domain, model, start: np.ndarray, goal: np.ndarray, params: dict) -> None:
         plan = model.plan_observations(start[None], goal[None])[0]
         verdict = domain.check_plans(start[None], goal[None], [plan])[0]
-        out = {"plan": None if plan is None else plan.tolist(), "feasible": bool(verdict.feasible),
+        if not domain.has_oracle:  # back to the data's own units
+            start, goal = domain.to_data(start), domain.to_data(goal)
+            plan = None if plan is None else domain.to_data(plan)
+            verdict.length = None if plan is None else float(np.linalg.norm(np.diff(plan, axis=0), axis=1).sum())
+        out = {"plan": None if plan is None else plan.tolist(),
+               "feasible": bool(verdict.feasible) if verdict.measured else None,
                "reason": verdict.reason, "length": None if plan is None else verdict.length, "params": params,
                "protocol": self.protocol}
         if self.json:
@@ -161,7 +234,7 @@ class Plan:
                   f"to {goal.tolist()}:")
             print("  no plan" if plan is None else "  " + " → ".join(
                 "(" + ", ".join(f"{v:.3f}" for v in w) + ")" for w in plan))
-            print(f"  oracle: {verdict.reason}")
+            print(f"  oracle: {verdict.reason}" if verdict.measured else f"  {verdict.reason}")
 
 
 STATE_DIR = "train-state"
@@ -179,7 +252,8 @@ class Train:
     and saves nothing more."""
 
     domain: str | None = None
-    """tunnels, door-key, rescaled-door-key, or maze:PATH (required unless --resume)."""
+    """tunnels, door-key, rescaled-door-key, or maze:PATH (this, or --data, unless --resume)."""
+    source: DataSource = field(default_factory=DataFlags)
     out: Path | None = None
     """Checkpoint folder to write (model.safetensors + config.json, one atomic unit). A folder that is not empty
     and not a Causal InfoGAN checkpoint is refused unless --overwrite (required unless --resume)."""
@@ -207,10 +281,14 @@ class Train:
         check_range("--checkpoint-every", self.checkpoint_every, 1, 10_000_000)
         if self.resume is not None:
             self._load_run()
-        elif self.domain is None or self.out is None:
-            raise CiganError("--domain and --out are required (or --resume DIR to continue a run)")
+        elif self.source.domain_name(self.domain, required=False) is None or self.out is None:
+            raise CiganError("--domain (or --data) and --out are required (or --resume DIR to continue a run)")
         self.config.validate(flags=True)
+        self.domain = self.source.domain_name(self.domain)
+        self.source = DataFlags()  # from here on the domain name says everything (run.json stores it)
         domain = make_domain(self.domain)
+        if not domain.has_oracle:
+            print(domain.summary(), file=sys.stderr)
         out, state_dir = self.out, self.out / STATE_DIR
         if self.resume is None:
             self._check_out(out)
@@ -317,9 +395,10 @@ def _new_run_dir(base: Path, seed: int) -> Path:
 class Explore:
     """Open the 3D explorer in the browser: cluster maps, latent view, transition graph, click to plan."""
 
-    domain: str = "tunnels"
-    """tunnels, door-key, rescaled-door-key, maze:PATH, rope (the shipped rope model) or rope:CHECKPOINT (a rope
-    image model's folder)."""
+    domain: str | None = None
+    """tunnels (the default), door-key, rescaled-door-key, maze:PATH, rope (the shipped rope model) or
+    rope:CHECKPOINT (a rope image model's folder); or --data."""
+    source: DataSource = field(default_factory=DataFlags)
     host: str = "127.0.0.1"
     """Interface to bind; 127.0.0.1 keeps it local, 0.0.0.0 exposes it to the network."""
     port: int = 8080
@@ -339,13 +418,14 @@ class Explore:
         if not 0 <= self.port <= 65535:  # viser would die in its server thread and hang
             raise CiganError(f"--port must be from 0 to 65535 (0: any free port), got {self.port}")
         check_range("--n-clusters", self.n_clusters, 1, MAX_CLUSTERS)
+        domain = self.source.domain_name(self.domain, required=False) or "tunnels"
         # The explorer is the only part that imports viser; the library never does.
         from explorer.app import main as explore
 
-        if self.domain == "rope" or self.domain.startswith("rope:"):
-            explore(self.domain, host=self.host, port=self.port, rope_data=self.rope_data)
+        if domain == "rope" or domain.startswith("rope:"):
+            explore(domain, host=self.host, port=self.port, rope_data=self.rope_data)
             return
-        explore(self.domain, host=self.host, port=self.port, runs=self.runs, left=self.left, right=self.right,
+        explore(domain, host=self.host, port=self.port, runs=self.runs, left=self.left, right=self.right,
                 n_clusters=self.n_clusters)
 
 

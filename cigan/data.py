@@ -1,4 +1,5 @@
-"""Training data for a 2D domain: random-walk trajectories and the pairs (o_t, o_{t+k}) they yield."""
+"""Training data: random-walk trajectories (or recorded episodes, `cigan.sources`) and the pairs (o_t, o_{t+k})
+they yield."""
 
 from __future__ import annotations
 
@@ -22,19 +23,23 @@ class Dataset:
     index: np.ndarray
     """(P, 3) (trajectory, t, t + k) of each pair."""
     seed: int
+    lengths: np.ndarray | None = None
+    """(N,) valid steps of each row (recorded episodes, padded by their last observation), or None: all T."""
 
     @classmethod
     def generate(cls, domain: PlanarDomain, seed: int) -> "Dataset":
-        return cls.from_trajectories(domain, domain.sample_trajectories(seed=seed), seed)
+        walks, lengths = domain.training_walks(seed)
+        return cls.from_trajectories(domain, walks, seed, lengths=lengths)
 
     @classmethod
-    def from_trajectories(cls, domain: PlanarDomain, trajectories: np.ndarray, seed: int) -> "Dataset":
+    def from_trajectories(cls, domain: PlanarDomain, trajectories: np.ndarray, seed: int, *,
+                          lengths: np.ndarray | None = None) -> "Dataset":
         """The dataset of given walks (N, T, obs_dim), its training pairs drawn as `generate` draws them."""
         # The pair seed is derived from, but distinct from, the walk seed so that the two streams never align.
-        o, o_next, index = domain.training_pairs(trajectories, seed=seed + 7919)
-        return cls(trajectories, o, o_next, index, seed)
+        o, o_next, index = domain.training_pairs(trajectories, seed=seed + 7919, lengths=lengths)
+        return cls(trajectories, o, o_next, index, seed, lengths)
 
     @property
     def observations(self) -> np.ndarray:
-        """All observations, (N·T, obs_dim)."""
+        """All observations, (N·T, obs_dim) (padded steps of recorded episodes included: shapes stay (N, T))."""
         return self.trajectories.reshape(-1, self.trajectories.shape[-1])

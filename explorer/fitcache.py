@@ -44,6 +44,8 @@ def fingerprint(domain: PlanarDomain) -> str:
              None if domain.door is None else domain.door.rect, None if domain.key is None else
              (domain.key.x, domain.key.y, domain.key.radius), [w.rect for w in domain.start_regions],
              domain.start_region_fraction, domain.max_tries]
+    if not domain.has_oracle:  # recorded data: the fit depends on the episodes themselves
+        parts.append(domain.digest)
     return hashlib.sha1(repr(parts).encode()).hexdigest()[:16]
 
 

@@ -56,7 +56,8 @@ def data_subset(data: Dataset, n_trajectories: int = SNAPSHOT_TRAJECTORIES) -> D
     if len(data.trajectories) <= n_trajectories:
         return data
     keep = data.index[:, 0] < n_trajectories
-    return Dataset(data.trajectories[:n_trajectories], data.o[keep], data.o_next[keep], data.index[keep], data.seed)
+    return Dataset(data.trajectories[:n_trajectories], data.o[keep], data.o_next[keep], data.index[keep], data.seed,
+                   None if data.lengths is None else data.lengths[:n_trajectories])
 
 
 @dataclass

@@ -15,7 +15,12 @@ ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 
 def make_domain(name: str) -> PlanarDomain:
-    """'tunnels', 'door-key', 'rescaled-door-key', or 'maze:PATH' (a shipped maze also by its bare name)."""
+    """'tunnels', 'door-key', 'rescaled-door-key', 'maze:PATH' (a shipped maze also by its bare name), or recorded
+    data: 'PATH.npz' or 'minari:DATASET_ID' with options (`cigan.sources.domain.data_name`)."""
+    from cigan.sources.domain import is_data_name, make_data_domain
+
+    if is_data_name(name):
+        return make_data_domain(name)
     if name == "tunnels":
         return tunnels()
     if name == "door-key":
@@ -26,7 +31,8 @@ def make_domain(name: str) -> PlanarDomain:
         path = Path(name[5:])
         shipped = ASSETS / "mazes" / f"{name[5:]}.txt"
         return load_maze(shipped if not path.exists() and shipped.exists() else path, name)
-    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)} or maze:PATH")
+    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)}, maze:PATH, PATH.npz or "
+                     "minari:DATASET_ID")
 
 
 __all__ = ["PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]

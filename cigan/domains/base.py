@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import ClassVar
 
 import numpy as np
 
@@ -57,10 +58,14 @@ class Verdict:
     feasible: bool
     reason: str
     length: float = float("nan")  # Euclidean length of the plan's polyline (nan for "no plan")
+    measured: bool = True
+    """False where there is no oracle (recorded data, `cigan.sources.domain`): `feasible` means nothing then."""
 
 
 @dataclass
 class PlanarDomain:
+    has_oracle: ClassVar[bool] = True
+    """False for recorded data without known geometry (`cigan.sources.domain.TrajectoryDomain`)."""
     name: str
     walls: list[Wall]
     step_std: float
@@ -200,8 +205,14 @@ class PlanarDomain:
                 out[:, t, 2] = key * self.key_scale
         return out
 
-    def training_pairs(self, trajectories: np.ndarray, *, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pairs (o_t, o_{t+k}), k ~ U{k_range}, one per (trajectory, t) with t + k inside the trajectory.
+    def training_walks(self, seed: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """The walks (N, T, obs_dim) a method trains on for `seed`, and their lengths (None: all T long)."""
+        return self.sample_trajectories(seed=seed), None
+
+    def training_pairs(self, trajectories: np.ndarray, *, seed: int, lengths: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pairs (o_t, o_{t+k}), k ~ U{k_range}, one per (trajectory, t) with t + k inside the trajectory (inside
+        its first `lengths[i]` steps when given: padded steps of recorded episodes are never used).
 
         Returns (o, o_next, index) where index (P, 3) holds (trajectory, t, t + k).
         """
@@ -210,9 +221,16 @@ class PlanarDomain:
         k = rng.integers(self.k_range[0], self.k_range[1] + 1, size=(n, length))
         tt = np.broadcast_to(np.arange(length), (n, length))
         ii = np.broadcast_to(np.arange(n)[:, None], (n, length))
-        keep = tt + k < length
+        keep = tt + k < (length if lengths is None else np.asarray(lengths)[:, None])
         i, t, kk = ii[keep], tt[keep], k[keep]
         return trajectories[i, t], trajectories[i, t + kk], np.stack([i, t, t + kk], axis=1)
+
+    def checkpoint_meta(self) -> dict:
+        """What a checkpoint stores about its domain beyond the name (recorded data: its scaling)."""
+        return {}
+
+    def check_checkpoint_meta(self, meta: dict, where: str) -> None:
+        """Refuse a checkpoint whose `checkpoint_meta` does not fit this domain (a generated domain: any)."""
 
     @cached_property
     def horizon(self) -> float:

@@ -147,6 +147,11 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
     except ValueError as e:
         raise CiganError(f"{str(cfg_path)!r} is not a valid checkpoint config ({e})") from None
     info = _check_info(info, cfg_path)
+    if isinstance(domain, PlanarDomain) and not domain.has_oracle and info["obs_dim"] != domain.obs_dim:
+        # recorded data: a different --dims also renames the domain; say what is wrong, not just the name
+        raise CiganError(f"checkpoint {str(directory)!r} was trained on {info['obs_dim']}-dimensional observations "
+                         f"({info['domain']!r}), the data {domain.name!r} has {domain.obs_dim}: choose the same "
+                         "--obs-field and --dims as for training")
     want_domain = domain if isinstance(domain, str) or domain is None else domain.name
     if want_domain is not None and info["domain"] != want_domain:
         raise CiganError(f"checkpoint {str(directory)!r} was trained on domain {info['domain']!r}, "
