@@ -25,7 +25,7 @@ def plan_document(state: TabState) -> dict:
             "method": p.method,
             "label": p.label,
             "verdict": p.headline,
-            "feasible": bool(p.verdict.feasible),
+            "feasible": bool(p.verdict.feasible) if p.verdict.measured else None,
             "reason": p.verdict.reason,
             "text": p.text(),
             "waypoints_from": p.source,

@@ -41,6 +41,8 @@ class MethodPlan:
         """`feasible`, `infeasible` or `no plan`: the first word of the verdict."""
         if self.waypoints is None:
             return "no plan"
+        if not self.verdict.measured:  # recorded data: no oracle
+            return "planned"
         return "feasible" if self.verdict.feasible else "infeasible"
 
     def text(self) -> str:
@@ -53,6 +55,8 @@ def verdict_text(verdict: Verdict, waypoints: np.ndarray | None, shortest: float
         return verdict.reason + (f" (shortest path {shortest:.3f})" if np.isfinite(shortest) else "")
     hops = len(waypoints) - 1
     length = f"length {verdict.length:.3f}, {hops} hop{'s' if hops != 1 else ''}"
+    if not verdict.measured:
+        return f"{length} ({verdict.reason})"
     if verdict.feasible:
         ratio = f", ×{verdict.length / shortest:.2f} the shortest {shortest:.3f}" if shortest > 1e-9 else ""
         return f"feasible: {length}{ratio}"

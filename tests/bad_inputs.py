@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "bad-input-matrix.md"
 PLAN_TUNNELS = ("plan", "--domain", "tunnels", "--method", "straight", "--start", "0.5,0.5", "--goal", "0.6,0.6")
@@ -33,6 +35,7 @@ PLAN_CKPT = ("plan", "--domain", "tunnels", "--method", "cigan", "--checkpoint",
 PLAN_MAZE = ("plan", "--domain", "maze:{tmp}/maze.txt", "--method", "straight", "--start", "-0.75,0.25", "--goal",
              "0.75,0.25")
 TRAIN = ("train", "--domain", "tunnels", "--out", "{tmp}/out")
+PLAN_DATA = ("plan", "--data", "{tmp}/walks.npz", "--method", "straight", "--start", "0,0", "--goal", "1,1")
 TINY = ("--hidden", "16", "--batch", "32", "--log-every", "50")
 
 
@@ -239,6 +242,104 @@ def diverged_checkpoint_unchanged(tmp: Path) -> None:
         assert (tmp / "out" / name).read_bytes() == (_checkpoint() / name).read_bytes(), name
 
 
+def npz(**arrays) -> Callable[[Path], None]:
+    """Set-up: TMP/walks.npz holding `arrays` (callables get a random generator)."""
+    def setup(tmp: Path) -> None:
+        import numpy as np
+
+        rng = np.random.default_rng(0)
+        np.savez(tmp / "walks.npz", **{k: v(rng) if callable(v) else v for k, v in arrays.items()})
+    return setup
+
+
+def walks(n: int = 4, t: int = 20, d: int = 2):
+    """Random episodes (n, t, d) for `npz`."""
+    return lambda rng: rng.normal(size=(n, t, d)).cumsum(axis=1)
+
+
+def with_nan(rng):
+    obs = walks()(rng)
+    obs[2, 7, 1] = float("nan")
+    return obs
+
+
+def with_inf(rng):
+    obs = walks()(rng).reshape(-1, 2)
+    obs[11, 0] = float("inf")
+    return obs
+
+
+@contextlib.contextmanager
+def minari_store(tmp: Path):
+    """MINARI_DATASETS_PATH set to TMP/store for the duration."""
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(tmp / "store")
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH")
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def no_minari() -> str | None:
+    try:
+        import minari  # noqa: F401
+    except ImportError:
+        return "minari is not installed (pip install -e '.[gym]')"
+    return None
+
+
+def tiny_minari(tmp: Path) -> None:
+    """Set-up: a Minari dataset 'test/tiny-v0' of dict observations in TMP/store (`minari_store`)."""
+    import warnings
+
+    import gymnasium as gym
+    import minari
+    import numpy as np
+    from minari.data_collector import EpisodeBuffer
+
+    rng = np.random.default_rng(0)
+    buffers = [EpisodeBuffer(id=i, observations={"observation": rng.normal(size=(13, 4)).astype(np.float32)},
+                             actions=rng.normal(size=(12, 2)).astype(np.float32), rewards=[0.0] * 12,
+                             terminations=[False] * 12, truncations=[False] * 11 + [True], infos={})
+               for i in range(3)]
+    space = gym.spaces.Dict({"observation": gym.spaces.Box(-10, 10, (4,))})
+    with minari_store(tmp), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Minari's advice to name an author, an e-mail, a code link...
+        minari.create_dataset_from_buffers("test/tiny-v0", buffers, observation_space=space,
+                                           action_space=gym.spaces.Box(-1, 1, (2,)), algorithm_name="random")
+
+
+def load_minari_missing(tmp: Path) -> None:
+    from cigan.domains import make_domain
+
+    with minari_store(tmp):
+        make_domain("minari:test/nowhere-v0")
+
+
+def load_minari_bad_field(tmp: Path) -> None:
+    from cigan.domains import make_domain
+
+    with minari_store(tmp):
+        make_domain("minari:test/tiny-v0;field=achieved_goal")
+
+
+def load_without_minari(tmp: Path) -> None:
+    from cigan.domains import make_domain
+
+    saved = sys.modules.get("minari")
+    sys.modules["minari"] = None  # import minari now raises ImportError, as where it is not installed
+    try:
+        make_domain("minari:D4RL/pointmaze/umaze-v2")
+    finally:
+        if saved is None:
+            sys.modules.pop("minari")
+        else:
+            sys.modules["minari"] = saved
+
+
 # ============================================================================ the cases
 CASES: list[Case] = [
     # ------------------------------------------------------------------ numeric flags
@@ -297,7 +398,7 @@ CASES: list[Case] = [
     Case("train-out-missing-parent", "training", "`--out` inside a missing folder",
          ("train", "--domain", "tunnels", "--out", "{tmp}/no/such"), ("does not exist",), held=True),
     Case("train-no-domain", "training", "neither `--domain`/`--out` nor `--resume`", ("train",),
-         ("--domain and --out are required (or --resume DIR to continue a run)",)),
+         ("--domain (or --data) and --out are required (or --resume DIR to continue a run)",)),
     Case("resume-missing", "training", "`--resume` a missing folder", ("train", "--resume", "{tmp}/nothing"),
          ("--resume 'TMP/nothing' does not exist",)),
     Case("resume-finished", "training", "`--resume` a finished checkpoint", ("train", "--resume", "{tmp}/ckpt"),
@@ -406,6 +507,60 @@ CASES: list[Case] = [
     Case("maze-not-rectangular", "maze", "rows of different lengths", PLAN_MAZE, ("line 2", "rectangular"),
          setup=write("maze.txt", "....\n...\n....\n"), held=True),
     Case("maze-missing", "maze", "a missing maze file", PLAN_MAZE, ("does not exist",), held=True),
+    # ------------------------------------------------------------------ your own trajectories (issue 12)
+    Case("data-npz-missing-key", "data", "a .npz without an `observations` array", PLAN_DATA,
+         ("has no array 'observations' (it has 'obs')", "expected 'observations' of shape (N, T, D)"),
+         setup=npz(obs=walks())),
+    Case("data-npz-ragged-sum", "data", "ragged episodes whose lengths do not add up", PLAN_DATA,
+         ("'episode_lengths' sums to 70, expected 80",),
+         setup=npz(observations=lambda rng: rng.normal(size=(80, 2)), episode_lengths=np.array([30, 30, 10]))),
+    Case("data-npz-starts-decrease", "data", "episode starts that do not increase", PLAN_DATA,
+         ("'episode_starts' is [0, 40, 20]", "strictly increase"),
+         setup=npz(observations=lambda rng: rng.normal(size=(80, 2)), episode_starts=np.array([0, 40, 20]))),
+    Case("data-npz-no-lengths", "data", "(M, D) observations with neither lengths nor starts", PLAN_DATA,
+         ("needs exactly one of 'episode_lengths' or 'episode_starts'; it has neither",),
+         setup=npz(observations=lambda rng: rng.normal(size=(80, 2)))),
+    Case("data-npz-nan", "data", "a NaN in the observations", PLAN_DATA,
+         ("1 non-finite value(s)", "episode 2, step 7, dimension 1 (nan)"), setup=npz(observations=with_nan)),
+    Case("data-npz-inf", "data", "an inf in ragged observations", PLAN_DATA,
+         ("non-finite", "episode 0, step 11, dimension 0 (inf)"),
+         setup=npz(observations=with_inf, episode_lengths=np.array([40, 40]))),
+    Case("data-npz-object", "data", "an object array (would need pickle)", PLAN_DATA,
+         ("cannot be read without pickle",),
+         setup=npz(observations=np.array([[0.0, 1.0], "x"], dtype=object))),
+    Case("data-npz-not-npz", "data", "a text file named .npz", PLAN_DATA, ("is not a readable .npz file",),
+         setup=write("walks.npz", "x,y\n0,1\n")),
+    Case("data-npz-fifo", "data", "a FIFO named .npz", PLAN_DATA, ("is not a regular file",),
+         setup=fifo("walks.npz"), skip=no_fifo),
+    Case("data-episodes-too-short", "data", "every episode shorter than the pair horizon",
+         PLAN_DATA + ("--pair-k", "5,9"), ("all 4 episode(s) are shorter than 10 observations", "lower --pair-k"),
+         setup=npz(observations=walks(4, 6))),
+    Case("data-dims-missing", "data", "`--dims 0,5` of 2-dimensional data", PLAN_DATA + ("--dims", "0,5"),
+         ("has 2 dimension(s) (0..1), got dimension 5",), setup=npz(observations=walks())),
+    Case("data-start-size", "data", "a start with 3 values for 2-dimensional data",
+         ("plan", "--data", "{tmp}/walks.npz", "--method", "straight", "--start", "0,0,0", "--goal", "1,1"),
+         ("start has 3 values, expected 2",), setup=npz(observations=walks())),
+    Case("data-checkpoint-dims", "data", "a checkpoint of 2-dimensional observations on 3-dimensional data",
+         ("plan", "--data", "{tmp}/walks.npz", "--method", "cigan", "--checkpoint", "{tmp}/ckpt", "--start",
+          "0,0,0", "--goal", "1,1,1"),
+         ("trained on 2-dimensional observations ('tunnels')", "has 3"),
+         setup=lambda tmp: (copy_checkpoint(tmp), npz(observations=walks(d=3))(tmp))),
+    Case("data-and-domain", "data", "both `--domain` and `--data`", PLAN_TUNNELS + ("--data", "{tmp}/walks.npz"),
+         ("give --domain or --data, not both",)),
+    Case("data-pair-k-zero", "data", "`--pair-k 0`", PLAN_DATA + ("--pair-k", "0"),
+         ("--pair-k '0': expected K or A,B with 1 ≤ A ≤ B",), setup=npz(observations=walks())),
+    Case("data-evaluate-one-episode", "data", "`evaluate` on a single episode (nothing held out)",
+         ("evaluate", "--data", "{tmp}/walks.npz", "--method", "kmeans"), ("only one episode",),
+         setup=npz(observations=walks(1))),
+    Case("data-minari-not-in-store", "data", "a Minari id that is not in the store",
+         words=("Minari dataset 'test/nowhere-v0' is not in the local store", "(it has: none)",
+                "MINARI_DATASETS_PATH"), setup=lambda tmp: (tmp / "store").mkdir(), call=load_minari_missing,
+         skip=no_minari),
+    Case("data-minari-bad-field", "data", "a Minari dict observation without the field asked for",
+         words=("entries 'observation'; no 'achieved_goal'", "--obs-field"), setup=tiny_minari,
+         call=load_minari_bad_field, skip=no_minari),
+    Case("data-minari-not-installed", "data", "`minari:ID` without the minari package",
+         words=("needs the minari package, which is not installed", '.[gym]'), call=load_without_minari),
     # ------------------------------------------------------------------ rope data
     Case("rope-json-list", "rope", "a rope folder whose rope.json is a list (was a traceback)",
          words=("rope.json' must hold a JSON object (format, version, ...), got a list",), setup=rope_json_list,
