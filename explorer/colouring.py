@@ -13,6 +13,7 @@ import numpy as np
 
 from cigan.abstraction import Abstraction
 from cigan.domains import PlanarDomain
+from explorer.projection import projection
 
 WALL = np.array([55, 55, 60], dtype=np.uint8)
 DOOR = np.array([230, 140, 30], dtype=np.uint8)
@@ -90,7 +91,7 @@ def cluster_raster(domain: PlanarDomain, model: Abstraction, key: float = 0.0, r
                    n_states: int | None = None) -> np.ndarray:
     """(res, res, 3) uint8 image: the abstract state of every map location (walls dark, the closed door orange)."""
     pts = raster_points(res, key if domain.key is not None else None)
-    states = model.encode(pts)
+    states = model.encode(projection(domain).from_map(pts))  # more than 2D: each pixel's nearest observation
     if n_states is None:
         n_states = int(np.max(states)) + 1 if np.asarray(states).ndim == 1 else 1
     img = state_colours(states, n_states).copy()

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cigan.domains import PlanarDomain
+from explorer.projection import projection
 
 MAP_GAP = 0.4
 """Space between the two map copies."""
@@ -55,6 +56,8 @@ class MapLayout:
     def __init__(self, domain: PlanarDomain, n_maps: int = 2) -> None:
         self.domain = domain
         self.n_maps = n_maps
+        self.projection = projection(domain)
+        """Observations ↔ map points: the identity, or a PCA plane for data of more than two dimensions."""
         self.centres_x = [(i - (n_maps - 1) / 2) * (2.0 + MAP_GAP) for i in range(n_maps)]
         self.layers = [Layer(0.0, 0.0, "no key")]
         if domain.key is not None:
@@ -72,12 +75,15 @@ class MapLayout:
         """(n, 3) world points of observations on map copy `map_index`, `lift` above their layer."""
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         z = np.array([layer.z for layer in self.layers])[self.layer_of(obs)] + lift
-        return np.stack([obs[:, 0] + self.centres_x[map_index], obs[:, 1], z], axis=1)
+        xy = self.projection.to_map(obs)
+        return np.stack([xy[:, 0] + self.centres_x[map_index], xy[:, 1], z], axis=1)
 
     def latent_origin(self, map_index: int) -> np.ndarray:
         return np.array([self.centres_x[map_index], LATENT_Y, LATENT_Z])
 
     def obs_on_layer(self, x: float, y: float, layer_index: int) -> np.ndarray:
+        if not self.projection.flat:  # the training observation nearest to the click in the PCA plane
+            return self.projection.from_map([[x, y]])[0]
         if self.domain.key is None:
             return np.array([x, y], dtype=np.float64)
         return np.array([x, y, self.layers[layer_index].key], dtype=np.float64)

@@ -227,3 +227,40 @@ def test_the_explorer_server_opens_on_recorded_data(walks_npz, tmp_path):
         client.close()
     finally:
         app.stop()
+
+
+def test_the_explorer_maps_more_than_two_dimensions_by_pca(tmp_path):
+    from explorer.colouring import cluster_raster
+    from explorer.layout import MapLayout
+    from explorer.registry import ModelRegistry
+    from explorer.session import TabState, plan_all
+
+    rng = np.random.default_rng(3)
+    xy, lengths = ragged(rng, d=2)
+    # (x, y, vx, vy)-like data: two positions and their (noisy) velocities, which vary less
+    obs = np.concatenate([xy, 0.1 * np.diff(xy, axis=0, prepend=xy[:1]) + rng.normal(0, 0.01, xy.shape)], axis=1)
+    path = tmp_path / "state.npz"
+    np.savez(path, observations=obs, episode_lengths=lengths)
+    reg = ModelRegistry(n_clusters=4, cache_dir=tmp_path / "cache", extra_domains=[str(path)])
+    try:
+        domain = reg.domain(str(path))
+        layout = MapLayout(domain)
+        assert not layout.projection.flat and domain.obs_dim == 4
+        # the map shows the data's spread: the projected training observations fill the square
+        pts = layout.to_world(0, domain.walks[0])[:, :2] - [layout.centres_x[0], 0.0]
+        assert np.abs(pts).max() <= 1.0
+        # a click picks the training observation projected nearest to it
+        down = np.array([0.0, 0.0, -1.0])
+        state = TabState(str(path), ["kmeans", "temporal-kmeans"])
+        target = domain.walks[2, 4]
+        at = layout.projection.to_map(target)[0]
+        assert state.click(domain, layout.pick(np.array([layout.centres_x[0] + at[0], at[1], 3.0]), down)).kind == \
+            "start"
+        np.testing.assert_allclose(state.start, target)
+        models = [(m, reg.label(m, str(path)), reg.get(str(path), m)) for m in state.methods]
+        assert cluster_raster(domain, models[0][2], res=20).shape == (20, 20, 3)
+        plans = plan_all(domain, models, state.start, domain.walks[5, 3])
+        assert all(p.headline in ("planned", "no plan") for p in plans)
+        assert any(p.waypoints is not None and p.waypoints.shape[1] == 4 for p in plans)
+    finally:
+        reg.close()
