@@ -86,7 +86,7 @@ class DataFlags:
 
 def to_network_units(domain, text: str, what: str) -> np.ndarray:
     """--start / --goal: in the data's own units for recorded data (converted), else the domain's checked point."""
-    point = parse_point(text, what)
+    point = parse_point(text, f"--{what}")
     return domain.check_observation(point, what) if domain.has_oracle else domain.from_data(point, what)
 
 

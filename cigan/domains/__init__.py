@@ -15,7 +15,8 @@ ASSETS = Path(__file__).resolve().parents[2] / "assets"
 
 
 def make_domain(name: str) -> PlanarDomain:
-    """'tunnels', 'door-key', 'rescaled-door-key', 'maze:PATH' (a shipped maze also by its bare name), or recorded
+    """'tunnels', 'door-key', 'rescaled-door-key', 'maze:PATH' (a shipped maze also by its bare name),
+    'pointmaze:umaze|medium|large' (MuJoCo, `cigan.domains.pointmaze`), or recorded
     data: 'PATH.npz' or 'minari:DATASET_ID' with options (`cigan.sources.domain.data_name`)."""
     from cigan.sources.domain import is_data_name, make_data_domain
 
@@ -27,12 +28,16 @@ def make_domain(name: str) -> PlanarDomain:
         return door_key(1.0)
     if name == "rescaled-door-key":
         return door_key(0.1)
+    if name.startswith("pointmaze:"):
+        from cigan.domains.pointmaze import pointmaze
+
+        return pointmaze(name[len("pointmaze:"):])
     if name.startswith("maze:"):
         path = Path(name[5:])
         shipped = ASSETS / "mazes" / f"{name[5:]}.txt"
         return load_maze(shipped if not path.exists() and shipped.exists() else path, name)
-    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)}, maze:PATH, PATH.npz or "
-                     "minari:DATASET_ID")
+    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)}, maze:PATH, "
+                     "pointmaze:umaze|medium|large, PATH.npz or minari:DATASET_ID")
 
 
 __all__ = ["PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]

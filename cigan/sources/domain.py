@@ -119,6 +119,14 @@ def as_walks(episodes: Episodes, ids: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return episodes.observations[row_start[:, None] + steps], row_length
 
 
+def walk_horizon(walks: np.ndarray, lengths: np.ndarray, k: int) -> float:
+    """The largest distance in the first two dimensions covered in k steps inside a row's first `lengths` steps
+    (the oracle's horizon R of recorded or simulated episodes, as `PlanarDomain.horizon` of random walks)."""
+    a, b = walks[:, :-k, :2], walks[:, k:, :2]
+    valid = np.arange(a.shape[1])[None, :] + k < lengths[:, None]
+    return float(np.linalg.norm(b - a, axis=-1)[valid].max()) if valid.any() else 0.0
+
+
 @dataclass(eq=False)
 class TrajectoryDomain(PlanarDomain):
     """Recorded episodes in the networks' units (see the module doc). No oracle: `check_plans` measures only the
@@ -216,10 +224,7 @@ class TrajectoryDomain(PlanarDomain):
     @cached_property
     def horizon(self) -> float:
         """The largest distance (network units) covered in k_max steps inside a training episode."""
-        k = self.k_range[1]
-        a, b = self.walks[:, :-k], self.walks[:, k:]
-        valid = np.arange(a.shape[1])[None, :] + k < self.lengths[:, None]
-        return float(np.linalg.norm(b - a, axis=-1)[valid].max()) if valid.any() else 0.0
+        return walk_horizon(self.walks, self.lengths, self.k_range[1])
 
     def shortest_length(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
         return np.full(len(np.asarray(starts).reshape(-1, self.obs_dim)), np.nan)
