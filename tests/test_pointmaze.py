@@ -83,3 +83,23 @@ def test_collected_episodes_load_through_the_minari_source_and_lie_in_free_space
     recorded = make_domain(f"minari:{domain.dataset_id};dims=0,1")
     assert recorded.n_episodes == 6 and recorded.obs_dim == 2
     assert 0 < domain.horizon < 1
+
+
+def test_the_explorer_opens_on_pointmaze_and_judges_clicked_plans(tiny_store, tmp_path):
+    from explorer.layout import MapLayout
+    from explorer.registry import ModelRegistry
+    from explorer.session import TabState, plan_all
+
+    name = "pointmaze:umaze"
+    reg = ModelRegistry(n_clusters=4, cache_dir=tmp_path, extra_domains=[name])
+    try:
+        domain = reg.domain(name)
+        layout, state = MapLayout(domain), TabState(name, ["kmeans", "replay-graph"])
+        down = np.array([0.0, 0.0, -1.0])
+        assert "inside wall" in state.click(domain, layout.pick(np.array([layout.centres_x[0], 0.0, 3.0]), down)).message
+        models = [(m, reg.label(m, name), reg.get(name, m)) for m in state.methods]
+        plans = plan_all(domain, models, np.array([-0.4, 0.4]), np.array([-0.4, -0.4]))
+        assert all(p.headline in ("feasible", "infeasible", "no plan") for p in plans)
+        assert all(p.verdict.measured for p in plans)
+    finally:
+        reg.close()
