@@ -42,8 +42,7 @@ def _open(path: Path):
         f = np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
         raise CiganError(f"data file {str(path)!r} is not a readable .npz file ({e})") from None
-    if not isinstance(f, np.lib.npyio.NpzFile):
-        f.close() if hasattr(f, "close") else None
+    if not isinstance(f, np.lib.npyio.NpzFile):  # a .npy file: np.load returned the array itself
         raise CiganError(f"data file {str(path)!r} holds a single array, expected a .npz archive of named arrays "
                          f"(np.savez(path, {DEFAULT_FIELD}=...))")
     return f
