@@ -102,6 +102,10 @@ def _row(maze: str, method: str, protocol: str) -> tuple[list[float], list[float
     return [e["feasibility"] for e in r["seeds"]], [e["fit_time_s"] for e in r["seeds"]], r["selected"]
 
 
+def _seconds(t: float) -> str:
+    return f"{t:.1f}" if t < 10 else f"{t:.0f}"
+
+
 def table(maze: str) -> str:
     domain = make_domain(f"pointmaze:{maze}")
     test = evaluation_set(domain, "test")
@@ -117,7 +121,7 @@ def table(maze: str) -> str:
         f, t, selected = row
         k = f", k={selected['n_clusters']}" if "n_clusters" in selected else ""
         lines.append(f"| {label} | {protocol} | **{100 * np.mean(f):.1f}%** ± {100 * np.std(f):.1f}{k} "
-                     f"({' '.join(f'{100 * x:.1f}' for x in f)}) | {len(f)} | {min(t):.0f}–{max(t):.0f} s |")
+                     f"({' '.join(f'{100 * x:.1f}' for x in f)}) | {len(f)} | {_seconds(min(t))}–{_seconds(max(t))} s |")
     return "\n".join(lines) + "\n"
 
 

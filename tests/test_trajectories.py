@@ -148,7 +148,7 @@ def test_evaluate_reports_held_out_likelihood_for_each_cluster_count(walks_npz):
 
     path, _, _ = walks_npz
     d = make_domain(str(path))
-    result = evaluate_held_out(d, "kmeans", 1, progress=False)
+    result = evaluate_held_out(d, "kmeans", 1, protocol="imagined", progress=False)  # centroids: no routes to build
     assert [c["params"]["n_clusters"] for c in result["candidates"]] == [8, 16, 32, 64, 128, 256]
     small, large = result["candidates"][0], result["candidates"][-1]
     assert small["transition_log_lik_mean"] is not None and small["transition_log_lik_mean"] <= 0
