@@ -43,8 +43,9 @@ wall at the closest, 1% of the observations under 0.084 m, 10% at 0.100–0.103 
 BALL_RADIUS - SOFT_CONTACT, so that every training observation is a free state of the oracle
 (tests/test_pointmaze.py checks it); grown by the full radius, 8% of them would lie inside a wall."""
 K_RANGE = (10, 20)
-"""Training pairs (o_t, o_{t+k}): the ball moves about 0.024 m a step under the collector's actions, so k of 10 to
-20 steps spans 0.24–0.48 m, a quarter to a half of a cell (UMaze: 0.10–0.19 network units, as tunnels' pairs)."""
+"""Training pairs (o_t, o_{t+k}): the ball moves 0.023 m a step on average under the collector's actions (at most
+0.073 m), so a pair spans a quarter to a half of a cell (UMaze data: median 0.12 network units; tunnels' pairs,
+k of 5 to 9 steps of N(0, 0.05²), are of the same order)."""
 
 
 def maze_grid(maze: str) -> np.ndarray:
