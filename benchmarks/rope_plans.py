@@ -3,6 +3,7 @@
     nice -n 19 .venv/bin/python benchmarks/rope_plans.py                          # runs/rope/{causal,infogan,gan}_w16_s0
     .venv/bin/python benchmarks/rope_plans.py --samples 400 --encoder search       # the paper's K and encoder
     .venv/bin/python benchmarks/rope_plans.py --runs /tmp/rt --n-tasks 4 --samples 4 --calib-pairs 30 --out /tmp/rp
+    .venv/bin/python benchmarks/rope_plans.py --runs assets/models --models rope-cigan    # the shipped model
 
 For `--n-tasks` (the paper: 57) start/goal pairs of the HELD-OUT runs (`cigan.rope.check.tasks`: 5–9 hits apart and
 far apart as rope states), every model encodes the start and the goal (latent search, amortised or hybrid), plans by
@@ -13,12 +14,18 @@ classifier (the paper's procedure). The plans are scored two ways:
   picks the best of K, as in the paper — so it is an optimistic score for the generated plans);
 * the **exact check** (`cigan.rope.check.check_plans`): a rope state is fitted to every frame; a plan passes when
   every frame is a rope (gate), consecutive states are within one poke, and its ends match the real start and goal
-  (thresholds calibrated on real held-out frames, `check.calibrate`). The check's nearest-frame initialisation uses
-  the TRAINING runs only, so real paths get no help from their own frames.
+  (thresholds calibrated on real frames of the last `--calib-share` of the TRAINING runs, `check.calibrate`, with
+  the other training runs as its reference: no frame of a task's run sets a threshold). The check's nearest-frame
+  initialisation uses the training runs only, so real paths get no help from their own frames.
 
-Beside the models, three control plans per task: a pixel crossfade, "stay at the start, then jump to the goal",
-and the real path between the two frames, subsampled to the plan length. A metric counts only if it ranks the real
-paths above both other controls; the table says whether it does.
+Beside the models, four control plans per task: a pixel crossfade, "stay at the start, then jump to the goal", the
+real path between the two frames subsampled to the plan length, and that real path with its inner frames shuffled.
+A metric counts only if it ranks the real paths above every other control; the table says whether it does. A
+no-learning reference (`cigan.rope.replay.RopeReplayGraph`: the training frames as a graph whose edges the causal
+classifier accepts, start and goal snapped to their nearest frames, the cheapest path of at most n_frames - 1 hops)
+shows what a plan through real frames achieves. The gate's own report (`cigan.rope.bad_frames.gate_report`): the
+share of held-out real frames and of frames that are not one rope (blends, doubled and broken ropes, empty frames,
+noise) that pass it, with the margins.
 
 Data: `--data`, else the first model's saved data (rope_train.py --save-data), else regenerated from its
 summary.json (rope_train.py's arguments; `generate` is deterministic for one version of the simulator). Writes
@@ -32,7 +39,7 @@ import json
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -47,7 +54,8 @@ from cigan.rope.classifier import CausalClassifier
 from cigan.rope.model import RopeAbstraction
 
 NAMES = {"causal": "Causal InfoGAN", "infogan": "InfoGAN", "gan": "DCGAN"}
-CONTROLS = ("real path", "crossfade", "stay then jump")
+CONTROLS = ("real path", "crossfade", "stay then jump", "shuffled")
+REFERENCE = "replay graph (no learning)"
 
 
 @dataclass
@@ -78,6 +86,17 @@ class Args:
     """Run the exact check (about 1–2 s per plan on one CPU thread)."""
     calib_pairs: int = 200
     """Real hits (and half as many misses) that calibrate the exact check."""
+    calib_share: float = 0.2
+    """Share of the training runs (the last ones) whose frames calibrate the check; the rest are its reference."""
+    gate_frames: int = 60
+    """Frames per kind in the gate's report (held-out real frames, blends, doubled, broken; a tenth for empty and
+    noise); 0 skips it."""
+    replay: bool = True
+    """Plan with the no-learning reference (the replay graph over the training frames)."""
+    replay_neighbours: int = 8
+    """Replay graph: pixel-space nearest frames per frame that are candidate edges."""
+    replay_min_score: float = 0.5
+    """Replay graph: least classifier score of an edge."""
     strips: int = 4
     """Tasks drawn in strips.png."""
     seed: int = 0
@@ -129,7 +148,7 @@ def load_data(args: Args, summary: dict):
     path = args.data
     if path is None and summary.get("data_path") and Path(summary["data_path"]).is_dir():
         path = Path(summary["data_path"])  # saved by rope_train.py --save-data
-    elif path is None and a.get("data") not in (None, "None"):
+    elif path is None and a.get("data") not in (None, "None") and Path(a["data"]).is_dir():
         path = Path(a["data"])
     t0 = time.perf_counter()
     if path is not None:
@@ -145,6 +164,33 @@ def load_data(args: Args, summary: dict):
         notes.append(f"the models' summary names no held-out runs: tasks come from runs {held.tolist()}, which the "
                      f"models may have been trained on")
     return data, held, notes
+
+
+# ---------------------------------------------------------------------------------------------- the reference
+def plan_replay(args: Args, clf: CausalClassifier, reference, starts: np.ndarray, goals: np.ndarray, T: int):
+    """The no-learning reference's plans (n, T, 64, 64), its graph's numbers and its timing. A task without a path
+    gets the snapped start T-1 times and then the snapped goal (a plan the check fails as a jump), and is marked."""
+    from cigan.rope.replay import RopeReplayGraph
+
+    t0 = time.perf_counter()
+    rg = RopeReplayGraph(clf, neighbours=args.replay_neighbours, min_score=args.replay_min_score).fit(reference)
+    t_fit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    frames, paths = rg.plan_frames(starts, goals, T)
+    t_plan = time.perf_counter() - t0
+    s_idx, g_idx = rg.encode(starts), rg.encode(goals)
+    no_path = [k for k, f in enumerate(frames) if f is None]
+    for k in no_path:
+        frames[k] = check.stay_then_jump(rg.frames_[s_idx[k]], rg.frames_[g_idx[k]], T)
+    hops = [len(p) - 1 for p in paths if p is not None]
+    info = {**rg.stats_, "neighbours": args.replay_neighbours, "min_score": args.replay_min_score,
+            "no_path": no_path, "hops_median": float(np.median(hops)) if hops else None,
+            "snap_rmse_median": float(np.median(np.sqrt(((starts - rg.frames_[s_idx]) ** 2).mean((1, 2))))),
+            "fit_s": t_fit}
+    print(f"replay graph: {info['frames']} frames, {info['edges']} of {info['candidates']} candidate edges kept "
+          f"(fit {t_fit:.0f} s); {len(starts) - len(no_path)} of {len(starts)} tasks have a path of <= {T - 1} hops "
+          f"(median {info['hops_median']}); plan {t_plan / len(starts):.3f} s/task", flush=True)
+    return np.stack(frames), info, {"plan_s_per_task": t_plan / len(starts), "fit_s": t_fit}
 
 
 # ---------------------------------------------------------------------------------------------- exact check
@@ -306,8 +352,12 @@ def main(args: Args) -> dict:
         "real path": np.stack([check.real_path(data, a, b, T)[0] for a, b in tk]),
         "crossfade": np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk]),
         "stay then jump": np.stack([check.stay_then_jump(data.frames[a], data.frames[b], T) for a, b in tk]),
+        "shuffled": np.stack([check.shuffled_path(data, a, b, T, seed=args.seed + k) for k, (a, b) in enumerate(tk)]),
     }
     timing: dict[str, dict] = {}
+    replay_info = None
+    if args.replay:
+        plans[REFERENCE], replay_info, timing[REFERENCE] = plan_replay(args, clf, reference, starts, goals, T)
 
     # ------------------------------------------------------------------ generated plans
     labels = {}
@@ -340,19 +390,30 @@ def main(args: Args) -> dict:
               f"{t_dec / len(tk):.3f} s/plan", flush=True)
 
     # ------------------------------------------------------------------ trajectory scores
-    methods = [labels[n] for n in models] + list(CONTROLS)
+    methods = [labels[n] for n in models] + ([REFERENCE] if args.replay else []) + list(CONTROLS)
     scores = {m: clf.trajectory_scores(plans[m]) for m in methods}
 
     # ------------------------------------------------------------------ exact check
     verdicts: dict[str, list] = {}
-    cal = None
+    cal, gate = None, None
     if args.exact:
         t0 = time.perf_counter()
-        cal = check.calibrate(data, runs=held, n_pairs=args.calib_pairs, seed=args.seed)
+        n_cal = max(1, int(round(args.calib_share * len(train_runs))))
+        calib_runs, calib_ref = train_runs[-n_cal:], data.subset(train_runs[:-n_cal])
+        cal = check.calibrate(data, runs=calib_runs, reference=calib_ref, n_pairs=args.calib_pairs, seed=args.seed)
         t_cal = time.perf_counter() - t0
         area = rope_area(reference)
-        print(f"calibrated in {t_cal:.0f} s: gate {cal.gate:.3f}, one poke {cal.one_poke:.3f}, stay {cal.stay:.4f}; "
-              f"a rope covers at most {area} px", flush=True)
+        print(f"calibrated on training runs {calib_runs[0]}-{calib_runs[-1]} in {t_cal:.0f} s: gate {cal.gate:.3f} RMS "
+              f"and {cal.unexplained:.1f} px unexplained, one poke {cal.one_poke:.3f}, stay {cal.stay:.4f}; a rope "
+              f"covers at most {area} px", flush=True)
+        if args.gate_frames > 0:
+            from cigan.rope import bad_frames
+
+            t0 = time.perf_counter()
+            gate = bad_frames.gate_report(data, cal, reference, n=args.gate_frames, seed=args.seed, real_runs=held)
+            timing["gate_report_s"] = time.perf_counter() - t0
+            for k, g in gate.items():
+                print(f"gate: {k}: {100 * g['pass']:.0f}% of {g['n']} pass (margin {g['margin']:.2f})", flush=True)
         pregated = {}
         for m in methods:
             t0 = time.perf_counter()
@@ -360,6 +421,9 @@ def main(args: Args) -> dict:
                                                           data.nodes[i_goal].astype(np.float64), reference, cal, area)
             dt = time.perf_counter() - t0
             timing.setdefault(m, {})["check_s_per_plan"] = dt / len(tk)
+            if m == REFERENCE:  # a task without a path has no plan: its stand-in fails whatever the check says
+                for k in replay_info["no_path"]:
+                    verdicts[m][k] = replace(verdicts[m][k], feasible=False, reason="no path in the replay graph")
             print(f"checked {m}: {check.summary(verdicts[m])['feasible']:.0%} feasible ({dt / len(tk):.2f} s/plan; "
                   f"{pregated[m]} plans failed by the gate's lower bound without a fit)", flush=True)
         timing["calibration_s"] = t_cal
@@ -367,7 +431,8 @@ def main(args: Args) -> dict:
     # ------------------------------------------------------------------ results
     rows = {}
     for m in methods:
-        r = {"kind": "control" if m in CONTROLS else "generated", "trajectory_score": _stats(scores[m])}
+        r = {"kind": "control" if m in CONTROLS else "reference" if m == REFERENCE else "generated",
+             "trajectory_score": _stats(scores[m])}
         if verdicts:
             v = verdicts[m]
             r["exact"] = check.summary(v)
@@ -384,7 +449,7 @@ def main(args: Args) -> dict:
               "classifier": str(clf_dir), "classifier_held_out": getattr(clf, "meta", {}).get("held_out"),
               "models": {labels[n]: str(args.runs / n) for n in models}, "missing": missing, "notes": notes,
               "held_out_runs": held.tolist(), "tasks": tk.tolist(),
-              "calibration": None if cal is None else {k: v for k, v in cal.to_dict().items() if k != "stats"},
+              "calibration": None if cal is None else cal.to_dict(), "gate_report": gate, "replay": replay_info,
               "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
                                **({"feasible": [x.feasible for x in verdicts[m]],
@@ -396,7 +461,7 @@ def main(args: Args) -> dict:
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []
     for k in range(min(args.strips, len(tk))):
-        for m in ["real path"] + [labels[n] for n in models] + ["crossfade"]:
+        for m in ["real path"] + [labels[n] for n in models] + ([REFERENCE] if args.replay else []) + ["crossfade"]:
             tag = f"task {k}: {m}" if m == "real path" else m
             extra = f"\nscore {scores[m][k]:.2f}" + (
                 f", {'pass' if verdicts[m][k].feasible else 'fail'}" if verdicts else "")
@@ -466,15 +531,37 @@ def table_md(r: dict, methods: list[str]) -> str:
               f"- trajectory score: {'VALID' if v['valid'] else 'NOT VALID'} — real-path median "
               f"{_fmt(v['crossfade']['real_median'])} vs crossfade {_fmt(v['crossfade']['control_median'])} (real "
               f"higher on {100 * v['crossfade']['real_wins_share']:.0f}% of tasks) and stay-then-jump "
-              f"{_fmt(v['stay then jump']['control_median'])} ({100 * v['stay then jump']['real_wins_share']:.0f}%)."]
+              f"{_fmt(v['stay then jump']['control_median'])} ({100 * v['stay then jump']['real_wins_share']:.0f}%) "
+              f"and shuffled {_fmt(v['shuffled']['control_median'])} ({100 * v['shuffled']['real_wins_share']:.0f}%)."]
     if exact:
         e = r["validity"]["exact"]
         pr = e["pass_rates"]
         c = r["calibration"]
         lines.append(f"- exact check: {'VALID' if e['valid'] else 'NOT VALID'} — feasible: real paths "
                      f"{100 * pr['real path']:.0f}%, crossfade {100 * pr['crossfade']:.0f}%, stay-then-jump "
-                     f"{100 * pr['stay then jump']:.0f}%. Thresholds: gate {c['gate']:.3f} RMS, one poke "
+                     f"{100 * pr['stay then jump']:.0f}%, shuffled {100 * pr['shuffled']:.0f}%. Thresholds: gate "
+                     f"{c['gate']:.3f} RMS and {c['unexplained']:.1f} px unexplained, one poke "
                      f"{c['one_poke']:.3f}, stay {c['stay']:.4f}; check {_fmt(r['timing'].get('real path', {}).get('check_s_per_plan'))} s/plan.")
+    if r.get("replay"):
+        rp = r["replay"]
+        lines.append(f"- {REFERENCE}: {rp['frames']} training frames, {rp['edges']} edges (classifier score >= "
+                     f"{rp['min_score']} among {rp['candidates']} candidates: {rp['neighbours']} pixel neighbours per "
+                     f"frame and the runs' consecutive frames); {len(r['tasks']) - len(rp['no_path'])} of "
+                     f"{len(r['tasks'])} tasks have a path of at most {a['n_frames'] - 1} hops (median "
+                     f"{_fmt(rp['hops_median'])}); start snapped to a frame at median RMSE {_fmt(rp['snap_rmse_median'])}.")
+    if r.get("gate_report"):
+        c = r["calibration"]
+        lines += ["", f"The gate on single frames (RMS <= {c['gate']:.3f} and unexplained <= {c['unexplained']:.1f} px; "
+                  f"area >= {c['min_area']:.0f} px; real frames: hits of the held-out runs fitted as the check tracks "
+                  f"a plan, from the previous frame's fit; the others from the true state of their first rope and the "
+                  f"nearest training frames; margin: gate / largest real, or smallest bad / gate):", "",
+                  "| frames | n | pass | pass by RMS alone | unexplained px: p1 / median / p100 | margin |",
+                  "|---|---|---|---|---|---|"]
+        for k, g in r["gate_report"].items():
+            u = g["unexplained"]
+            lines.append(f"| {k} | {g['n']} | {100 * g['pass']:.0f}% | {100 * g['pass_residual_only']:.0f}% | "
+                         f"{u['p1']:.1f} / {u['p50']:.1f} / {u['p100']:.1f} | {g['margin']:.2f} |")
+        lines.append("")
     for n in r["notes"] + [f"missing run folder: {m}" for m in r["missing"]]:
         lines.append(f"- note: {n}")
     lines += ["", "Figures: `boxplot.png`, `strips.png`; per-task numbers: `results.json`.", ""]

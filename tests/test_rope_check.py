@@ -1,5 +1,7 @@
 """The exact check of rope plans: it passes real paths and rejects the control plans (a pixel crossfade, "stay at the
-start, then jump to the goal"), its thresholds are sensible, and the tasks are many pokes apart.
+start, then jump to the goal", the real path shuffled), its gate rejects frames that are not one rope (blends,
+doubled and broken ropes, empty frames, noise) where the RMS residual alone did not, its thresholds are sensible, and
+the tasks are many pokes apart.
 
 One small generated data set, calibrated once (the fits are the slow part: ~1 ms per frame and Adam step on a CPU).
 """
@@ -10,7 +12,7 @@ import numpy as np
 import pytest
 
 from cigan.errors import CiganError
-from cigan.rope import check, dataset
+from cigan.rope import bad_frames, check, dataset
 from cigan.rope.simulator import RopeParams, curve_distance
 
 N_TASKS = 4
@@ -26,7 +28,8 @@ def setup():
     plans, starts, goals, kinds = [], [], [], []
     for i, j in tasks:
         for kind, plan in (("real", check.real_path(data, i, j)[0]), ("crossfade", check.crossfade(data.frames[i], data.frames[j])),
-                           ("stay_then_jump", check.stay_then_jump(data.frames[i], data.frames[j]))):
+                           ("stay_then_jump", check.stay_then_jump(data.frames[i], data.frames[j])),
+                           ("shuffled", check.shuffled_path(data, i, j, seed=int(i)))):
             plans.append(plan)
             starts.append(data.nodes[i])
             goals.append(data.nodes[j])
@@ -47,6 +50,9 @@ def test_calibrated_thresholds_are_sensible(setup):
     assert 0 < cal.stay < cal.one_poke / 3
     # gate: above the residual of every calibrated real frame, well below that of a blend of two ropes (~0.25+)
     assert cal.stats["residual"]["p100"] <= cal.gate < 0.3
+    # unexplained brightness: real frames fitted from their true state leave little; the gate (from frames fitted
+    # without it) is above that, and well below a mid-blend's 40-75 px
+    assert cal.stats["unexplained_from_true_state"]["p99"] < cal.unexplained < 30
     assert cal.to_dict()["stats"]["n_hits"] == 40
 
 
@@ -70,6 +76,12 @@ def test_real_paths_pass_and_controls_fail(setup):
     assert np.mean(real) >= 0.75, [v.reason for v in by_kind["real"]]
     assert not any(v.feasible for v in by_kind["crossfade"]), [v.reason for v in by_kind["crossfade"]]
     assert not any(v.feasible for v in by_kind["stay_then_jump"]), [v.reason for v in by_kind["stay_then_jump"]]
+    assert not any(v.feasible for v in by_kind["shuffled"]), [v.reason for v in by_kind["shuffled"]]
+    # the crossfade fails at its blended frames (the gate), not only by a jump
+    assert all(v.n_off > 0 for v in by_kind["crossfade"]), [v.reason for v in by_kind["crossfade"]]
+    # shuffled: real ropes with matching ends, so only jumps can fail it
+    for v in by_kind["shuffled"]:
+        assert v.n_off == 0 and v.n_jumps >= 1
     # stay-then-jump is caught as a jump at its last step, after stays
     for v in by_kind["stay_then_jump"]:
         assert v.n_jumps >= 1 and v.steps[-1] > max(v.steps[:-1])
@@ -86,3 +98,31 @@ def test_bad_plans_are_clear_errors(setup):
         check.check_plan(np.full((3, 64, 64), np.nan), start, goal, data, cal)
     with pytest.raises(CiganError, match="not an ordered pair"):
         check.real_path(data, 5, 0)
+
+
+def test_unexplained_brightness_counts_rope_pixels(setup):
+    data, _, _, _ = setup
+    i = np.arange(0, 40, 4)
+    true = data.nodes[i].astype(np.float64)
+    e, m = check.unexplained(data.frames[i], true)
+    assert e.max() < 1.0 and m.max() < 12  # one rope explains a real frame from its true state
+    area = (data.frames[i] > -1).sum(axis=(1, 2))  # about the rope's pixels (~100-200)
+    e0, m0 = check.unexplained(np.full((len(i), 64, 64), -1.0, np.float32), true)
+    assert (e0 == 0).all() and (m0 > 0.5 * area).all()  # a blank frame: the whole rope is missing
+    other = data.nodes[i[::-1] + 1].astype(np.float64)
+    e2, _ = check.unexplained(np.maximum(data.frames[i], data.frames[i[::-1] + 1]), true)
+    far = curve_distance(true, other) > 0.2
+    assert far.any() and (e2[far] > 20).all()  # a second rope is extra brightness
+
+
+def test_gate_rejects_frames_that_are_not_one_rope(setup):
+    data, cal, _, _ = setup
+    held = data.subset(data.runs()[-20:])
+    report = bad_frames.gate_report(held, cal, data.subset(data.runs()[:-20]), n=16, seed=1)
+    assert report["real"]["pass"] >= 0.9, report["real"]
+    for kind in ("blend 1/2", "doubled", "broken, 10 links", "empty", "noise"):
+        assert report[kind]["pass"] == 0.0, (kind, report[kind])
+    # the RMS residual alone let half-blends through: the unexplained brightness is what rejects them
+    assert report["blend 1/2"]["pass_residual_only"] > 0.0
+    with pytest.raises(CiganError, match="unknown bad-frame kind"):
+        bad_frames.make("smudge", held, 2, np.random.default_rng(0))

@@ -7,9 +7,17 @@ A plan is a sequence of T frames (T, 64, 64) in [-1, 1] from a start to a goal r
    several starting points — the previous frame's recovered state (tracking), the start and goal states, and the
    nearest reference frame in pixel space (batched matrix products) — keeping the fit whose re-render (the
    simulator's own renderer) is closest to the frame;
-2. **gates** every frame: the RMS pixel error between the frame and the render of its recovered rope must be at most
-   `gate` — the frame must really show one rope. A blend of two ropes, a blank frame or noise cannot be rendered
-   by one rope and fails;
+2. **gates** every frame — the frame must really show one rope — by three numbers against the render of its
+   recovered rope: the RMS pixel error (at most `gate`), the render's area (a rope folded into a blob or pushed off
+   the image renders smaller than any real rope, `min_area`) and the **unexplained brightness** (`unexplained`, at most
+   `Calibration.unexplained` pixels): the frame's brightness more than `SLACK` px from the rendered rope plus the
+   rendered rope's brightness more than `SLACK` px from the frame's (each pixel counts its intensity, 1 for a full
+   rope pixel). The RMS alone was too weak: averaged over 4,096 pixels of which the rope covers ~150, a half-blend
+   of two ropes scored 0.20-0.26 against real frames' 0.10-0.22 (a crossfade passed 14% of the tasks); a one-rope
+   render explains a real frame to within a few pixels (≤ 10.6 px from the true state, 0 extra) but leaves half of
+   a blend's two ropes unexplained (~40-75 px mid-blend, ~10-25 px even at a 1/9 blend). A blend, a doubled or
+   broken rope, a blank frame or noise cannot be rendered by one rope and fails. Frames left unexplained after the
+   first fit are re-fitted harder (`POLISH_ABOVE`), so a real frame fails only when no fit explains it;
 3. requires **consecutive states within one poke**: the distance between the recovered ropes as curves
    (`curve_distance`, a Hausdorff distance: where the nodes sit along the rope cannot be seen in an image, so
    node-by-node distances would measure the fit's sliding, not the rope's motion) at most `one_poke`; a larger
@@ -22,12 +30,15 @@ A plan is a sequence of T frames (T, 64, 64) in [-1, 1] from a start to a goal r
    stays and the number of steps moving away from the goal are reported per plan; an optional `max_stays` bounds
    the stays.
 
-All thresholds come from the data (`calibrate`), on real frames: the gate is a high percentile of the residual of
-real frames (times a margin); the one-poke threshold a high percentile of the true step of real hits (2.7% of real
+All thresholds come from the data (`calibrate`), on real frames: the gates are high percentiles of the residual and
+of the unexplained brightness of real frames (times a margin), the latter with the frames fitted without their
+true state, from the nearest reference frame as the check's fallback is; the one-poke threshold a high percentile of the true step of real hits (2.7% of real
 pokes move some node further than the poke's magnitude, so the magnitude itself is no threshold) plus the fit's
 error at both ends; the stay threshold a high percentile of the recovered displacement of real misses.
 
-Control plans: `crossfade`, `stay_then_jump`, and `real_path` (real frames of one run, misses dropped). A metric is
+Control plans: `crossfade`, `stay_then_jump`, `real_path` (real frames of one run, misses dropped) and
+`shuffled_path` (the real path's inner frames in random order); `cigan.rope.bad_frames` makes frames that are not
+one rope for the gate's tests. A metric is
 only valid if real paths pass far more often than the controls; tests/test_rope_check.py measures it.
 """
 
@@ -48,6 +59,11 @@ class Calibration:
 
     gate: float
     """Largest RMS pixel error (frames in [-1, 1]) between a frame and the render of its recovered rope."""
+    unexplained: float
+    """Largest unexplained brightness (pixels, `unexplained`) between a frame and the render of its recovered rope."""
+    min_area: float
+    """Least brightness (pixels, `rope_area`) of the render of a recovered rope: a rope folded onto itself or pushed
+    off the image to fit a small blob renders to less than any real rope does."""
     one_poke: float
     """Largest recovered-state displacement (table units, max over nodes, up to reversal) of one poke."""
     stay: float
@@ -89,6 +105,8 @@ class PlanVerdict:
     """Steps that are real moves (between stay and one poke)."""
     n_away: int
     """Steps that move away from the goal by more than the stay threshold."""
+    unexplained: np.ndarray | None = None
+    """(T,) unexplained brightness of each frame against its recovered rope, pixels (the second gate's number)."""
 
 
 # ----------------------------------------------------------------------------------------------------- fitting
@@ -128,6 +146,10 @@ def fit_states(frames: np.ndarray, init: np.ndarray, link: float, *, iters: int 
         none = ~strong.any(axis=1)
         if none.any():
             far[torch.from_numpy(none)] = torch.from_numpy(np.where(weights[none] > 0, 0.0, 1e6).astype(np.float32))
+        # A frame without any bright pixel has nothing for the rope to lie on: term (b) would pull every node to the
+        # padding pixel at the origin (crumpling the rope into the corner, off the image, where it explains the
+        # empty frame); it is switched off there, so the rope keeps its initial shape and the gate sees it missing.
+        has_px = torch.from_numpy((weights > 0).any(axis=1).astype(np.float32))
     ell = link * size
     X = torch.tensor(np.asarray(init, np.float32) * size - 0.5, requires_grad=True)
     opt = torch.optim.Adam([X], lr=lr)
@@ -148,7 +170,7 @@ def fit_states(frames: np.ndarray, init: np.ndarray, link: float, *, iters: int 
         samples = torch.cat([X, (a + b) / 2], dim=1)  # (B, M, 2)
         # |s - p|² = |s|² + |p|² - 2 s·p, by a batched matrix product; `far` masks pixels that are not strong
         d2s = (samples ** 2).sum(-1)[:, :, None] + p2 - 2.0 * samples @ pts.transpose(1, 2)
-        term_b = d2s.min(dim=2).values.clamp_min(0.0).mean(1)
+        term_b = d2s.min(dim=2).values.clamp_min(0.0).mean(1) * has_px
         length = ((ab.norm(dim=-1) - ell) ** 2).sum(1)
         loss = (term_a + on_rope_weight * term_b + length_weight * length).sum()
         loss.backward()
@@ -163,26 +185,68 @@ def residual(frames: np.ndarray, states: np.ndarray) -> np.ndarray:
     return np.sqrt(((np.asarray(frames, np.float32) - r) ** 2).mean(axis=(1, 2)))
 
 
+SLACK = 1
+"""Pixels of misalignment the unexplained brightness forgives: the processed frames are blurred (3×3) and the fit is
+off by up to about a pixel on real frames, so a brightness one pixel from its counterpart is explained."""
+
+
+def _max_filter(x: np.ndarray, r: int) -> np.ndarray:
+    """(B, H, W) → the maximum over each pixel's (2r+1)² neighbourhood (edges padded with the minimum)."""
+    H, W = x.shape[-2:]
+    pad = np.pad(x, ((0, 0), (r, r), (r, r)), constant_values=x.min() if x.size else 0)
+    out = x.copy()
+    for dy in range(2 * r + 1):  # (2r+1)² shifted views of the whole batch, not a loop over pixels
+        for dx in range(2 * r + 1):
+            np.maximum(out, pad[:, dy:dy + H, dx:dx + W], out=out)
+    return out
+
+
+def unexplained(frames: np.ndarray, states: np.ndarray, slack: int = SLACK) -> tuple[np.ndarray, np.ndarray]:
+    """What one rope does not explain in each frame, in pixels of full rope brightness: (extra (B,), missing (B,)).
+
+    Intensities in [0, 1] (frame and render of the rope states); extra sums the frame's brightness above the
+    brightest render pixel within `slack` px (a second rope, a ghost of one, noise); missing sums the render's
+    brightness above the brightest frame pixel within `slack` px (a rope drawn where the frame is dark or dim: a
+    gap, half-intensity blends, a blank frame). Linear in intensity, so a rope at half brightness counts half its
+    pixels — where the RMS over the whole image squares it away."""
+    f = (np.asarray(frames, np.float32) + 1.0) / 2.0
+    r = (render_clean(states, f.shape[-1]) + 1.0) / 2.0
+    extra = np.clip(f - _max_filter(r, slack), 0.0, None).sum(axis=(1, 2))
+    missing = np.clip(r - _max_filter(f, slack), 0.0, None).sum(axis=(1, 2))
+    return extra.astype(np.float64), missing.astype(np.float64)
+
+
+def rope_area(states: np.ndarray) -> np.ndarray:
+    """Brightness (B,) of the clean render of rope states (B, L, 2), in pixels of full rope brightness."""
+    return ((render_clean(states) + 1.0) / 2.0).sum(axis=(1, 2)).astype(np.float64)
+
+
+def _unexplained_sum(frames: np.ndarray, states: np.ndarray) -> np.ndarray:
+    e, m = unexplained(frames, states)
+    return e + m
+
+
 def _flat(frames: np.ndarray) -> np.ndarray:
     return np.asarray(frames, np.float32).reshape(len(frames), -1)
 
 
-class _Nearest:
-    """Nearest reference frame in pixel space, by matrix products on flattened frames."""
-
-    def __init__(self, frames: np.ndarray):
-        self.ref = _flat(frames)
-        self.sq = (self.ref ** 2).sum(1)
-
-    def __call__(self, query: np.ndarray, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
-        q = _flat(query)
-        idx = np.empty(len(q), np.int64)
-        dist = np.empty(len(q))
-        for s in range(0, len(q), chunk):
-            d2 = self.sq[None, :] - 2.0 * q[s:s + chunk] @ self.ref.T + (q[s:s + chunk] ** 2).sum(1)[:, None]
-            idx[s:s + chunk] = d2.argmin(1)
-            dist[s:s + chunk] = np.sqrt(np.maximum(d2[np.arange(len(d2)), idx[s:s + chunk]], 0) / q.shape[1])
-        return idx, dist
+def nearest_frames(reference: np.ndarray, query: np.ndarray, k: int = 1, *, chunk: int = 512,
+                   exclude_self: bool = False) -> np.ndarray:
+    """Indices (n, k) of the k nearest reference frames (pixel L2) of each query frame, nearest first, by matrix
+    products on flattened frames in chunks of queries. exclude_self (query is reference): no frame is its own
+    neighbour."""
+    ref, q = _flat(reference), _flat(query)
+    sq = (ref ** 2).sum(1)
+    k = max(1, min(k, len(ref) - int(exclude_self)))
+    out = np.empty((len(q), k), np.int64)
+    for s in range(0, len(q), chunk):
+        d2 = sq[None, :] - 2.0 * q[s:s + chunk] @ ref.T  # + |q|², the same along a row: not needed to rank
+        if exclude_self:
+            d2[np.arange(len(d2)), np.arange(s, s + len(d2))] = np.inf
+        part = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < d2.shape[1] else np.tile(np.arange(k), (len(d2), 1))
+        order = np.argsort(np.take_along_axis(d2, part, 1), axis=1, kind="stable")
+        out[s:s + chunk] = np.take_along_axis(part, order, 1)
+    return out
 
 
 def slide(states: np.ndarray, shift: float) -> np.ndarray:
@@ -201,11 +265,26 @@ so after a poke with a component along the rope it stays slid (errors at the end
 real ones); a slide search on the residual (cheap renders) and a short re-fit remove most of it."""
 
 
+POLISH_ABOVE = 4.0
+"""Frames whose fit leaves more than this many pixels unexplained are re-fitted harder (`recover`'s polish). A fit
+that has not converged or sits in a chamfer local minimum leaves 10-20 px of a real frame unexplained (measured on
+real paths: 160 more Adam steps from the fit, or from other nearby reference frames, brought most under 10); real
+frames fitted from their true state leave under 3 px in 99% of cases, so the threshold only saves the time of
+re-fitting frames that are already explained."""
+
+
 def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, *, refine_iters: int = 30,
-            **fit) -> tuple[np.ndarray, np.ndarray]:
+            polish: list[np.ndarray] = (), polish_iters: int | None = None, polish_above: float = POLISH_ABOVE,
+            polish_below: float | None = None,
+            **fit
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit every frame from every candidate initial state (each (B, L, 2)); keep the fit with the smallest residual;
     then try sliding it along itself by `SLIDES` links, re-fit the best slide for `refine_iters` steps and keep it if
-    its residual is smaller. Returns states (B, L, 2) and residuals (B,)."""
+    its residual is smaller. Frames still leaving more than `polish_above` px unexplained are polished: fitted for
+    `polish_iters` steps (default twice the fit's) from their fit and from each `polish` state (B, L, 2), keeping the
+    least unexplained; with `polish_below`, only frames under it (cost: the polish took a real frame's 10-35 px under
+    15, and a frame 3× the gate away is not one rope whatever the fit).
+    Returns states (B, L, 2), residuals (B,) and unexplained brightness (B,) (extra + missing, pixels)."""
     B = len(frames)
     C = len(candidates)
     init = np.concatenate(candidates)
@@ -224,7 +303,23 @@ def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, *, re
         res2 = residual(frames, refined)
         better = res2 < res
         states[better], res[better] = refined[better], res2[better]
-    return states, res
+    unexp = _unexplained_sum(frames, states)
+    todo = np.flatnonzero((unexp > polish_above) & (unexp <= (np.inf if polish_below is None else polish_below)))
+    polish_iters = 2 * fit.get("iters", 80) if polish_iters is None else polish_iters
+    if len(todo) and polish_iters > 0:
+        starts = [states[todo]] + [np.asarray(p, np.float64)[todo] for p in polish]
+        P = len(starts)
+        fr = np.concatenate([frames[todo]] * P)
+        fitted = fit_states(fr, np.concatenate(starts), link, **{**fit, "iters": polish_iters})
+        u = _unexplained_sum(fr, fitted).reshape(P, len(todo))
+        pick = u.argmin(0)
+        u = u[pick, np.arange(len(todo))]
+        better = u < unexp[todo]
+        k = todo[better]
+        states[k] = fitted.reshape(P, len(todo), *states.shape[1:])[pick, np.arange(len(todo))][better]
+        unexp[k] = u[better]
+        res[k] = residual(frames[k], states[k])
+    return states, res, unexp
 
 
 # ------------------------------------------------------------------------------------------------ calibration
@@ -235,13 +330,27 @@ def held_out_runs(data, share: float = 0.2) -> np.ndarray:
     return runs[-n:]
 
 
-def calibrate(data, *, runs=None, n_pairs: int = 300, seed: int = 0, percentile: float = 99.5,
-              gate_margin: float = 1.25, poke_margin: float = 1.0, **fit) -> Calibration:
+POLISH_BELOW = 3.0
+"""The check polishes frames up to this many times the unexplained gate (`recover`'s polish_below)."""
+N_POLISH = 2
+"""Nearest reference frames beyond the first from which the polish (`recover`) also starts."""
+
+
+def calibrate(data, *, runs=None, reference=None, n_pairs: int = 300, seed: int = 0, percentile: float = 99.5,
+              gate_margin: float = 1.25, unexplained_margin: float = 1.25, area_margin: float = 1.25,
+              poke_margin: float = 1.0,
+              **fit) -> Calibration:
     """Measure the check's thresholds on real frames of `runs` (default: `held_out_runs(data)`).
 
     For `n_pairs` random real hits (i-1 → i) and as many misses, both frames are fitted the way the check fits a
     plan (frame i from its true state, frame i+1 from frame i's recovered state and true state); the gate is
-    gate_margin × the `percentile` of the residuals; one_poke is poke_margin × the `percentile` of the true step
+    gate_margin × the `percentile` of the residuals. The unexplained gate is unexplained_margin × the `percentile`
+    of the unexplained brightness of the frames i+1, which are fitted as the check tracks a plan — from the previous
+    frame's recovered state, not their own, then polished from their nearest frames of `reference` (default: the
+    frames of the other runs) — so that the fit's failures on real frames are in the distribution the threshold
+    comes from (from the nearest reference frame alone, with no tracking, frames left 6× as much at the 99th
+    percentile: such an init is often far off); min_area is the least `rope_area` of the runs' true states over
+    area_margin; one_poke is poke_margin × the `percentile` of the true step
     (curve_distance) of all real hits of the runs plus twice the 90th percentile of the fit's error against the true
     state (the fitted states of both ends of a step are off by about that much); stay is the `percentile` of the
     recovered miss displacements (capped at half the 1st percentile of recovered hit steps)."""
@@ -261,8 +370,12 @@ def calibrate(data, *, runs=None, n_pairs: int = 300, seed: int = 0, percentile:
     i, j = pairs[:, 0], pairs[:, 1]
     nodes = data.nodes.astype(np.float64)
     # Frame i: from its true state (a tracker would arrive there from the previous step); frame j: from state i.
-    s_i, r_i = recover(data.frames[i], [nodes[i]], link, **fit)
-    s_j, r_j = recover(data.frames[j], [s_i, nodes[i]], link, **fit)
+    if reference is None:
+        others = np.setdiff1d(data.runs(), runs)
+        if len(others) == 0:
+            raise CiganError("calibrate: no runs outside the calibration runs to serve as the reference frames")
+        reference = data.subset(others)
+    (s_i, r_i, u_i), (s_j, r_j, u_j) = fit_tracked(data, pairs, reference, link, **fit)
     step = curve_distance(s_i, s_j)
     true_step = curve_distance(nodes[i], nodes[j])
     err = np.concatenate([curve_distance(s_i, nodes[i]), curve_distance(s_j, nodes[j])])
@@ -279,13 +392,34 @@ def calibrate(data, *, runs=None, n_pairs: int = 300, seed: int = 0, percentile:
     stay = float(np.percentile(miss_step, percentile)) if len(miss_step) else 0.0
     stay = min(stay, 0.5 * float(np.percentile(hit_step, 1))) if nh else stay
     gate = gate_margin * float(np.percentile(res, percentile))
+    unexp_gate = unexplained_margin * float(np.percentile(u_j, percentile))
+    # The least area of a real rope, from the true states of all the runs' frames (no fit needed: thousands).
+    true_area = rope_area(nodes[np.isin(data.run, runs)])
+    min_area = float(true_area.min()) / area_margin
     q = lambda a: {f"p{x:g}": float(np.percentile(a, x)) for x in (0, 1, 50, 90, 99, 99.5, 100)} if len(a) else {}
     stats = {"runs": [int(r) for r in runs], "n_hits": int(nh), "n_all_hits": int(len(all_hits)),
              "true_hit_step_all": q(true_all), "fit_error_p90": fit_err, "n_misses": int(len(misses)), "percentile": percentile,
              "gate_margin": gate_margin, "poke_margin": poke_margin, "residual": q(res),
              "recovered_hit_step": q(hit_step), "recovered_miss_step": q(miss_step), "true_hit_step": q(true_step[:nh]),
-             "fit_error": q(err)}
-    return Calibration(gate=gate, one_poke=one_poke, stay=stay, link=link, stats=stats)
+             "fit_error": q(err), "unexplained_margin": unexplained_margin, "unexplained_tracked": q(u_j), "area_margin": area_margin,
+             "true_area": q(true_area), "fitted_area": q(rope_area(np.concatenate([s_i, s_j]))),
+             "unexplained_from_true_state": q(u_i), "n_reference_frames": int(len(reference))}
+    return Calibration(gate=gate, unexplained=unexp_gate, min_area=min_area, one_poke=one_poke, stay=stay, link=link, stats=stats)
+
+
+def fit_tracked(data, pairs: np.ndarray, reference, link: float, **fit):
+    """Fit real frame pairs (P, 2) of `data` as the check tracks a plan: frame i from its true state, frame j from
+    frame i's recovered state and true state (never its own), both polished from their nearest `reference` frames.
+    Returns ((states, residuals, unexplained) of the frames i, the same of the frames j)."""
+    if reference.nodes is None:
+        raise CiganError("the reference data needs ground-truth nodes (generated data)")
+    ref_nodes = reference.nodes.astype(np.float64)
+    nodes = data.nodes.astype(np.float64)
+    i, j = pairs[:, 0], pairs[:, 1]
+    polish = lambda f: [ref_nodes[c] for c in nearest_frames(reference.frames, f, 1 + N_POLISH)[:, 1:].T]
+    s_i, r_i, u_i = recover(data.frames[i], [nodes[i]], link, polish=polish(data.frames[i]), **fit)
+    s_j, r_j, u_j = recover(data.frames[j], [s_i, nodes[i]], link, polish=polish(data.frames[j]), **fit)
+    return (s_i, r_i, u_i), (s_j, r_j, u_j)
 
 
 def _link(data) -> float:
@@ -312,22 +446,27 @@ def check_plans(plans, starts: np.ndarray, goals: np.ndarray, reference, calibra
             raise CiganError(f"plan {k} has shape {p.shape}, expected (T, {SIZE}, {SIZE}) with T >= 1")
         if not np.isfinite(p).all():
             raise CiganError(f"plan {k} has non-finite pixels")
-    nearest = _Nearest(reference.frames)
     ref_nodes = reference.nodes.astype(np.float64)
     T_max = max(len(p) for p in plans)
     L = starts.shape[1]
     states = [np.zeros((len(p), L, 2)) for p in plans]
     res = [np.zeros(len(p)) for p in plans]
+    unexp = [np.zeros(len(p)) for p in plans]
     prev = starts.copy()
     for t in range(T_max):  # track through the plans: frame t starts from frame t-1's state
         live = [k for k in range(n) if t < len(plans[k])]
         frames = np.stack([plans[k][t] for k in live])
-        nn, _ = nearest(frames)
-        s, r = recover(frames, [prev[live], ref_nodes[nn], starts[live], goals[live]], calibration.link, **fit)
+        nn = nearest_frames(reference.frames, frames, 1 + N_POLISH)
+        s, r, u = recover(frames, [prev[live], ref_nodes[nn[:, 0]], starts[live], goals[live]], calibration.link,
+                          polish=[ref_nodes[nn[:, c]] for c in range(1, nn.shape[1])],
+                          polish_above=max(POLISH_ABOVE, 0.75 * calibration.unexplained),
+                          polish_below=POLISH_BELOW * calibration.unexplained, **fit)
         for m, k in enumerate(live):
-            states[k][t], res[k][t] = s[m], r[m]
+            states[k][t], res[k][t], unexp[k][t] = s[m], r[m], u[m]
         prev[live] = s
-    return [_verdict(states[k], res[k], starts[k], goals[k], calibration, max_stays) for k in range(n)]
+    areas = np.split(rope_area(np.concatenate(states)), np.cumsum([len(p) for p in plans])[:-1])
+    return [_verdict(states[k], res[k], unexp[k], areas[k], starts[k], goals[k], calibration, max_stays)
+            for k in range(n)]
 
 
 def check_plan(plan, start, goal, reference, calibration: Calibration, **kw) -> PlanVerdict:
@@ -335,18 +474,26 @@ def check_plan(plan, start, goal, reference, calibration: Calibration, **kw) -> 
     return check_plans([plan], np.asarray(start)[None], np.asarray(goal)[None], reference, calibration, **kw)[0]
 
 
-def _verdict(states, res, start, goal, cal: Calibration, max_stays) -> PlanVerdict:
+def gate_passes(res: np.ndarray, unexp: np.ndarray, area: np.ndarray, cal: Calibration) -> np.ndarray:
+    """(B,) whether frames pass the gate, from their residual, unexplained brightness and fitted rope's area."""
+    return (res <= cal.gate) & (unexp <= cal.unexplained) & (area >= cal.min_area)
+
+
+def _verdict(states, res, unexp, area, start, goal, cal: Calibration, max_stays) -> PlanVerdict:
     steps = curve_distance(states[1:], states[:-1])
     to_goal = curve_distance(states, goal[None])
     start_err, goal_err = float(curve_distance(states[0], start)), float(to_goal[-1])
-    off = res > cal.gate
+    off = ~gate_passes(res, unexp, area, cal)
     jumps = steps > cal.one_poke
     stays = steps < cal.stay
     moves = ~jumps & ~stays
     away = np.diff(to_goal) > cal.stay
     if off.any():
         t = int(np.flatnonzero(off)[0])
-        reason = f"frame {t} is not a rope: residual {res[t]:.3f} > gate {cal.gate:.3f} ({int(off.sum())} such frames)"
+        why = (f"residual {res[t]:.3f} > gate {cal.gate:.3f}" if res[t] > cal.gate else
+               f"{unexp[t]:.1f} px unexplained by one rope > gate {cal.unexplained:.1f}" if unexp[t] > cal.unexplained
+               else f"the fitted rope is folded or off the image (area {area[t]:.0f} px < {cal.min_area:.0f})")
+        reason = f"frame {t} is not a rope: {why} ({int(off.sum())} such frames)"
     elif start_err > cal.one_poke:
         reason = f"does not begin at the start: first state {start_err:.3f} from it > one poke {cal.one_poke:.3f}"
     elif goal_err > cal.one_poke:
@@ -360,7 +507,8 @@ def _verdict(states, res, start, goal, cal: Calibration, max_stays) -> PlanVerdi
     else:
         reason = f"feasible: {int(moves.sum())} moves, {int(stays.sum())} stays, every step within one poke"
     return PlanVerdict(reason.startswith("feasible"), reason, res, states, steps, to_goal, start_err, goal_err,
-                       int(off.sum()), int(jumps.sum()), int(stays.sum()), int(moves.sum()), int(away.sum()))
+                       int(off.sum()), int(jumps.sum()), int(stays.sum()), int(moves.sum()), int(away.sum()),
+                       np.asarray(unexp, np.float64))
 
 
 def summary(verdicts: list[PlanVerdict]) -> dict:
@@ -443,3 +591,11 @@ def real_path(data, i_start: int, i_goal: int, T: int = 10) -> tuple[np.ndarray,
             idx[-1] = i_goal
     pick = idx[np.round(np.linspace(0, len(idx) - 1, T)).astype(int)]
     return data.frames[pick], pick
+
+
+def shuffled_path(data, i_start: int, i_goal: int, T: int = 10, seed: int = 0) -> np.ndarray:
+    """The real path (`real_path`) with its inner frames in random order and its first and last frames kept, (T, 64,
+    64): every frame is a real rope and the ends match, so only the steps between frames can fail it."""
+    frames, _ = real_path(data, i_start, i_goal, T)
+    order = np.r_[0, 1 + np.random.default_rng(seed).permutation(T - 2), T - 1] if T > 2 else np.arange(T)
+    return frames[order]
