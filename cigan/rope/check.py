@@ -282,8 +282,8 @@ def recover(frames: np.ndarray, candidates: list[np.ndarray], link: float, *, re
     then try sliding it along itself by `SLIDES` links, re-fit the best slide for `refine_iters` steps and keep it if
     its residual is smaller. Frames still leaving more than `polish_above` px unexplained are polished: fitted for
     `polish_iters` steps (default twice the fit's) from their fit and from each `polish` state (B, L, 2), keeping the
-    least unexplained; with `polish_below`, only frames under it (cost: the polish took a real frame's 10-35 px under
-    15, and a frame 3× the gate away is not one rope whatever the fit).
+    least unexplained; with `polish_below`, only frames under it (cost: on the worst 16 real frames of the 57 real
+    paths the polish took 9-21 px to 4-13, and a frame 3× the gate away is not one rope whatever the fit).
     Returns states (B, L, 2), residuals (B,) and unexplained brightness (B,) (extra + missing, pixels)."""
     B = len(frames)
     C = len(candidates)
@@ -348,8 +348,8 @@ def calibrate(data, *, runs=None, reference=None, n_pairs: int = 300, seed: int 
     of the unexplained brightness of the frames i+1, which are fitted as the check tracks a plan — from the previous
     frame's recovered state, not their own, then polished from their nearest frames of `reference` (default: the
     frames of the other runs) — so that the fit's failures on real frames are in the distribution the threshold
-    comes from (from the nearest reference frame alone, with no tracking, frames left 6× as much at the 99th
-    percentile: such an init is often far off); min_area is the least `rope_area` of the runs' true states over
+    comes from (fitted from the nearest reference frame alone, with no tracking, frames left 55 px unexplained at
+    the 99th percentile against 8.7 px from their true state: such an init is often far off); min_area is the least `rope_area` of the runs' true states over
     area_margin; one_poke is poke_margin × the `percentile` of the true step
     (curve_distance) of all real hits of the runs plus twice the 90th percentile of the fit's error against the true
     state (the fitted states of both ends of a step are off by about that much); stay is the `percentile` of the
