@@ -108,14 +108,21 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
     # length, so the route is at least the straight line long. Searching a ball of a few times that first, and a
     # wider one only if dst is not in it, finds the same route without settling all the graph's nodes (a click on
     # the full-data graph of 10⁵ observations: from ~23 ms to a few).
+    # The widening stops as soon as a round settles no new node although the ball grew by at least the longest
+    # edge: a node beyond would need a predecessor inside the new shell, so nothing more is reachable (a goal in
+    # the start's weak component but not reachable from it, e.g. across a one-way key pick-up).
+    longest = float(g.edges.data.max(initial=0.0))
     limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
+    settled = -1
     while True:
         dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
         if np.isfinite(dist[dst]):
             break
-        if limit == np.inf:
+        now = int(np.isfinite(dist).sum())
+        if limit == np.inf or (now == settled and limit >= 2 * longest):
             return None
-        limit = limit * ROUTE_SEARCH_BALL if np.isfinite(dist).sum() < g.edges.shape[0] else np.inf
+        settled = now
+        limit = limit * ROUTE_SEARCH_BALL if now < g.edges.shape[0] else np.inf
     path = [dst]
     while path[-1] != src:
         path.append(int(pred[path[-1]]))
