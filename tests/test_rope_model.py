@@ -330,7 +330,7 @@ def test_benchmark_scripts_end_to_end(tmp_path):
         assert (run / f).is_file(), f
     res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0", "gan_w4_s0"), n_tasks=2, samples=2, exact=False,
                           min_distance=0.0, strips=1, out=tmp_path / "plans"))
-    assert res["missing"] == ["gan_w4_s0"] and set(res["methods"]) == {"Causal InfoGAN", *rp.CONTROLS}
+    assert res["missing"] == ["gan_w4_s0"] and set(res["methods"]) == {"Causal InfoGAN", rp.REFERENCE, *rp.CONTROLS}
     assert all(np.isin(np.asarray(res["tasks"]) // 31, [6, 7]).ravel())  # tasks from the held-out runs only
     for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
         assert (tmp_path / "plans" / f).is_file(), f
