@@ -28,6 +28,7 @@ from cigan.data import Dataset
 from cigan.domains import make_domain
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
+from cigan.geometry import points_in_rects
 from cigan.io import write_atomic, write_json
 from cigan.model.config import TrainConfig
 from cigan.model.coverage import CoverageConfig, fit_coverage
@@ -121,11 +122,9 @@ def _where(domain, graph: HallucinatedGraph) -> dict:
     from scipy.sparse import coo_matrix
     adj = coo_matrix((np.ones(len(graph.edges)), (graph.edges[:, 0], graph.edges[:, 1])), shape=(n, n))
     _, comp = connected_components(adj, directed=False)
-    regions = {}
-    for r in domain.start_regions:
-        inside = ((graph.nodes[:, 0] >= r.xmin) & (graph.nodes[:, 0] <= r.xmax)
-                  & (graph.nodes[:, 1] >= r.ymin) & (graph.nodes[:, 1] <= r.ymax))
-        regions[r.name] = {"nodes": int(inside.sum()), "components": int(len(np.unique(comp[inside])))}
+    inside = points_in_rects(graph.nodes, np.array([r.rect for r in domain.start_regions]).reshape(-1, 4))
+    regions = {r.name: {"nodes": int(inside[:, j].sum()), "components": int(len(np.unique(comp[inside[:, j]])))}
+               for j, r in enumerate(domain.start_regions)}
     return {"covered_003": covered, "nodes": n, "edges": int(len(graph.edges)), "regions": regions}
 
 

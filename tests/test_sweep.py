@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from cigan.domains import make_domain
 from cigan.evaluation import evaluate
 
 ray = pytest.importorskip("ray")
-import os
 
 if not os.environ.get("CIGAN_RAY_TESTS"):
     # Run on demand (CIGAN_RAY_TESTS=1) until a hang is understood: on the shared 2-core machine the main

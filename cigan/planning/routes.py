@@ -111,7 +111,6 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
     # The widening stops as soon as a round settles no new node although the ball grew by at least the longest
     # edge: a node beyond would need a predecessor inside the new shell, so nothing more is reachable (a goal in
     # the start's weak component but not reachable from it, e.g. across a one-way key pick-up).
-    longest = float(g.edges.data.max(initial=0.0))
     limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
     settled = -1
     while True:
@@ -119,7 +118,8 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
         if np.isfinite(dist[dst]):
             break
         now = int(np.isfinite(dist).sum())
-        if limit == np.inf or (now == settled and limit >= 2 * longest):
+        # (the longest edge is looked up only in that rare case: not on every click's search)
+        if limit == np.inf or (now == settled and limit >= 2 * float(g.edges.data.max(initial=0.0))):
             return None
         settled = now
         limit = limit * ROUTE_SEARCH_BALL if now < g.edges.shape[0] else np.inf
