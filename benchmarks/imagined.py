@@ -42,8 +42,8 @@ class Args:
     seeds: int = 3
     first_seed: int = 0
     table_only: bool = False
-    save_seed0: Path | None = None
-    """Also save the seed-0 model of each domain as a checkpoint folder under this path."""
+    save: Path | None = None
+    """Also save each seed's model as a checkpoint folder under this path ({domain}-seed{N})."""
 
 
 def _reason(verdict) -> str:
@@ -61,8 +61,8 @@ def run_one(domain_name: str, seed: int, save: Path | None) -> dict:
     t0 = time.perf_counter()
     model = CausalInfoGAN(domain, seed=seed, protocol="imagined", progress=False).fit(data)
     fit_time = time.perf_counter() - t0
-    if save is not None and seed == 0:
-        model.save(save / f"{domain_name.replace(':', '-')}-cigan")
+    if save is not None:
+        model.save(save / f"{domain_name.replace(':', '-')}-seed{seed}")
     planners = {
         "imagined": model,
         "imagined-uniform-nodes": model.with_options(protocol="imagined"),
@@ -125,7 +125,7 @@ def main(args: Args) -> None:
     if not args.table_only:
         for domain in args.domains:
             for seed in range(args.first_seed, args.first_seed + args.seeds):
-                result = run_one(domain, seed, args.save_seed0)
+                result = run_one(domain, seed, args.save)
                 write_json(RESULTS / f"{domain.replace(':', '-')}_seed{seed}.json", result)
     write_atomic(RESULTS.parent / "imagined.md", table().encode())
     print(table())

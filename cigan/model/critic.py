@@ -15,7 +15,7 @@ Its form makes thin walls learnable: a point field g(p) (an MLP on random Fourie
 that it can change within the 0.02 width of a wall) is evaluated at points along the segment, and the logit is a
 soft minimum over them — a move is as good as its worst point. Because g is point-wise, segments longer than
 the training moves can be checked by sampling more points (`spacing`). A move that changes a one-way dimension
-(picking up the key) also has to pass a head h(o') that learns where such changes happen.
+(picking up the key) also has to pass a head h that learns where such changes happen (a soft maximum over the segment's points).
 """
 
 from __future__ import annotations
@@ -63,6 +63,10 @@ class CriticConfig:
     """Width of the point field's two hidden layers."""
     points: int = 8
     """Points per segment during training (one-step moves); at plan time the spacing decides."""
+    change_share: float = 0.25
+    """Share of each batch drawn from the moves that change a one-way dimension (with their proposals).
+    Measured on door-key seed 0 (dev): with none the change head accepted pick-ups that miss the key region
+    about as often as those that touch it."""
     hop_quantile: float = 0.9
     """The planner's hop radius: this quantile of the real one-step move lengths."""
 
@@ -100,27 +104,52 @@ class ReachabilityCritic(nn.Module):
         p = x[..., :2] @ self.freqs
         return self.field(torch.cat([p.sin(), p.cos(), x], -1)).squeeze(-1)
 
-    def forward(self, a: Tensor, b: Tensor, n_points: int, *, margin: float = 0.0) -> Tensor:
+    def forward(self, a: Tensor, b: Tensor, n_points: int, *, margin: float = 0.0,
+                change_margin: float = 0.0) -> Tensor:
         """Logits (n,) for moves a → b (n, obs_dim), data units, with `n_points` points along each segment.
 
         margin > 0 also judges two paths bowed out to either side of the segment by up to `margin` (data units)
         at its middle (zero at the ends, so a node next to a wall can still be left) and keeps the worst of the
-        three: a hop that grazes a wall's corner between two of the checked points is rejected."""
+        three: a hop that grazes a wall's corner between two of the checked points is rejected.
+
+        change_margin > 0 (data units) judges a one-way change also on the segment moved by ±change_margin in x
+        and in y and keeps the worst: the learned key region's edge is blurred by about 0.015 (door-key), and a
+        shortest path picks its change exactly there."""
         logit = self._soft_min(a, b, n_points, 0.0)
         if margin > 0:
             logit = torch.minimum(logit, torch.minimum(self._soft_min(a, b, n_points, margin),
                                                        self._soft_min(a, b, n_points, -margin)))
-        if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h(a, b) ...
+        if bool(self.one_way.any()):  # a one-way change (the key turning on) must also pass h ...
             an, bn = a / self.scale, b / self.scale
             step = (bn - an)[:, self.one_way]
             changed = (step.abs() > 1e-6).any(1)
-            h = self.change(torch.cat([an, bn], 1)).squeeze(-1)
-            both = torch.stack([logit, h], 1)
-            logit = torch.where(changed, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS, logit)
+            idx = torch.nonzero(changed).squeeze(1)
+            if len(idx):
+                h = self._soft_max_change(an[idx], bn[idx], n_points)
+                if change_margin > 0:  # the change must also pass with the segment moved by ±margin in x and y
+                    for d in range(2):
+                        for sign in (1.0, -1.0):
+                            shift = torch.zeros(an.shape[1], dtype=an.dtype, device=an.device)
+                            shift[d] = sign * change_margin / self.scale[d]
+                            h = torch.minimum(h, self._soft_max_change(an[idx] + shift, bn[idx] + shift, n_points))
+                both = torch.stack([logit[idx], h], 1)
+                logit = logit.index_copy(0, idx, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS)
             # ... and a change against the data's direction (dropping the key) never happens
             backwards = (step * self.one_way_sign[self.one_way] < -1e-6).any(1)
             logit = torch.where(backwards, torch.full_like(logit, -30.0), logit)
         return logit
+
+    def _soft_max_change(self, an: Tensor, bn: Tensor, n_points: int) -> Tensor:
+        """h for changing moves an → bn (network units): a soft maximum over points p along the segment of
+        h(p, bn). The data turn the key on when a step's segment touches the key region, so a change is as good
+        as its best point. Measured on door-key seed 0 (dev) with h(a, b) of the two ends instead: 45 of 400 plans
+        turned the key on 0.205-0.3 from the region's centre (radius 0.2), C 0.40-0.47, and the head kept
+        pick-ups that miss the region about as often as those that touch it at every threshold."""
+        w = torch.linspace(0.0, 1.0, n_points, dtype=an.dtype, device=an.device)[None, :, None]
+        pts = an[:, None, :2] * (1 - w) + bn[:, None, :2] * w
+        end = bn[:, None].expand(-1, n_points, -1)
+        h = self.change(torch.cat([pts, an[:, None, 2:].expand(-1, n_points, -1), end], -1)).squeeze(-1)
+        return torch.logsumexp(SOFTMIN_SHARPNESS * h, 1) / SOFTMIN_SHARPNESS
 
     def _soft_min(self, a: Tensor, b: Tensor, n_points: int, offset: float) -> Tensor:
         w = torch.linspace(0.0, 1.0, n_points, dtype=a.dtype, device=a.device)[None, :, None]
@@ -136,9 +165,9 @@ class ReachabilityCritic(nn.Module):
 
     @torch.no_grad()
     def probability(self, a: np.ndarray, b: np.ndarray, *, spacing: float = 0.01, margin: float = 0.0,
-                    chunk: int = 4096) -> np.ndarray:
+                    change_margin: float = 0.0, chunk: int = 4096) -> np.ndarray:
         """C(a, b) ∈ (0, 1) for moves a → b (n, obs_dim), with points along each segment at most `spacing`
-        apart in x, y (and at least the training number), `margin` as in `forward`. Batched; no gradient."""
+        apart in x, y (and at least the training number), `margin` and `change_margin` as in `forward`. Batched; no gradient."""
         a = torch.as_tensor(np.asarray(a, dtype=np.float32)).reshape(-1, self.obs_dim)
         b = torch.as_tensor(np.asarray(b, dtype=np.float32)).reshape(-1, self.obs_dim)
         out = np.empty(len(a), dtype=np.float64)
@@ -152,7 +181,7 @@ class ReachabilityCritic(nn.Module):
             idx = torch.nonzero(bucket == k).squeeze(1)
             for s in range(0, len(idx), chunk):
                 j = idx[s:s + chunk]
-                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k, margin=margin)).double().numpy()
+                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k, margin=margin, change_margin=change_margin)).double().numpy()
         return out
 
 
@@ -192,6 +221,10 @@ def fit_critic(trajectories: np.ndarray, scale: np.ndarray | Tensor, config: Cri
     gen = torch.Generator().manual_seed(seed + 23)
     opt = torch.optim.Adam(critic.parameters(), lr=config.lr)
     n = config.batch
+    # the rare moves that change a one-way dimension (door-key: ~0.6% of them pick up the key) get a fixed share
+    # of every batch, their proposals with them, so that the change head sees hundreds per step instead of a few
+    changes = torch.nonzero(((B - A).abs()[:, torch.as_tensor(sign != 0)] > 1e-6).any(1)).squeeze(1)
+    n_change = int(round(config.change_share * n)) if len(changes) else 0
     target = torch.cat([torch.ones(n), torch.zeros(n)])
     critic.train()
     t0 = time.perf_counter()
@@ -200,6 +233,8 @@ def fit_critic(trajectories: np.ndarray, scale: np.ndarray | Tensor, config: Cri
             for group in opt.param_groups:
                 group["lr"] = config.lr / 4
         i = torch.randint(len(A), (n,), generator=gen)
+        if n_change:
+            i[:n_change] = changes[torch.randint(len(changes), (n_change,), generator=gen)]
         j = torch.randint(len(A), (n,), generator=gen)
         o, o_next = A[i], B[i]
         proposal = o + (B[j] - A[j])

@@ -32,12 +32,25 @@ class ImaginedConfig:
     n_nodes: int = 16000
     """Generated observations (half G1's o, half G2's o'), the states cycled in turn. With 8,000 the 0.06-wide
     top tunnel got 11 nodes on the shipped tunnels model and its chain broke (dev 84%); 16,000: 38, dev 100%."""
-    threshold: float = 0.4
-    """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0)."""
+    threshold: float = 0.3
+    """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0). 0.4
+    until 2026-12-18: the field's noise in free space (±0.15 over 0.003, door-key seed 0) then left real starts
+    with no accepted hop (dev 95.0% → 98.0% at 0.3 with `change_threshold`); at 0.2 tunnels seed 4 went through the meridian."""
+    change_threshold: float = 0.4
+    """... and a hop that changes a one-way dimension (picks up the key) when C exceeds this (with 0.3: 21 of
+    door-key seed 0's 400 dev plans picked the key up just outside its region)."""
     radius: float = 1.0
     """Nodes are linked up to this many hop radii apart."""
     neighbours: int = 32
     """... and only to their this many nearest nodes (the hop radius of door-key holds thousands)."""
+    sparse_degree: int = 8
+    """A node (or start, goal) with fewer accepted hops than this is linked again, to its `sparse_neighbours`
+    nearest nodes up to `sparse_radius` hop radii: in a narrow tunnel the nearest nodes lie across the walls (all
+    rejected) and G's samples thin out under a divider, so the next node along the tunnel can be farther than
+    `neighbours` and `radius` reach. Measured on tunnels seed 4 (dev): 76.0% without, the gaps under the
+    dividers 0.11 and 0.13 wide against a hop radius of 0.105. 0: off."""
+    sparse_neighbours: int = 128
+    sparse_radius: float = 1.5
     spacing: float = 0.005
     """The critic checks points along a hop at most this far apart (a quarter of the thinnest wall)."""
     margin: float = 0.01
@@ -45,6 +58,11 @@ class ImaginedConfig:
     a hop that fails is removed and the plan searched again (lazy checking, as in Lazy PRM: only the hops on
     candidate paths pay for it). Without it the shortest paths cut the corners of walls between two checked
     points (tunnels, uniform nodes, dev: most infeasible plans). 0: off."""
+    change_margin: float = 0.02
+    """A hop that changes a one-way dimension (picks up the key) must pass the critic with its segment moved this
+    far either way in x and y (`ReachabilityCritic.forward`). Measured on door-key seed 0 (dev): without it the
+    shortest paths turned the key on 0.003-0.015 outside the key region, where the learned region's edge is
+    blurred. 0: off."""
     repair_rounds: int = 30
     """At most this many rounds of search and removal per plan call; a pair still unresolved gets "no plan"."""
     uniform_transitions: bool = False
@@ -82,7 +100,18 @@ class HallucinatedGraph:
         pairs = self._near(self.nodes, exclude_self=True)
         pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
         ok = self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
-        self.edges = pairs[ok]
+        edges = pairs[ok]
+        if config.sparse_degree > 0:  # a second, wider look from the nodes that the first left nearly isolated
+            degree = np.bincount(edges[:, 0], minlength=len(self.nodes))
+            sparse = np.flatnonzero(degree < config.sparse_degree)
+            more = self._near(self.nodes[sparse], exclude_self=False, wide=True)
+            more[:, 0] = sparse[more[:, 0]]
+            more = more[more[:, 0] != more[:, 1]]
+            more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
+            known = np.isin(more[:, 0] * len(self.nodes) + more[:, 1], pairs[:, 0] * len(self.nodes) + pairs[:, 1])
+            more = more[~known]
+            edges = np.concatenate([edges, more[self._accept(self.nodes[more[:, 0]], self.nodes[more[:, 1]])]])
+        self.edges = edges
         n = len(self.nodes)
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9
@@ -129,13 +158,23 @@ class HallucinatedGraph:
         inside = np.all((nodes[:, :2] >= lo[:2]) & (nodes[:, :2] <= hi[:2]), axis=1)  # the data's extent
         return nodes[inside]
 
-    def _accept(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return self.critic.probability(a, b, spacing=self.config.spacing) > self.config.threshold
+    def _bar(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The acceptance threshold of each hop a → b (a one-way change has its own)."""
+        flags = self.critic.one_way.numpy()
+        changed = (np.abs(b[:, flags] - a[:, flags]) > 1e-6).any(1) if flags.any() else np.zeros(len(a), bool)
+        return np.where(changed, self.config.change_threshold, self.config.threshold)
 
-    def _near(self, points: np.ndarray, exclude_self: bool = False) -> np.ndarray:
-        """(point index, node index) pairs: each point's `neighbours` nearest nodes within the radius."""
-        k = self.config.neighbours + int(exclude_self)
-        dist, idx = self.tree.query(points[:, :2], k=min(k, len(self.nodes)), distance_upper_bound=self.radius)
+    def _accept(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.critic.probability(a, b, spacing=self.config.spacing,
+                                       change_margin=self.config.change_margin) > self._bar(a, b)
+
+    def _near(self, points: np.ndarray, exclude_self: bool = False, wide: bool = False) -> np.ndarray:
+        """(point index, node index) pairs: each point's `neighbours` nearest nodes within the radius (`wide`:
+        `sparse_neighbours` within `sparse_radius`)."""
+        cfg = self.config
+        k = (cfg.sparse_neighbours if wide else cfg.neighbours) + int(exclude_self)
+        radius = self.radius * cfg.sparse_radius / cfg.radius if wide else self.radius
+        dist, idx = self.tree.query(points[:, :2], k=min(k, len(self.nodes)), distance_upper_bound=radius)
         p = np.broadcast_to(np.arange(len(points))[:, None], idx.shape)
         keep = np.isfinite(dist) & ((p != idx) if exclude_self else True)
         return np.stack([p[keep], idx[keep]], 1)
@@ -146,11 +185,20 @@ class HallucinatedGraph:
         a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
         ok = self._accept(a, b)
         p, q = p[ok], q[ok]
+        if self.config.sparse_degree > 0:
+            sparse = np.flatnonzero(np.bincount(p, minlength=len(points)) < self.config.sparse_degree)
+            wp, wq = self._near(points[sparse], wide=True).T
+            wp = sparse[wp]
+            new = ~np.isin(wp * len(self.nodes) + wq, p * len(self.nodes) + q)
+            wp, wq = wp[new], wq[new]
+            a, b = (points[wp], self.nodes[wq]) if outgoing else (self.nodes[wq], points[wp])
+            ok = self._accept(a, b)
+            p, q = np.concatenate([p, wp[ok]]), np.concatenate([q, wq[ok]])
         return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
 
     def _accept_margin(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return self.critic.probability(a, b, spacing=self.config.spacing,
-                                       margin=self.config.margin) > self.config.threshold
+        return self.critic.probability(a, b, spacing=self.config.spacing, margin=self.config.margin,
+                                       change_margin=self.config.change_margin) > self._bar(a, b)
 
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
