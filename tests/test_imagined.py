@@ -94,3 +94,21 @@ def test_critic_never_accepts_dropping_the_key():
     a = np.array([[0.5, 0.5, 1.0]] * 3)
     b = np.array([[0.52, 0.5, 0.0]] * 3)
     assert np.all(critic.probability(a, b) < 1e-9)
+
+
+def test_critic_learns_where_the_key_is_picked_up():
+    """The key head (a soft maximum over the segment's points) accepts pick-ups through the key region and
+    rejects those far from it; short moves, as the hallucinated graph's hops are."""
+    dom = make_domain("door-key")
+    data = Dataset.generate(dom, 0)
+    critic = fit_critic(data.trajectories, np.ones(3), CriticConfig(iterations=600, batch=512))
+    rng = np.random.default_rng(1)
+    angle = rng.uniform(0, 2 * np.pi, 200)
+    ring = np.stack([0.7 + 0.25 * np.cos(angle), 0.7 + 0.25 * np.sin(angle)], 1)  # 0.05 outside the region
+    into = np.stack([0.7 + 0.1 * np.cos(angle), 0.7 + 0.1 * np.sin(angle)], 1)   # 0.1 inside it
+    far_a = np.stack([rng.uniform(-0.9, 0.2, 200), rng.uniform(0.1, 0.9, 200)], 1)
+    far_b = far_a + np.array([0.1, 0.0])
+    off, on = np.zeros((200, 1)), np.ones((200, 1))
+    touching = critic.probability(np.hstack([ring, off]), np.hstack([into, on]))
+    missing = critic.probability(np.hstack([far_a, off]), np.hstack([far_b, on]))
+    assert touching.mean() > 0.3 and missing.mean() < 0.5 * touching.mean()
