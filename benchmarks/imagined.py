@@ -44,6 +44,9 @@ class Args:
     table_only: bool = False
     save: Path | None = None
     """Also save each seed's model as a checkpoint folder under this path ({domain}-seed{N})."""
+    checkpoints: Path | None = None
+    """Score the models saved there by `--save` instead of training (after a plan-time change to the planner);
+    the fit times are kept from the existing JSON."""
 
 
 def _reason(verdict) -> str:
@@ -55,14 +58,21 @@ def _reason(verdict) -> str:
     return r.split(" at waypoint")[0].split(" (")[0]
 
 
-def run_one(domain_name: str, seed: int, save: Path | None) -> dict:
+def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | None = None) -> dict:
     domain = make_domain(domain_name)
-    data = Dataset.generate(domain, seed)
-    t0 = time.perf_counter()
-    model = CausalInfoGAN(domain, seed=seed, protocol="imagined", progress=False).fit(data)
-    fit_time = time.perf_counter() - t0
+    name = domain_name.replace(':', '-')
+    if checkpoints is not None:
+        model = CausalInfoGAN.load(checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
+        old = json.loads((RESULTS / f"{name}_seed{seed}.json").read_text())
+        fit_time = old["fit_time_s"]
+        model.model_.critic.train_time_s = old["critic_train_time_s"]
+    else:
+        data = Dataset.generate(domain, seed)
+        t0 = time.perf_counter()
+        model = CausalInfoGAN(domain, seed=seed, protocol="imagined", progress=False).fit(data)
+        fit_time = time.perf_counter() - t0
     if save is not None:
-        model.save(save / f"{domain_name.replace(':', '-')}-seed{seed}")
+        model.save(save / f"{name}-seed{seed}")
     planners = {
         "imagined": model,
         "imagined-uniform-nodes": model.with_options(protocol="imagined"),
@@ -125,7 +135,7 @@ def main(args: Args) -> None:
     if not args.table_only:
         for domain in args.domains:
             for seed in range(args.first_seed, args.first_seed + args.seeds):
-                result = run_one(domain, seed, args.save)
+                result = run_one(domain, seed, args.save, args.checkpoints)
                 write_json(RESULTS / f"{domain.replace(':', '-')}_seed{seed}.json", result)
     write_atomic(RESULTS.parent / "imagined.md", table().encode())
     print(table())

@@ -1,0 +1,101 @@
+"""The imagined planner's plan-time settings, tried on dev over saved models: no retraining.
+
+    python benchmarks/imagined.py --domains door-key --seeds 5 --save /tmp/ck          # the models, once
+    python benchmarks/imagined_sweep.py --checkpoints /tmp/ck --domain door-key --seeds 0 3 4 \\
+        --variants "" "change_threshold=0.45" "change_margin=0.03"                     # results/imagined_sweep/
+
+Every `ImaginedConfig` field the graph is built and searched with (`cigan.planning.imagined`) is a plan-time
+choice, so a setting can be chosen on the dev pairs of models trained once. A variant is a comma-separated list
+of FIELD=VALUE overrides of the defaults ("" is the defaults). Dev pairs only: the test pairs are for
+`benchmarks/imagined.py`.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import time
+from collections import Counter
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from cigan.causal_infogan import CausalInfoGAN
+from cigan.domains import make_domain
+from cigan.errors import CiganError
+from cigan.evaluation.metrics import score
+from cigan.evaluation.pairs import evaluation_set
+from cigan.io import write_atomic, write_json
+from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+
+RESULTS = Path(__file__).parent / "results" / "imagined_sweep"
+
+
+@dataclass
+class Args:
+    checkpoints: Path
+    """Folder of `benchmarks/imagined.py --save` checkpoints ({domain}-seed{N})."""
+    domain: str = "door-key"
+    seeds: list[int] = field(default_factory=lambda: [0])
+    variants: list[str] = field(default_factory=lambda: [""])
+
+
+def parse_variant(text: str) -> dict:
+    """"a=1,b=0.5" → {"a": 1, "b": 0.5}, each name an ImaginedConfig field."""
+    names = {f.name for f in fields(ImaginedConfig)}
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or key not in names:
+            raise CiganError(f"variant {text!r}: expected FIELD=VALUE with FIELD one of {sorted(names)}, got {item!r}")
+        out[key] = ast.literal_eval(value)
+    return out
+
+
+def main(args: Args) -> None:
+    domain = make_domain(args.domain)
+    dev = evaluation_set(domain, "dev")
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    name = args.domain.replace(":", "-")
+    for seed in args.seeds:
+        model = CausalInfoGAN.load(args.checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
+        for variant in args.variants:
+            config = replace(ImaginedConfig(seed=seed), **parse_variant(variant))
+            t0 = time.perf_counter()
+            model.hallucinated_ = HallucinatedGraph(model.model_, config)
+            plans = model.plan_observations(dev.starts, dev.goals)
+            metrics, verdicts = score(domain, dev, plans)
+            failures = Counter(re.sub(r"(segment|hop|waypoint) \d+", r"\1 N", v.reason.split(" (")[0])
+                               for v in verdicts if not v.feasible)
+            row = {"domain": args.domain, "seed": seed, "variant": variant, "dev": metrics["feasibility"],
+                   "time_s": time.perf_counter() - t0, "failures": dict(failures)}
+            tag = variant.replace("=", "").replace(",", "_").replace(".", "p") or "defaults"
+            write_json(RESULTS / f"{name}_seed{seed}_{tag}.json", row)
+            print(f"{args.domain} seed {seed} [{variant or 'defaults'}]: dev {100 * row['dev']:.2f}% "
+                  f"({row['time_s']:.0f} s) {dict(failures)}", flush=True)
+    write_atomic(RESULTS.parent / "imagined_sweep.md", table().encode())
+
+
+def table() -> str:
+    rows = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
+    lines = ["Dev feasibility of the imagined planner per plan-time variant, on saved models "
+             "(`python benchmarks/imagined_sweep.py`).", ""]
+    for domain in sorted({r["domain"] for r in rows}):
+        rs = [r for r in rows if r["domain"] == domain]
+        seeds = sorted({r["seed"] for r in rs})
+        lines += [f"**{domain}**", "", "| variant | mean | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+                  "|---" * (len(seeds) + 2) + "|"]
+        for variant in dict.fromkeys(r["variant"] for r in rs):
+            by = {r["seed"]: r["dev"] for r in rs if r["variant"] == variant}
+            mean = f"{100 * np.mean(list(by.values())):.2f}%" if len(by) == len(seeds) else "-"
+            lines.append(f"| {variant or 'defaults'} | {mean} | " +
+                         " | ".join(f"{100 * by[s]:.2f}%" if s in by else "-" for s in seeds) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
