@@ -16,6 +16,7 @@ Every seed is kept; failures are counted by the oracle's reason.
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -55,7 +56,7 @@ def _reason(verdict) -> str:
         return "a hop crosses a wall"
     if r.startswith("no plan"):
         return r
-    return r.split(" at waypoint")[0].split(" (")[0]
+    return re.sub(r"(segment|hop|waypoint) \d+", r"a \1", r.split(" at waypoint")[0].split(" (")[0])
 
 
 def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | None = None) -> dict:
@@ -125,7 +126,8 @@ def table() -> str:
     for domain, runs in by.items():
         c = Counter()
         for r in runs:
-            c.update(r["planners"]["imagined"]["test"]["failures"])
+            for reason, count in r["planners"]["imagined"]["test"]["failures"].items():
+                c[re.sub(r"(segment|hop|waypoint) \d+", r"a \1", reason)] += count  # runs before the grouping
         fails.append(f"- {domain} ({len(runs)} seeds): " + "; ".join(f"{k}: {v}" for k, v in c.most_common()))
     return "\n".join(lines + fails) + "\n"
 

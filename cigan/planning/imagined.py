@@ -36,6 +36,10 @@ class ImaginedConfig:
     """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0). 0.4
     until 2026-12-18: the field's noise in free space (±0.15 over 0.003, door-key seed 0) then left real starts
     with no accepted hop (dev 95.0% → 98.0% at 0.3 with `change_threshold`); at 0.2 tunnels seed 4 went through the meridian."""
+    link_threshold: float | None = None
+    """The threshold of the hops that link a start or goal (a real observation) to the nodes; None: `threshold`.
+    The critic's field is noisy at single points, and a start in a low spot has no accepted hop at all, while a
+    wrong hop between nodes becomes a wormhole for every plan."""
     change_threshold: float = 0.4
     """... and a hop that changes a one-way dimension (picks up the key) when C exceeds this (with 0.3: 21 of
     door-key seed 0's 400 dev plans picked the key up just outside its region)."""
@@ -158,15 +162,18 @@ class HallucinatedGraph:
         inside = np.all((nodes[:, :2] >= lo[:2]) & (nodes[:, :2] <= hi[:2]), axis=1)  # the data's extent
         return nodes[inside]
 
-    def _bar(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """The acceptance threshold of each hop a → b (a one-way change has its own)."""
+    def _bar(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
+        """The acceptance threshold of each hop a → b (a one-way change has its own; `link`: the hop links a start
+        or goal)."""
+        cfg = self.config
         flags = self.critic.one_way.numpy()
         changed = (np.abs(b[:, flags] - a[:, flags]) > 1e-6).any(1) if flags.any() else np.zeros(len(a), bool)
-        return np.where(changed, self.config.change_threshold, self.config.threshold)
+        move = np.where(link, cfg.threshold if cfg.link_threshold is None else cfg.link_threshold, cfg.threshold)
+        return np.where(changed, cfg.change_threshold, move)
 
-    def _accept(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _accept(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
         return self.critic.probability(a, b, spacing=self.config.spacing,
-                                       change_margin=self.config.change_margin) > self._bar(a, b)
+                                       change_margin=self.config.change_margin) > self._bar(a, b, link)
 
     def _near(self, points: np.ndarray, exclude_self: bool = False, wide: bool = False) -> np.ndarray:
         """(point index, node index) pairs: each point's `neighbours` nearest nodes within the radius (`wide`:
@@ -183,7 +190,7 @@ class HallucinatedGraph:
         """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
         p, q = self._near(points).T
         a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
-        ok = self._accept(a, b)
+        ok = self._accept(a, b, link=True)
         p, q = p[ok], q[ok]
         if self.config.sparse_degree > 0:
             sparse = np.flatnonzero(np.bincount(p, minlength=len(points)) < self.config.sparse_degree)
@@ -192,22 +199,22 @@ class HallucinatedGraph:
             new = ~np.isin(wp * len(self.nodes) + wq, p * len(self.nodes) + q)
             wp, wq = wp[new], wq[new]
             a, b = (points[wp], self.nodes[wq]) if outgoing else (self.nodes[wq], points[wp])
-            ok = self._accept(a, b)
+            ok = self._accept(a, b, link=True)
             p, q = np.concatenate([p, wp[ok]]), np.concatenate([q, wq[ok]])
         return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
 
-    def _accept_margin(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _accept_margin(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
         return self.critic.probability(a, b, spacing=self.config.spacing, margin=self.config.margin,
-                                       change_margin=self.config.change_margin) > self._bar(a, b)
+                                       change_margin=self.config.change_margin) > self._bar(a, b, link)
 
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         n, q = len(self.nodes), len(starts)
-        direct = (np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius) & self._accept(starts, goals)
+        direct = (np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius) & self._accept(starts, goals, link=True)
         if self.config.margin > 0 and direct.any():
-            direct[direct] = self._accept_margin(starts[direct], goals[direct])
+            direct[direct] = self._accept_margin(starts[direct], goals[direct], link=True)
         # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
         sp, sn, sl = self._links(starts, outgoing=True)
         gp, gn, gl = self._links(goals, outgoing=False)
@@ -246,7 +253,8 @@ class HallucinatedGraph:
             hops = {i: order[np.searchsorted(sorted_keys, p[:-1] * (n + 2 * q) + p[1:])] for i, p in paths.items()}
             new = np.unique(np.concatenate([h[state[h] == 0] for h in hops.values()])) if hops else []
             if len(new):
-                state[new] = (np.where(self._accept_margin(points[rows[new]], points[cols[new]]), 1, -1)
+                state[new] = (np.where(self._accept_margin(points[rows[new]], points[cols[new]],
+                                                              link=(rows[new] >= n) | (cols[new] >= n)), 1, -1)
                               if self.config.margin > 0 else 1)
             failed = []
             for i, path in paths.items():
