@@ -45,6 +45,9 @@ class Args:
     table_only: bool = False
     save: Path | None = None
     """Also save each seed's model as a checkpoint folder under this path ({domain}-seed{N})."""
+    time_only: bool = False
+    """Only time one training per domain (seed --first-seed, with the defaults and whatever cores the machine
+    gives torch) into results/imagined_fit_time.json; the per-seed results are left as they are."""
     checkpoints: Path | None = None
     """Score the models saved there by `--save` instead of training (after a plan-time change to the planner);
     the fit times are kept from the existing JSON."""
@@ -134,6 +137,22 @@ def table() -> str:
 
 def main(args: Args) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.time_only:
+        import os
+        import torch
+        path = RESULTS.parent / "imagined_fit_time.json"
+        times = json.loads(path.read_text()) if path.exists() else {}
+        for domain in args.domains:
+            data = Dataset.generate(make_domain(domain), args.first_seed)
+            t0 = time.perf_counter()
+            model = CausalInfoGAN(make_domain(domain), seed=args.first_seed, protocol="imagined", progress=False).fit(data)
+            times[domain] = {"seed": args.first_seed, "fit_time_s": time.perf_counter() - t0,
+                             "critic_train_time_s": model.model_.critic.train_time_s,
+                             "torch_threads": torch.get_num_threads(), "cpus": os.cpu_count(),
+                             "load_average_1min_after": os.getloadavg()[0]}
+            print(domain, times[domain], flush=True)
+        write_json(path, times)
+        return
     if not args.table_only:
         for domain in args.domains:
             for seed in range(args.first_seed, args.first_seed + args.seeds):
