@@ -1,5 +1,6 @@
-"""The batched ensemble (`cigan.model.ensemble`) trains each member bit for bit as `train()` trains it alone: same
-weights, same loss history, same plans — for the default recipe, door-key's key noise, the other latents and
+"""The batched ensemble (`cigan.model.ensemble`) trains each member as `train()` trains it alone — bit for bit where
+the CPU's batched kernels round as the single ones do, within `ROUNDING` otherwise: same weights, same loss
+history, same plans — for the default recipe, door-key's key noise, the other latents and
 variants, and restarts through `CausalInfoGAN.fit_together`."""
 
 from __future__ import annotations
@@ -19,12 +20,30 @@ from cigan.model.train import train
 SEEDS = (0, 7)
 
 
+ROUNDING = 1e-6
+"""Bit for bit on the CPU the ensemble was checked on; on an AMD EPYC (2026-12-18) one batched product (T's first
+layer) rounds differently, 1.5e-8 after 40 iterations. A wrong gradient, seed or Adam state differs by far more."""
+
+
 def assert_same_model(a, b):
     sa, sb = a.state_dict(), b.state_dict()
     assert sa.keys() == sb.keys()
     for k in sa:
-        assert torch.equal(sa[k], sb[k]), f"{k}: max diff {(sa[k] - sb[k]).abs().max().item()}"
-    assert a.history == b.history
+        if not torch.equal(sa[k], sb[k]):
+            diff = (sa[k].double() - sb[k].double()).abs().max().item()
+            assert diff <= ROUNDING, f"{k}: max diff {diff}"
+    assert a.history.keys() == b.history.keys()
+    assert np.allclose(np.asarray(_numbers(a.history), float), np.asarray(_numbers(b.history), float),
+                       rtol=1e-5, atol=ROUNDING)
+
+
+def _numbers(history) -> list:
+    """Every number in a loss history (a dict of lists or a list of dicts), in order."""
+    if isinstance(history, dict):
+        return [x for k in sorted(history) for x in _numbers(history[k])]
+    if isinstance(history, (list, tuple)):
+        return [x for item in history for x in _numbers(item)]
+    return [float(history)] if isinstance(history, (int, float, np.floating, np.integer)) else []
 
 
 @pytest.mark.parametrize("domain_name,options", [
