@@ -16,6 +16,7 @@ Every seed is kept; failures are counted by the oracle's reason.
 from __future__ import annotations
 
 import json
+import os
 import re
 import time
 from collections import Counter
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 import tyro
 
 from cigan.causal_infogan import CausalInfoGAN
@@ -53,13 +55,14 @@ class Args:
     the fit times are kept from the existing JSON."""
 
 
-def _reason(verdict) -> str:
-    r = verdict.reason
-    if r.startswith("segment") and "crosses wall" in r:
+def failure_kind(reason: str) -> str:
+    """The oracle's reason for an infeasible plan without its numbers and places, to count failures by kind
+    (idempotent: a kind is its own kind)."""
+    if reason.startswith("segment") and "crosses wall" in reason:
         return "a hop crosses a wall"
-    if r.startswith("no plan"):
-        return r
-    return re.sub(r"(segment|hop|waypoint) \d+", r"a \1", r.split(" at waypoint")[0].split(" (")[0])
+    if reason.startswith("no plan"):
+        return reason
+    return re.sub(r"(segment|hop|waypoint) \d+", r"a \1", reason.split(" at waypoint")[0].split(" (")[0])
 
 
 def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | None = None) -> dict:
@@ -96,7 +99,7 @@ def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | 
             plan_time = time.perf_counter() - t1
             metrics, verdicts = score(domain, pairs, plans)
             entry[split] = {**metrics, "plan_time_s": plan_time,
-                            "failures": dict(Counter(_reason(v) for v in verdicts if not v.feasible))}
+                            "failures": dict(Counter(failure_kind(v.reason) for v in verdicts if not v.feasible))}
         out["planners"][name] = entry
         print(f"{domain_name} seed {seed} {name}: dev {100 * entry['dev']['feasibility']:.1f}% "
               f"test {100 * entry['test']['feasibility']:.1f}% (reach {entry['test']['reach_rate']}) "
@@ -130,7 +133,7 @@ def table() -> str:
         c = Counter()
         for r in runs:
             for reason, count in r["planners"]["imagined"]["test"]["failures"].items():
-                c[re.sub(r"(segment|hop|waypoint) \d+", r"a \1", reason)] += count  # runs before the grouping
+                c[failure_kind(reason)] += count  # runs made before the numbers were dropped
         fails.append(f"- {domain} ({len(runs)} seeds): " + "; ".join(f"{k}: {v}" for k, v in c.most_common()))
     return "\n".join(lines + fails) + "\n"
 
@@ -138,14 +141,13 @@ def table() -> str:
 def main(args: Args) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     if args.time_only:
-        import os
-        import torch
         path = RESULTS.parent / "imagined_fit_time.json"
         times = json.loads(path.read_text()) if path.exists() else {}
         for domain in args.domains:
-            data = Dataset.generate(make_domain(domain), args.first_seed)
+            dom = make_domain(domain)
+            data = Dataset.generate(dom, args.first_seed)
             t0 = time.perf_counter()
-            model = CausalInfoGAN(make_domain(domain), seed=args.first_seed, protocol="imagined", progress=False).fit(data)
+            model = CausalInfoGAN(dom, seed=args.first_seed, protocol="imagined", progress=False).fit(data)
             times[domain] = {"seed": args.first_seed, "fit_time_s": time.perf_counter() - t0,
                              "critic_train_time_s": model.model_.critic.train_time_s,
                              "torch_threads": torch.get_num_threads(), "cpus": os.cpu_count(),

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import ast
 import json
-import re
 import time
 from collections import Counter
 from dataclasses import dataclass, field, fields, replace
@@ -30,6 +29,7 @@ from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+from imagined import failure_kind  # the sibling benchmark (its folder is on sys.path when run as a script)
 
 RESULTS = Path(__file__).parent / "results" / "imagined_sweep"
 
@@ -68,8 +68,7 @@ def main(args: Args) -> None:
             model.hallucinated_ = HallucinatedGraph(model.model_, config)
             plans = model.plan_observations(dev.starts, dev.goals)
             metrics, verdicts = score(domain, dev, plans)
-            failures = Counter(re.sub(r"(segment|hop|waypoint) \d+", r"\1 N", v.reason.split(" (")[0])
-                               for v in verdicts if not v.feasible)
+            failures = Counter(failure_kind(v.reason) for v in verdicts if not v.feasible)
             row = {"domain": args.domain, "seed": seed, "variant": variant, "dev": metrics["feasibility"],
                    "time_s": time.perf_counter() - t0, "failures": dict(failures)}
             tag = variant.replace("=", "").replace(",", "_").replace(".", "p") or "defaults"

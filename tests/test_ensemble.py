@@ -37,13 +37,9 @@ def assert_same_model(a, b):
                        rtol=1e-5, atol=ROUNDING)
 
 
-def _numbers(history) -> list:
-    """Every number in a loss history (a dict of lists or a list of dicts), in order."""
-    if isinstance(history, dict):
-        return [x for k in sorted(history) for x in _numbers(history[k])]
-    if isinstance(history, (list, tuple)):
-        return [x for item in history for x in _numbers(item)]
-    return [float(history)] if isinstance(history, (int, float, np.floating, np.integer)) else []
+def _numbers(history: dict) -> list[float]:
+    """Every number in a loss history (name → list of numbers), in order."""
+    return [float(x) for k in sorted(history) for x in history[k]]
 
 
 @pytest.mark.parametrize("domain_name,options", [

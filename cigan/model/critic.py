@@ -15,7 +15,8 @@ Its form makes thin walls learnable: a point field g(p) (an MLP on random Fourie
 that it can change within the 0.02 width of a wall) is evaluated at points along the segment, and the logit is a
 soft minimum over them — a move is as good as its worst point. Because g is point-wise, segments longer than
 the training moves can be checked by sampling more points (`spacing`). A move that changes a one-way dimension
-(picking up the key) also has to pass a head h that learns where such changes happen (a soft maximum over the segment's points).
+(picking up the key) also has to pass a head h that learns where such changes happen (a soft maximum over the
+segment's points).
 """
 
 from __future__ import annotations
@@ -125,13 +126,14 @@ class ReachabilityCritic(nn.Module):
             changed = (step.abs() > 1e-6).any(1)
             idx = torch.nonzero(changed).squeeze(1)
             if len(idx):
-                h = self._soft_max_change(an[idx], bn[idx], n_points)
+                ai, bi = an[idx], bn[idx]
+                h = self._soft_max_change(ai, bi, n_points)
                 if change_margin > 0:  # the change must also pass with the segment moved by ±margin in x and y
                     for d in range(2):
                         for sign in (1.0, -1.0):
                             shift = torch.zeros(an.shape[1], dtype=an.dtype, device=an.device)
                             shift[d] = sign * change_margin / self.scale[d]
-                            h = torch.minimum(h, self._soft_max_change(an[idx] + shift, bn[idx] + shift, n_points))
+                            h = torch.minimum(h, self._soft_max_change(ai + shift, bi + shift, n_points))
                 both = torch.stack([logit[idx], h], 1)
                 logit = logit.index_copy(0, idx, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS)
             # ... and a change against the data's direction (dropping the key) never happens
@@ -167,7 +169,8 @@ class ReachabilityCritic(nn.Module):
     def probability(self, a: np.ndarray, b: np.ndarray, *, spacing: float = 0.01, margin: float = 0.0,
                     change_margin: float = 0.0, chunk: int = 4096) -> np.ndarray:
         """C(a, b) ∈ (0, 1) for moves a → b (n, obs_dim), with points along each segment at most `spacing`
-        apart in x, y (and at least the training number), `margin` and `change_margin` as in `forward`. Batched; no gradient."""
+        apart in x, y (and at least the training number), `margin` and `change_margin` as in `forward`. Batched;
+        no gradient."""
         a = torch.as_tensor(np.asarray(a, dtype=np.float32)).reshape(-1, self.obs_dim)
         b = torch.as_tensor(np.asarray(b, dtype=np.float32)).reshape(-1, self.obs_dim)
         out = np.empty(len(a), dtype=np.float64)
@@ -181,7 +184,8 @@ class ReachabilityCritic(nn.Module):
             idx = torch.nonzero(bucket == k).squeeze(1)
             for s in range(0, len(idx), chunk):
                 j = idx[s:s + chunk]
-                out[j.numpy()] = torch.sigmoid(self(a[j], b[j], 2 ** k, margin=margin, change_margin=change_margin)).double().numpy()
+                logit = self(a[j], b[j], 2 ** k, margin=margin, change_margin=change_margin)
+                out[j.numpy()] = torch.sigmoid(logit).double().numpy()
         return out
 
 

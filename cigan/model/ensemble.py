@@ -16,8 +16,9 @@ where one model's is a matrix-vector product, and vmap decomposes BCE-with-logit
 differently; both run member by member under vmap (`_linear_each`, `_bce_each`), so autograd records each member's
 op with the very kernel `train()` uses. Every other op (products with more than one output, element-wise ops,
 reductions, Adam) was checked to give the same bits batched — on that machine's CPU: on an AMD EPYC
-(2026-12-18) T's first layer came out 1.5e-8 apart after 40 iterations (the test allows 1e-6), the plans equal. The post-GAN phases (coverage, reachability
-critic: `attach_imagination`) run per member afterwards, as `train()` runs them.
+(2026-12-18) T's first layer came out 1.5e-8 apart after 40 iterations (the test allows 1e-6), the plans equal.
+The post-GAN phases (coverage, reachability critic: `attach_imagination`) run per member afterwards, as `train()`
+runs them.
 """
 
 from __future__ import annotations

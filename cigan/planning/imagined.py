@@ -104,18 +104,11 @@ class HallucinatedGraph:
         pairs = self._near(self.nodes, exclude_self=True)
         pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
         ok = self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
-        edges = pairs[ok]
-        if config.sparse_degree > 0:  # a second, wider look from the nodes that the first left nearly isolated
-            degree = np.bincount(edges[:, 0], minlength=len(self.nodes))
-            sparse = np.flatnonzero(degree < config.sparse_degree)
-            more = self._near(self.nodes[sparse], exclude_self=False, wide=True)
-            more[:, 0] = sparse[more[:, 0]]
-            more = more[more[:, 0] != more[:, 1]]
-            more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
-            known = np.isin(more[:, 0] * len(self.nodes) + more[:, 1], pairs[:, 0] * len(self.nodes) + pairs[:, 1])
-            more = more[~known]
-            edges = np.concatenate([edges, more[self._accept(self.nodes[more[:, 0]], self.nodes[more[:, 1]])]])
-        self.edges = edges
+        more = self._second_look(self.nodes, pairs, ok)
+        more = more[more[:, 0] != more[:, 1]]
+        more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
+        more = more[~self._among(more, pairs)]  # a pair found from both ends is judged once
+        self.edges = np.concatenate([pairs[ok], more[self._accept(self.nodes[more[:, 0]], self.nodes[more[:, 1]])]])
         n = len(self.nodes)
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9
@@ -186,21 +179,32 @@ class HallucinatedGraph:
         keep = np.isfinite(dist) & ((p != idx) if exclude_self else True)
         return np.stack([p[keep], idx[keep]], 1)
 
+    def _second_look(self, points: np.ndarray, tried: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """(point index, node index) pairs of the wider look (`sparse_neighbours` within `sparse_radius`) from the
+        points with fewer than `sparse_degree` accepted hops among the `tried` pairs, less the pairs tried."""
+        if self.config.sparse_degree <= 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        sparse = np.flatnonzero(np.bincount(tried[ok, 0], minlength=len(points)) < self.config.sparse_degree)
+        more = self._near(points[sparse], wide=True)
+        more[:, 0] = sparse[more[:, 0]]
+        return more[~self._among(more, tried)]
+
+    def _among(self, pairs: np.ndarray, of: np.ndarray) -> np.ndarray:
+        """Whether each (i, j) of `pairs` is one of `of`."""
+        n = len(self.nodes)
+        return np.isin(pairs[:, 0] * n + pairs[:, 1], of[:, 0] * n + of[:, 1])
+
     def _links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
-        p, q = self._near(points).T
-        a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
-        ok = self._accept(a, b, link=True)
-        p, q = p[ok], q[ok]
-        if self.config.sparse_degree > 0:
-            sparse = np.flatnonzero(np.bincount(p, minlength=len(points)) < self.config.sparse_degree)
-            wp, wq = self._near(points[sparse], wide=True).T
-            wp = sparse[wp]
-            new = ~np.isin(wp * len(self.nodes) + wq, p * len(self.nodes) + q)
-            wp, wq = wp[new], wq[new]
-            a, b = (points[wp], self.nodes[wq]) if outgoing else (self.nodes[wq], points[wp])
-            ok = self._accept(a, b, link=True)
-            p, q = np.concatenate([p, wp[ok]]), np.concatenate([q, wq[ok]])
+        def accepted(pairs: np.ndarray) -> np.ndarray:
+            a, b = (points[pairs[:, 0]], self.nodes[pairs[:, 1]]) if outgoing else \
+                (self.nodes[pairs[:, 1]], points[pairs[:, 0]])
+            return self._accept(a, b, link=True)
+
+        first = self._near(points)
+        ok = accepted(first)
+        more = self._second_look(points, first, ok)
+        p, q = np.concatenate([first[ok], more[accepted(more)]]).T
         return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
 
     def _accept_margin(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
@@ -212,7 +216,8 @@ class HallucinatedGraph:
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         n, q = len(self.nodes), len(starts)
-        direct = (np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius) & self._accept(starts, goals, link=True)
+        direct = ((np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius)
+                  & self._accept(starts, goals, link=True))
         if self.config.margin > 0 and direct.any():
             direct[direct] = self._accept_margin(starts[direct], goals[direct], link=True)
         # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
