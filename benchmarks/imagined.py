@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ import tyro
 from cigan.causal_infogan import CausalInfoGAN
 from cigan.data import Dataset
 from cigan.domains import make_domain
+from cigan.errors import CiganError
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
@@ -69,8 +71,12 @@ def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | 
     domain = make_domain(domain_name)
     name = domain_name.replace(':', '-')
     if checkpoints is not None:
+        previous = RESULTS / f"{name}_seed{seed}.json"
+        if not previous.is_file():
+            raise CiganError(f"--checkpoints: no earlier result {str(previous)!r} to take the fit time from (run "
+                             f"{domain_name} seed {seed} without --checkpoints first)")
         model = CausalInfoGAN.load(checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
-        old = json.loads((RESULTS / f"{name}_seed{seed}.json").read_text())
+        old = json.loads(previous.read_text())
         fit_time = old["fit_time_s"]
         model.model_.critic.train_time_s = old["critic_train_time_s"]
     else:
@@ -165,4 +171,7 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except CiganError as e:
+        sys.exit(f"error: {e}")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import json
+import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field, fields, replace
@@ -29,7 +30,9 @@ from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
-from imagined import failure_kind  # the sibling benchmark (its folder is on sys.path when run as a script)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
+from imagined import failure_kind  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "imagined_sweep"
 
@@ -51,7 +54,11 @@ def parse_variant(text: str) -> dict:
         key, sep, value = item.partition("=")
         if not sep or key not in names:
             raise CiganError(f"variant {text!r}: expected FIELD=VALUE with FIELD one of {sorted(names)}, got {item!r}")
-        out[key] = ast.literal_eval(value)
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            raise CiganError(f"variant {text!r}: {key} expects a Python literal (a number, True, None, a quoted "
+                             f"string), got {value!r}") from None
     return out
 
 
@@ -60,10 +67,11 @@ def main(args: Args) -> None:
     dev = evaluation_set(domain, "dev")
     RESULTS.mkdir(parents=True, exist_ok=True)
     name = args.domain.replace(":", "-")
+    variants = [(v, parse_variant(v)) for v in args.variants]  # every variant checked before any work
     for seed in args.seeds:
         model = CausalInfoGAN.load(args.checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
-        for variant in args.variants:
-            config = replace(ImaginedConfig(seed=seed), **parse_variant(variant))
+        for variant, overrides in variants:
+            config = replace(ImaginedConfig(seed=seed), **overrides)
             t0 = time.perf_counter()
             model.hallucinated_ = HallucinatedGraph(model.model_, config)
             plans = model.plan_observations(dev.starts, dev.goals)
@@ -97,4 +105,7 @@ def table() -> str:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except CiganError as e:
+        sys.exit(f"error: {e}")

@@ -112,3 +112,24 @@ def test_critic_learns_where_the_key_is_picked_up():
     touching = critic.probability(np.hstack([ring, off]), np.hstack([into, on]))
     missing = critic.probability(np.hstack([far_a, off]), np.hstack([far_b, on]))
     assert touching.mean() > 0.3 and missing.mean() < 0.5 * touching.mean()
+
+
+def test_the_sweep_names_a_bad_variant():
+    """benchmarks/imagined_sweep.py: an unknown field or a value that is not a literal is an error naming it."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    from cigan.errors import CiganError
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "imagined_sweep.py"
+    spec = importlib.util.spec_from_file_location("_bench_imagined_sweep", path)
+    sweep = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = sweep  # dataclasses look their module up
+    spec.loader.exec_module(sweep)
+    assert sweep.parse_variant("") == {}
+    assert sweep.parse_variant("threshold=0.4, link_threshold=0.3") == {"threshold": 0.4, "link_threshold": 0.3}
+    with pytest.raises(CiganError, match="'thresh=0.4'.*FIELD one of"):
+        sweep.parse_variant("thresh=0.4")
+    with pytest.raises(CiganError, match="threshold expects a Python literal.*'abc'"):
+        sweep.parse_variant("threshold=abc")
