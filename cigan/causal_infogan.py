@@ -42,13 +42,8 @@ from cigan.model.train import CausalInfoGANModel, train
 from cigan.planning import TransitionGraph
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder, RouteTables
+from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS
 from cigan.protocols import PROTOCOLS, check_protocol
-
-GRAPHS = ("data", "model", "hallucinated")
-DECODERS = ("edges", "routes", "generator", "sequential")
-DATA_GRAPHS = ("data",)
-DATA_DECODERS = ("routes", "edges")
-"""The graph and decoders that read the training data, refused by the imagined protocol."""
 RESTART_SEED_STEP = 1000
 """Restart k trains with seed + k · RESTART_SEED_STEP (far from the next seeds of a 5-seed benchmark)."""
 

@@ -20,7 +20,7 @@ import numpy as np
 import tyro
 
 from cigan.errors import CiganError, TrainingDiverged
-from cigan.model.config import MAX_SEED, TrainConfig
+from cigan.model.config import MAX_SEED, ConfigError, TrainConfig
 
 MAX_SEEDS = 1000
 MAX_WORKERS = 1024  # local Ray workers; a cluster is sized by --ray
@@ -506,20 +506,24 @@ SUBCOMMANDS = {"evaluate": (Evaluate,), "plan": (Plan,), "train": (Train, TrainC
                "rope": (DataRope,)}
 
 
-def _flag_kinds(classes: tuple[type, ...]) -> dict[str, str]:
-    """--flag → (int or float, optional) for the numeric fields of a subcommand's dataclasses (nested ones flattened)."""
+def _flag_kinds(classes: tuple[type, ...]) -> dict[str, tuple]:
+    """--flag → (int, float or the tuple of a Literal's choices, optional) for the numeric and Literal fields of a
+    subcommand's dataclasses (nested ones flattened)."""
     kinds = {}
     for cls in classes:
         for name, hint in typing.get_type_hints(cls).items():
             args = set(typing.get_args(hint)) - {type(None)} or {hint}
             if args in ({int}, {float}):
                 kinds["--" + name.replace("_", "-")] = (args.pop(), type(None) in typing.get_args(hint))
+            elif typing.get_origin(hint) is typing.Literal:
+                kinds["--" + name.replace("_", "-")] = (typing.get_args(hint), False)
     return kinds
 
 
 def check_numeric_flags(argv: list[str]) -> None:
-    """A numeric flag's value that does not parse (`--seeds three`, `--iterations 1e20`) as one `CiganError` line,
-    before tyro would print its multi-line box. Ranges are checked by each command."""
+    """A numeric flag's value that does not parse (`--seeds three`, `--iterations 1e20`), or a value outside a
+    Literal flag's choices (`--latent binry`), as one `CiganError` line, before tyro would print its multi-line box.
+    Ranges are checked by each command."""
     command = next((a for a in argv if a in SUBCOMMANDS), None)
     if command is None:
         return
@@ -535,6 +539,10 @@ def check_numeric_flags(argv: list[str]) -> None:
         kind, optional = kinds[flag]
         if value == "None" and optional:
             continue  # an optional flag's null (tyro's spelling)
+        if isinstance(kind, tuple):
+            if value not in kind:
+                raise CiganError(f"{flag} must be one of {', '.join(kind)}, got {value!r}")
+            continue
         try:
             kind(value)
         except ValueError:
@@ -549,7 +557,11 @@ def main(argv: list[str] | None = None) -> int:
     except CiganError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    cmd = tyro.cli(Command, args=argv, prog="cigan", description="Causal InfoGAN: plannable representations.")
+    try:
+        cmd = tyro.cli(Command, args=argv, prog="cigan", description="Causal InfoGAN: plannable representations.")
+    except ConfigError as e:  # a TrainConfig checks itself when tyro makes it from the flags
+        print(f"error: {e.flag_message}", file=sys.stderr)
+        return 2
     try:
         cmd.run()
     except CiganError as e:

@@ -7,12 +7,9 @@ README:
 
 from __future__ import annotations
 
-from typing import Literal
-
 from cigan.errors import CiganError
-
-PlanningProtocol = Literal["imagined", "data"]
-PROTOCOLS: tuple[str, ...] = ("imagined", "data")
+from cigan.names import PROTOCOLS
+from cigan.names import Protocol as PlanningProtocol
 
 __all__ = ["PROTOCOLS", "PlanningProtocol", "check_protocol"]
 

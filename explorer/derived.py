@@ -1,7 +1,7 @@
 """What the views draw for a fitted model, computed once per (domain, method) and shared by all tabs:
 the cluster map of each key layer, the latent view, the state centres and a sample of the training data.
 
-A method without abstract states (the replay graph, `explorer.registry.DATA_REFERENCES`: its "states" are the
+A method without abstract states (the replay graph, `cigan.names.DATA_REFERENCES`: its "states" are the
 training observations) gets no cluster map, no centres and no latent nodes; its latent view is the observations
 themselves."""
 
@@ -15,11 +15,11 @@ import numpy as np
 
 from cigan.abstraction import Abstraction
 from cigan.domains import PlanarDomain
+from cigan.names import DATA_REFERENCES
 from explorer.colouring import cluster_raster
 from explorer.graph import n_states, state_centres
 from explorer.latent import LatentView, latent_view
 from explorer.layout import MapLayout
-from explorer.registry import DATA_REFERENCES
 
 RASTER = 128
 """Cluster-map resolution (cells per side); 128² encodes in ~0.2 s for k = 256 on two cores."""

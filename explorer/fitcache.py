@@ -17,25 +17,24 @@ from pathlib import Path
 import numpy as np
 
 from cigan.abstraction import Abstraction
-from cigan.domains import PlanarDomain
+from cigan.domains import ASSETS, PlanarDomain
 from cigan.io import write_atomic
+from cigan.names import CACHEABLE
 from cigan.planning import TransitionGraph
 
 VERSION = 1
 DEFAULT_DIR = Path(os.environ.get("CIGAN_CACHE", Path.home() / ".cache" / "cigan")) / "explorer"
-SHIPPED = Path(__file__).resolve().parents[1] / "assets" / "baselines"
+SHIPPED = ASSETS / "baselines"
 """Read-only fits shipped with the repository (written by `python -m explorer.fitcache`), tried after the cache."""
-CACHEABLE = ("kmeans", "temporal-kmeans")
 
 
 def make(domain: PlanarDomain, method: str, n_clusters: int, seed: int) -> Abstraction:
-    """An unfitted baseline. cigan.baselines is imported here, not at import time: it pulls in scikit-learn
-    (~1.7 s on two cores), which the explorer should not pay before its server is up."""
-    from cigan.baselines import KMeansAbstraction, SpectralAbstraction, TemporalKMeansAbstraction
+    """An unfitted baseline, as the harness makes it (`cigan.evaluation.methods`). Imported here, not at import
+    time: the baselines pull in scipy (and scikit-learn when they fit), which the explorer should not pay before
+    its server is up."""
+    from cigan.evaluation.methods import method_spec
 
-    classes = {"kmeans": KMeansAbstraction, "temporal-kmeans": TemporalKMeansAbstraction,
-               "spectral": SpectralAbstraction}
-    return classes[method](domain, n_clusters=n_clusters, seed=seed)
+    return method_spec(method).make(domain, seed=seed, n_clusters=n_clusters)
 
 
 def fingerprint(domain: PlanarDomain) -> str:

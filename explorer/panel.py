@@ -11,13 +11,12 @@ import numpy as np
 import viser
 from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
-from cigan.protocols import PROTOCOLS
+from cigan.names import DECODERS, LATENTS, PROTOCOLS
 from explorer.colouring import COLOUR_BY
 from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
 from explorer.session import MethodPlan
-from explorer.registry import DECODERS
-from explorer.training import LATENTS, LOSSES
+from explorer.training import LOSSES
 
 OWN_DECODER = "model's own"
 DECODER_OPTIONS = (OWN_DECODER, *DECODERS)

@@ -39,22 +39,16 @@ import numpy as np
 
 from cigan.abstraction import Abstraction
 from cigan.data import Dataset
-from cigan.domains import PAPER_DOMAINS, PlanarDomain, make_domain
+from cigan.domains import ASSETS, PAPER_DOMAINS, PlanarDomain, make_domain
 from cigan.errors import CiganError
+from cigan.names import BASELINES, CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, METHODS, SAMPLING_DECODERS
 from cigan.planning import TransitionGraph
 from cigan.protocols import check_protocol
 from explorer import fitcache
 from explorer.scores import REPO, Score, load_scores
 
-ASSETS = REPO / "assets"
-BASELINES = ("kmeans", "temporal-kmeans", "spectral")
-BASELINE_LABELS = {"kmeans": "K-means", "temporal-kmeans": "temporal K-means", "spectral": "spectral",
-                   "replay-graph": "replay graph (no learning)"}
-DATA_REFERENCES = ("replay-graph",)
-"""Planners over the training observations themselves (cigan.evaluation.DATA_REFERENCES, data protocol only). Their
-"states" are the 10⁵ training observations, so the views draw no per-state colours, nodes or graph for them."""
-CLUSTER_DECODERS = {"imagined": "centroids", "data": "routes"}
-"""The clustering baselines' decoder under each protocol (cigan.evaluation.methods.CLUSTER_PROTOCOLS)."""
+__all__ = ["ASSETS", "CIGAN_PREFIX", "Checkpoint", "ModelRegistry", "discover_checkpoints", "shipped_domains"]
+
 NO_CRITIC = ("this checkpoint has no critic: retrain it with one (critic_iterations > 0, the default — e.g. "
              "**Train Causal InfoGAN** below) to plan in the imagined protocol, or switch the protocol to data")
 """The panel's note for a Causal InfoGAN without a reachability critic under the imagined protocol."""
@@ -62,10 +56,6 @@ REPLAY_DATA_ONLY = ("the replay graph plans over the training observations thems
                     "data protocol: switch the protocol to data")
 DEFAULT_CLUSTERS = 64
 CIGAN_PREFIX = "cigan:"
-DECODERS = ("routes", "edges", "generator", "sequential")
-"""Causal InfoGAN's decoders (cigan.causal_infogan.DECODERS, repeated here so that listing them needs no torch)."""
-SAMPLING_DECODERS = ("generator", "sequential")
-"""Decoders that sample noise z and keep the best of K by the discriminator's score."""
 
 
 def shipped_domains() -> list[str]:
@@ -181,7 +171,8 @@ class ModelRegistry:
         if method.startswith(CIGAN_PREFIX):
             return f"Causal InfoGAN ({Path(method[len(CIGAN_PREFIX):]).name})"
         k = self.clusters(domain_name, method) if domain_name and method in BASELINES else None
-        return BASELINE_LABELS.get(method, method) + ("" if k is None else f" (k={k})")
+        label = METHODS[method].label if method in METHODS else method
+        return label + ("" if k is None else f" (k={k})")
 
     def clusters(self, domain_name: str, method: str) -> int:
         if self.n_clusters is not None:
@@ -323,7 +314,7 @@ class ModelRegistry:
             if getattr(getattr(model, "model_", None), "critic", None) is None:
                 return _failed(CiganError(NO_CRITIC))
             return self._pool.submit(self._imagined, model) if start else None
-        decoder = CLUSTER_DECODERS[protocol]
+        decoder = CLUSTER_DECODER_BY_PROTOCOL[protocol]
         if getattr(model, "decoder", None) == decoder and (decoder != "routes" or model.routes_ is not None):
             return _done(model)
         return self._pool.submit(self._with_decoder, domain_name, method, model, decoder) if start else None

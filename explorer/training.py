@@ -28,13 +28,14 @@ import numpy as np
 from cigan.data import Dataset
 from cigan.errors import CiganError
 from cigan.model.config import TrainConfig
+from cigan.names import LATENTS, LOSS_NAMES
 from explorer.registry import REPO, ModelRegistry
 
-LATENTS = ("binary", "onehot", "continuous")
 DEFAULT_RUNS = REPO / "runs" / "explorer"
 """Where panel-trained checkpoints go without --runs (runs/ is git-ignored)."""
-LOSSES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont")
-"""The trainer's loss names, in the order the panel plots them."""
+LOSSES = tuple(k for k in LOSS_NAMES if k != "loss_cover")
+"""The trainer's losses the panel plots, in its order; the coverage term is off by default (`coverage_weight` 0),
+so its curve would be a flat zero."""
 SNAPSHOT_TRAJECTORIES = 200
 """Walks of the training data a snapshot's planning tables are built from (of 1000): ~0.25 s instead of ~1.1 s."""
 LIVE_PREFIX = "live:"

@@ -20,13 +20,14 @@ import numpy as np
 import viser
 
 from cigan.errors import CiganError
+from cigan.names import CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, SAMPLING_DECODERS
 from explorer import controls, export, pointer, scene
 from explorer.colouring import colour_points, legend, palette
 from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
 from explorer.layout import LATENT_HALF, CameraPreset, MapLayout, pickable_layers
 from explorer.panel import build_panel, method_block, results_markdown
-from explorer.registry import CIGAN_PREFIX, CLUSTER_DECODERS, DATA_REFERENCES, SAMPLING_DECODERS
+from explorer.registry import CIGAN_PREFIX
 from explorer.session import TabState, plan_all
 from explorer.training import LIVE_PREFIX, TrainJob, start_training
 
@@ -147,7 +148,7 @@ class ClientView:
             k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
             return f"data protocol: Q-label data graph, decoder: {m.decoder}{k}"
         how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
-        decoder = getattr(m, "decoder", "") if m is not None else CLUSTER_DECODERS.get(s.protocol, "")
+        decoder = getattr(m, "decoder", "") if m is not None else CLUSTER_DECODER_BY_PROTOCOL.get(s.protocol, "")
         return f"{s.protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
 
     def _source(self, i: int) -> str:

@@ -15,10 +15,9 @@ from cigan.abstraction import Abstraction
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
+from cigan.names import CLUSTER_DECODERS as DECODERS
 from cigan.planning import TransitionGraph
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
-
-DECODERS = ("centroids", "routes")
 
 
 class ClusterAbstraction(Abstraction):

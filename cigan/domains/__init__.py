@@ -9,9 +9,10 @@ from cigan.domains.doorkey import door_key
 from cigan.domains.maze import load_maze
 from cigan.domains.tunnels import tunnels
 from cigan.errors import CiganError
+from cigan.names import ASSETS_DIR
 
 PAPER_DOMAINS = ("tunnels", "door-key", "rescaled-door-key")
-ASSETS = Path(__file__).resolve().parents[2] / "assets"
+ASSETS = Path(__file__).resolve().parents[2] / ASSETS_DIR
 
 
 def make_domain(name: str) -> PlanarDomain:

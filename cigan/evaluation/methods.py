@@ -9,7 +9,12 @@ from typing import Callable
 from cigan.baselines import KMeansAbstraction, ReplayGraph, SpectralAbstraction, TemporalKMeansAbstraction
 from cigan.errors import CiganError
 from cigan.evaluation.references import NoPlan, ReachableStraight, Straight
+from cigan.names import BASELINES, CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, GENERATIVE, REFERENCES
+from cigan.names import METHODS as METHOD_NAMES
 from cigan.protocols import PROTOCOLS, check_protocol
+
+__all__ = ["MethodSpec", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES", "REFERENCES", "method_spec",
+           "method_options"]
 
 CLUSTER_COUNTS = [8, 16, 32, 64, 128, 256]
 
@@ -65,9 +70,8 @@ def _replay_graph(domain, seed: int = 0, **params):
 
 GENERATIVE_PROTOCOLS = {p: {"protocol": p} for p in PROTOCOLS}
 """Causal InfoGAN and InfoGAN take the protocol itself (CausalInfoGAN(protocol=...))."""
-CLUSTER_PROTOCOLS = {"imagined": {"decoder": "centroids"}, "data": {"decoder": "routes"}}
-"""The clustering baselines: centroid plans in the imagined protocol (their abstract graph is counted from the
-data at fit time), routes through the training observations in the data protocol."""
+CLUSTER_PROTOCOLS = {p: {"decoder": d} for p, d in CLUSTER_DECODER_BY_PROTOCOL.items()}
+"""The clustering baselines: their decoder under each protocol (`cigan.names.CLUSTER_DECODER_BY_PROTOCOL`)."""
 CLUSTER_GRID = [{"n_clusters": k} for k in CLUSTER_COUNTS]
 
 METHODS: dict[str, MethodSpec] = {
@@ -82,11 +86,8 @@ METHODS: dict[str, MethodSpec] = {
     "straight": MethodSpec(Straight, seeded=False),
     "reachable-straight": MethodSpec(ReachableStraight, seeded=False),
 }
-BASELINES = ("kmeans", "temporal-kmeans", "spectral")
-GENERATIVE = ("cigan", "cigan-paper", "infogan")
-DATA_REFERENCES = ("replay-graph",)
-"""References that plan over the training data itself (data protocol only)."""
-REFERENCES = ("no-plan", "straight", "reachable-straight")
+# every method named in cigan.names is made here, and nothing else
+assert tuple(METHODS) == tuple(METHOD_NAMES), "cigan.evaluation.methods: METHODS differs from cigan.names.METHODS"
 
 
 def method_spec(name: str) -> MethodSpec:

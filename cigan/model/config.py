@@ -1,23 +1,22 @@
 """Training configuration of Causal InfoGAN on the 2D domains (paper Appendix B.1, plus what it leaves open).
 
 Every field says where its default comes from: the paper, the released rope code, or our tunnels experiment
-(shared/notes/tunnels-experiment.md). `TrainConfig.validate()` raises `CiganError` for impossible values.
+(shared/notes/tunnels-experiment.md). A `TrainConfig` checks itself when it is made (`validate`): an impossible value
+raises `ConfigError` naming the field, what it expects and what it got.
 """
 
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import asdict, dataclass, fields
+from functools import cache
 
 import numpy as np
 
 from cigan.errors import CiganError
-
-LATENTS = ("binary", "onehot", "continuous")
-VARIANTS = ("causal", "infogan", "gan")
-NETWORKS = ("mlp", "dcgan")
-IMAGE_GENERATORS = ("frame", "two-channel")
-OBS_SCALINGS = ("range", "std", "none")
+from cigan.names import (IMAGE_GENERATORS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, ImageGenerator, Latent,
+                         Network, ObsScaling, Variant)
 
 MAX_SEED = 2**31 - 1
 LIMITS: dict[str, tuple[int, int]] = {
@@ -31,14 +30,40 @@ LIMITS: dict[str, tuple[int, int]] = {
 (2^12 binary states: a 4096 × 4096 joint in the IIC term; hidden 2048: ~4M weights per layer) and are far above
 anything the experiments used (n_bits 4, hidden 100, batch 128, 15000 iterations)."""
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "LIMITS", "MAX_SEED"]
+CHOICE_ORDER = ("latent", "network", "image_generator", "obs_scaling", "variant")
+"""The `Literal` fields, in the order their choices are checked."""
+
+__all__ = ["TrainConfig", "ConfigError", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS",
+           "LIMITS", "MAX_SEED", "field_kind"]
+
+
+class ConfigError(CiganError):
+    """A bad `TrainConfig` value; `flag_message` says the same naming the CLI's flags (--n-bits) for the fields."""
+
+    def __init__(self, message: str, flag_message: str | None = None) -> None:
+        super().__init__(message)
+        self.flag_message = message if flag_message is None else flag_message
+
+
+@cache
+def field_kind(name: str) -> tuple[str, tuple | None, bool]:
+    """(base kind, Literal choices or None, optional) of a TrainConfig field: kind is "bool", "int", "float" or
+    "str" (Literal fields are "str" with their choices)."""
+    hint = typing.get_type_hints(TrainConfig)[name]
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    if optional:
+        hint = next(a for a in args if a is not type(None))
+    if typing.get_origin(hint) is typing.Literal:
+        return "str", typing.get_args(hint), optional
+    return hint.__name__, None, optional
 
 
 @dataclass
 class TrainConfig:
     """Hyper-parameters of one training run (`cigan.model.train.train`)."""
 
-    latent: str = "binary"
+    latent: Latent = "binary"
     """Latent planning system: "binary" (s ∈ {0,1}^n_bits with actions, §4.3.2; the paper's 2D choice),
     "onehot" (n_states one-hot states, §4.3.1) or "continuous" (s ∈ R^code_dim, §4.3.3)."""
     n_bits: int = 4
@@ -113,22 +138,22 @@ class TrainConfig:
     residual: bool = True
     """G2 predicts o' = o + 0.5·tanh(·) (ours; measured better, docs/decisions.md#training-defaults). False
     is the paper's plain G2."""
-    variant: str = "causal"
+    variant: Variant = "causal"
     """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
     independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
-    obs_scaling: str = "range"
+    obs_scaling: ObsScaling = "range"
     """Ours (MLP networks): how observations are scaled before G, D and Q see them (stored in the checkpoint).
     "range": each dimension divided by its data range over the largest range (no shift), so door-key's and
     rescaled door-key's keys look the same to the networks; "std": (o - mean) / std; "none": the paper's raw
     input (docs/decisions.md#training-defaults)."""
-    network: str = "mlp"
+    network: Network = "mlp"
     """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
     Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
     width: int = 16
     """DCGAN networks: channels of the first (discriminator) / last (generator) conv layer; the others are 2×, 4×,
     8× that. The paper and the released code use 64 (a GPU); 16 trains on 2 CPU cores (≈0.3 s per iteration in
     the rope experiment). Ignored by the MLP networks."""
-    image_generator: str = "frame"
+    image_generator: ImageGenerator = "frame"
     """DCGAN networks: "frame" (ours): one network g(z, s) renders ONE frame and G(z, s, s') = (g(z, s),
     g(z, s')), so a pair of close codes is a near copy by construction; "two-channel": the released code's
     G(z, s, s') → a 2-channel image (o, o'), which D beat at once on the CPU rope model
@@ -158,17 +183,24 @@ class TrainConfig:
     log_every: int = 100
     """Record the losses (history, TensorBoard) every this many iterations."""
 
-    def validate(self, *, flags: bool = False) -> "TrainConfig":
-        """Check every field's type and range (`LIMITS`); `CiganError` naming the field, expected vs got. Run before
-        any network is built, so an absurd size (hidden 100000) is refused before anything is allocated.
-        `flags`: name the fields as the CLI's flags (--n-bits) in the messages."""
-        def name(f: str) -> str:
-            return "--" + f.replace("_", "-") if flags else f
+    def __post_init__(self) -> None:
+        self.validate()
 
+    def validate(self, *, flags: bool = False) -> "TrainConfig":
+        """Check every field's type, choices (its `Literal`) and range (`LIMITS`); `ConfigError` naming the field,
+        expected vs got. Runs when the config is made, before any network is built, so an absurd size (hidden
+        100000) is refused before anything is allocated. `flags`: name the fields as the CLI's flags (--n-bits)."""
+        problem = self._problem(lambda f: f)
+        if problem is not None:
+            flag_problem = self._problem(lambda f: "--" + f.replace("_", "-"))
+            raise ConfigError(flag_problem if flags else problem, flag_problem)
+        return self
+
+    def _problem(self, name) -> str | None:
+        """The first bad value, in words, with `name(field)` naming the fields; None if every field is good."""
         for f in fields(self):
-            value, kind = getattr(self, f.name), str(f.type).replace(" ", "")
-            optional = kind.endswith("|None")
-            base = kind.removesuffix("|None")
+            value = getattr(self, f.name)
+            base, choices, optional = field_kind(f.name)
             if value is None and optional:
                 continue
             if base == "bool":
@@ -181,37 +213,36 @@ class TrainConfig:
                 ok = isinstance(value, str)
             if not ok:
                 expected = {"bool": "true or false", "int": "an integer", "float": "a number", "str": "a string"}[base]
-                raise CiganError(f"{name(f.name)} must be {expected}{' or null' if optional else ''}, got {value!r} "
-                                 f"({type(value).__name__})")
+                return (f"{name(f.name)} must be {expected}{' or null' if optional else ''}, got {value!r} "
+                        f"({type(value).__name__})")
             if base == "float" and not math.isfinite(value):
-                raise CiganError(f"{name(f.name)} must be a finite number, got {value!r}")
+                return f"{name(f.name)} must be a finite number, got {value!r}"
             if f.name in LIMITS:
                 lo, hi = LIMITS[f.name]
                 if not lo <= value <= hi:
-                    raise CiganError(f"{name(f.name)} must be from {lo:,} to {hi:,}, got {value!r}")
-        for field_name, choices in (("latent", LATENTS), ("network", NETWORKS), ("image_generator", IMAGE_GENERATORS),
-                                    ("obs_scaling", OBS_SCALINGS), ("variant", VARIANTS)):
+                    return f"{name(f.name)} must be from {lo:,} to {hi:,}, got {value!r}"
+        for field_name in CHOICE_ORDER:  # after the types: a wrong type is named as such first
+            choices = field_kind(field_name)[1]
             if getattr(self, field_name) not in choices:
-                raise CiganError(f"{name(field_name)} must be one of {', '.join(choices)}, "
-                                 f"got {getattr(self, field_name)!r}")
+                return f"{name(field_name)} must be one of {', '.join(choices)}, got {getattr(self, field_name)!r}"
         if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
-            raise CiganError(f"{name('min_log_var')} {self.min_log_var} > {name('max_log_var')} {self.max_log_var}")
+            return f"{name('min_log_var')} {self.min_log_var} > {name('max_log_var')} {self.max_log_var}"
         if self.latent == "onehot" and self.n_states < 2:
-            raise CiganError(f"{name('n_states')} must be ≥ 2, got {self.n_states}")
+            return f"{name('n_states')} must be ≥ 2, got {self.n_states}"
         for f in ("lr_g", "lr_d", "temperature"):
             if not getattr(self, f) > 0:
-                raise CiganError(f"{name(f)} must be > 0, got {getattr(self, f)}")
+                return f"{name(f)} must be > 0, got {getattr(self, f)}"
         if self.temperature_final is not None and not self.temperature_final > 0:
-            raise CiganError(f"{name('temperature_final')} must be > 0, got {self.temperature_final}")
+            return f"{name('temperature_final')} must be > 0, got {self.temperature_final}"
         for f in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std",
                   "coverage_weight", "instance_noise"):
             if getattr(self, f) < 0:
-                raise CiganError(f"{name(f)} must be ≥ 0, got {getattr(self, f)}")
+                return f"{name(f)} must be ≥ 0, got {getattr(self, f)}"
         if not 0.5 < self.real_label <= 1:
-            raise CiganError(f"{name('real_label')} must be in (0.5, 1], got {self.real_label}")
+            return f"{name('real_label')} must be in (0.5, 1], got {self.real_label}"
         if not 0 <= self.beta1 < 1:
-            raise CiganError(f"{name('beta1')} must be in [0, 1), got {self.beta1}")
-        return self
+            return f"{name('beta1')} must be in [0, 1), got {self.beta1}"
+        return None
 
     def temperature_at(self, iteration: int) -> float:
         """τ at `iteration` (geometric annealing when `temperature_final` is set)."""

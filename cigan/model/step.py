@@ -19,12 +19,12 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from cigan.model.config import TrainConfig
+from cigan.names import LOSS_NAMES
 
 __all__ = ["Sample", "bce", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
 
 Sample = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
 """sample(idx, gen) -> (o, o'): the real training pairs idx (n,), augmented with `gen` if need be."""
-LOSS_NAMES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
 
 
 def bce(logits: Tensor, target: float) -> Tensor:
