@@ -1,14 +1,16 @@
 """A disk cache of fitted centroid baselines, so the explorer opens at once after the first launch.
 
 K-means with k = 256 takes ~11 s to fit on two cores; what it learns is only the centroids and the transition
-matrix, stored here as `.npz` (numpy arrays, no pickle) under `~/.cache/cigan/explorer` (or $CIGAN_CACHE).
-The key holds a fingerprint of the domain's geometry and data settings, the method, k and the seed, so an
-edited maze file never reuses a stale fit. Only baselines that encode by nearest centroid are cached
-(K-means, temporal K-means); spectral keeps a neighbour classifier and is refitted.
+matrix, stored here as `.npz` (numpy arrays, no pickle) under `~/.cache/cigan/explorer`
+(or $CIGAN_CACHE). The key holds a fingerprint of every field of the domain's dataclass (`fingerprint`), the
+method, k and the seed, so an edited maze file never reuses a stale fit. Only the methods `cigan.names` marks
+cacheable are kept (K-means, temporal K-means: they encode by the nearest centroid); spectral keeps a neighbour
+classifier and is refitted.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import os
@@ -22,10 +24,14 @@ from cigan.io import write_atomic
 from cigan.names import CACHEABLE
 from cigan.planning import TransitionGraph
 
-VERSION = 1
+VERSION = 2
+"""2: the fingerprint covers every field of the domain's dataclass (1 listed 13 by hand)."""
 DEFAULT_DIR = Path(os.environ.get("CIGAN_CACHE", Path.home() / ".cache" / "cigan")) / "explorer"
 SHIPPED = ASSETS / "baselines"
 """Read-only fits shipped with the repository (written by `python -m explorer.fitcache`), tried after the cache."""
+
+__all__ = ["CACHEABLE", "DEFAULT_DIR", "SHIPPED", "fingerprint", "load", "load_sample", "make", "save",
+           "save_sample"]
 
 
 def make(domain: PlanarDomain, method: str, n_clusters: int, seed: int) -> Abstraction:
@@ -38,14 +44,27 @@ def make(domain: PlanarDomain, method: str, n_clusters: int, seed: int) -> Abstr
 
 
 def fingerprint(domain: PlanarDomain) -> str:
-    parts = [VERSION, domain.name, domain.wall_rects.round(9).tolist(), domain.step_std, domain.k_range,
-             domain.n_trajectories, domain.trajectory_length, domain.key_scale,
-             None if domain.door is None else domain.door.rect, None if domain.key is None else
-             (domain.key.x, domain.key.y, domain.key.radius), [w.rect for w in domain.start_regions],
-             domain.start_region_fraction, domain.max_tries]
-    if not domain.has_oracle:  # recorded data: the fit depends on the episodes themselves
-        parts.append(domain.digest)
-    return hashlib.sha1(repr(parts).encode()).hexdigest()[:16]
+    """A digest of every field of the domain's dataclass (nested dataclasses such as walls field by field,
+    arrays such as recorded walks by their bytes), so that any change to what generates the data gives a new
+    key. A field marked `metadata={"fingerprint": False}` (the description) is left out."""
+    return hashlib.sha1(repr([VERSION, type(domain).__name__, _canonical(domain)]).encode()).hexdigest()[:16]
+
+
+def _canonical(value):
+    """`value` as plain, repr-stable Python: dataclasses as {field: value}, arrays as their digest."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.metadata.get("fingerprint", True)}
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        return ("array", a.shape, str(a.dtype), hashlib.sha256(a.tobytes()).hexdigest())
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, (np.generic,)):
+        return value.item()
+    return value
 
 
 def _path(cache_dir: Path, domain: PlanarDomain, method: str, k: int, seed: int) -> Path:

@@ -1,5 +1,5 @@
 """`cigan.names` is the one list of each set of names; `TrainConfig` checks itself against its `Literal`s and
-ranges when made."""
+ranges when made; the explorer's fit cache keys on every field of the domain."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import typing
 import pytest
 
 from cigan import names
+from cigan.domains import PlanarDomain, make_domain
 from cigan.errors import CiganError
 from cigan.model.config import ConfigError, TrainConfig, field_kind
 
@@ -100,3 +101,37 @@ def test_the_cli_says_a_bad_choice_in_one_line(capsys, tmp_path):
     assert main(["train", "--domain", "tunnels", "--out", str(tmp_path / "o"), "--temperature", "-1"]) == 2
     assert capsys.readouterr().err == "error: --temperature must be > 0, got -1.0\n"
     assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------------- the fit cache's fingerprint
+def test_the_fingerprint_covers_every_field_of_the_domain():
+    from explorer.fitcache import fingerprint
+
+    tunnels = make_domain("tunnels")
+    values = {f.name: getattr(tunnels, f.name) for f in dataclasses.fields(tunnels)}
+
+    @dataclasses.dataclass
+    class WithExtra(PlanarDomain):
+        extra: int = 0
+
+    base = fingerprint(tunnels)
+    assert fingerprint(make_domain("tunnels")) == base  # stable
+    assert fingerprint(dataclasses.replace(tunnels, description="other words")) == base  # not data
+    for name, value in (("step_std", tunnels.step_std * 2), ("max_tries", 7), ("n_trajectories", 999)):
+        assert fingerprint(dataclasses.replace(tunnels, **{name: value})) != base, name
+    moved = [dataclasses.replace(tunnels.walls[0], xmin=tunnels.walls[0].xmin + 1e-6), *tunnels.walls[1:]]
+    assert fingerprint(dataclasses.replace(tunnels, walls=moved)) != base  # nested dataclasses, field by field
+    extra = WithExtra(**values)
+    assert fingerprint(extra) != base  # a new field (and the class) enters the key
+    assert fingerprint(WithExtra(**values, extra=1)) != fingerprint(extra)
+
+
+def test_the_fingerprint_of_recorded_data_covers_its_episodes():
+    import numpy as np
+
+    from explorer.fitcache import _canonical
+
+    a = np.arange(6.0).reshape(2, 3)
+    b = a.copy()
+    b[1, 2] += 1e-9
+    assert _canonical(a) == _canonical(a.copy()) and _canonical(a) != _canonical(b)

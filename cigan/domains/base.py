@@ -83,7 +83,8 @@ class PlanarDomain:
     start_region_fraction: float = 0.0
     max_tries: int = 20
     """A step that hits a wall is resampled up to this many times; then the walker stays put."""
-    description: str = ""
+    description: str = field(default="", metadata={"fingerprint": False})
+    """In words, for people; it changes no data (so the explorer's fit cache ignores it)."""
 
     # ------------------------------------------------------------------ geometry
     @property
