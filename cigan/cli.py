@@ -185,8 +185,8 @@ class Plan:
 
     def run(self) -> None:
         from cigan.data import Dataset
-        from cigan.evaluation import evaluation_set, method_options, method_spec
-        from cigan.evaluation.metrics import score
+        from cigan.evaluation import method_options, method_spec
+        from cigan.evaluation.selection import BestOnDev, dev_feasibility
 
         check_range("--seed", self.seed, 0, MAX_SEED)
         check_range("--n-clusters", self.n_clusters, 1, MAX_CLUSTERS)
@@ -217,9 +217,10 @@ class Plan:
             candidates = [{"n_clusters": self.n_clusters or DEFAULT_DATA_CLUSTERS}]
         models = [spec.make(domain, seed=self.seed, **p, **options).fit(data) for p in candidates]
         if len(models) > 1:
-            dev = evaluation_set(domain, "dev")
-            scores = [score(domain, dev, m.plan_observations(dev.starts, dev.goals))[0]["feasibility"] for m in models]
-            model, params = models[int(np.argmax(scores))], candidates[int(np.argmax(scores))]
+            chooser = BestOnDev()
+            for m, p in zip(models, candidates):
+                chooser.offer((m, p), dev_feasibility(domain, m))
+            model, params = chooser.best
         else:
             model, params = models[0], candidates[0]
         self._report(domain, model, start, goal, params)

@@ -11,6 +11,7 @@ from cigan.domains import PlanarDomain
 from cigan.evaluation.methods import method_options, method_spec
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
+from cigan.evaluation.selection import BestOnDev
 from cigan.evaluation.sweep import FitTask, run_tasks
 
 
@@ -32,7 +33,7 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str
     spec = method_spec(method)
     options = method_options(method, protocol)
     grid = spec.grid if grid is None else grid
-    dev, test = evaluation_set(domain, "dev"), evaluation_set(domain, "test")
+    test = evaluation_set(domain, "test")
     seed_list = list(range(seeds)) if spec.seeded else [0]
     groups = [[s] for s in seed_list]
     if batch_seeds and spec.batched and len(seed_list) > 1:
@@ -50,7 +51,10 @@ def evaluate(domain: PlanarDomain, method: str, seeds: int = 3, *, protocol: str
     dev_sweep = [{"params": p, "dev_feasibility_mean": float(np.mean([dev_scores[s, c] for s in seed_list])),
                   "dev_feasibility_std": float(np.std([dev_scores[s, c] for s in seed_list]))}
                  for c, p in enumerate(grid)]
-    best = int(np.argmax([d["dev_feasibility_mean"] for d in dev_sweep]))  # ties: the first (smallest) wins
+    chooser = BestOnDev()
+    for c, d in enumerate(dev_sweep):
+        chooser.offer(c, d["dev_feasibility_mean"])
+    best = chooser.best  # ties: the first (smallest) candidate
     per_seed = []
     for seed in seed_list:
         model = models[seed, best]

@@ -62,8 +62,7 @@ def _data(domain: str, seed: int):
 def fit_task(task: FitTask) -> list[FitResult]:
     from cigan.domains import make_domain
     from cigan.evaluation.methods import method_spec
-    from cigan.evaluation.metrics import score
-    from cigan.evaluation.pairs import evaluation_set
+    from cigan.evaluation.selection import dev_feasibility
 
     domain = make_domain(task.domain)
     spec = method_spec(task.method)
@@ -76,9 +75,8 @@ def fit_task(task: FitTask) -> list[FitResult]:
     else:
         models[0].fit(datas[0])
         times = [time.perf_counter() - t0]
-    dev = evaluation_set(domain, "dev")
-    return [FitResult(s, task.candidate, m, t, score(domain, dev, m.plan_observations(dev.starts, dev.goals))[0]
-                      ["feasibility"], len(models)) for s, m, t in zip(task.seeds, models, times)]
+    return [FitResult(s, task.candidate, m, t, dev_feasibility(domain, m), len(models))
+            for s, m, t in zip(task.seeds, models, times)]
 
 
 def _ray():
