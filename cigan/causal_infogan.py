@@ -25,7 +25,7 @@ decoded by the generator. Plans always begin at the real start and end at the re
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -39,11 +39,13 @@ from cigan.errors import CiganError
 from cigan.model import checkpoint
 from cigan.model.config import TrainConfig
 from cigan.model.train import CausalInfoGANModel, train
+from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
-from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder, RouteTables
-from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS
+from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
+from cigan.planning.tables import PlanningTables
 from cigan.protocols import PROTOCOLS, check_protocol
+
 RESTART_SEED_STEP = 1000
 """Restart k trains with seed + k · RESTART_SEED_STEP (far from the next seeds of a 5-seed benchmark)."""
 
@@ -72,61 +74,20 @@ def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:
     return float(wrong / len(labels))
 
 
-@dataclass(frozen=True)
-class PlanningTables:
-    """What the data protocol reads, from Q's labels of the training data: the counts of the data graph and the
-    tables of the routes and edges decoders. Stored in the checkpoint beside the weights (`to_arrays`)."""
-
-    pair_counts: np.ndarray
-    """(S, S) training pairs (o, o') by (Q label of o, Q label of o'), pairs that stay in one state included."""
-    routes: RouteTables
-
-    @classmethod
-    def build(cls, model: CausalInfoGANModel, data: Dataset) -> "PlanningTables":
-        n_states = model.latent.num_states
-        lab, lab_next = model.encode_index(data.o), model.encode_index(data.o_next)
-        counts = np.zeros((n_states, n_states))
-        np.add.at(counts, (lab, lab_next), 1.0)
-        labels = model.encode_index(data.observations).reshape(data.trajectories.shape[:2])
-        routes = RouteTables.build(labels, data.trajectories, n_states, pairs=(data.o, data.o_next, lab, lab_next))
-        return cls(counts, routes)
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """Named arrays for the checkpoint: "pair_counts" and "routes.FIELD" (float32, labels int32)."""
-        return {"pair_counts": self.pair_counts.astype(np.float32),
-                **{f"routes.{k}": v for k, v in self.routes.to_arrays().items()}}
-
-    @classmethod
-    def from_arrays(cls, arrays: dict) -> "PlanningTables":
-        """Inverse of `to_arrays`; also reads the layout of checkpoints saved before it (`_from_legacy_arrays`)."""
-        arrays = {k: np.asarray(v) for k, v in arrays.items()}
-        if "routes.walks" not in arrays:
-            return _from_legacy_arrays(arrays)
-        routes = RouteTables.from_arrays({k[len("routes."):]: v for k, v in arrays.items() if k.startswith("routes.")})
-        return cls(arrays["pair_counts"].astype(np.float64), routes)
-
-
-def _from_legacy_arrays(a: dict[str, np.ndarray]) -> PlanningTables:
-    """The first checkpoint layout (the shipped models): the walks flattened as "route_points" with
-    "route_labels" stored as floats and the walk length as "route_length"; "state_counts" unused."""
-    length, d = int(a["route_length"].ravel()[0]), a["route_points"].shape[1]
-    routes = RouteTables(walks=a["route_points"].astype(np.float64).reshape(-1, length, d),
-                         labels=a["route_labels"].astype(np.int64).reshape(-1, length),
-                         **{k: a[k].astype(np.float64) for k in ("state_means", "exits", "entries", "crossings",
-                                                                 "crossing_entries")})
-    return PlanningTables(a["pair_counts"].astype(np.float64), routes)
-
-
 class CausalInfoGAN(Abstraction):
     """Causal InfoGAN: Q's hard labels are the abstract states; Dijkstra plans over them; see the module doc.
+
+    The constructor stores its arguments as given; `fit` (and `load`, `from_model`) checks them, so a bad choice
+    is a CiganError before any training. `with_params` re-plans a trained model with other `PLAN_PARAMS`.
 
     Args:
         domain: the planar domain.
         seed: training seed (TrainConfig.seed).
         protocol: "data" (default) or "imagined"; sets `graph` and `decoder` when they are not given
             (`protocol_options`).
-        graph: "data" or "model" (see the module docstring); None: the protocol's.
-        decoder: "routes", "edges", "generator" or "sequential"; None: the protocol's.
+        graph: "data", "model" or "hallucinated" (see the module docstring); None: the protocol's
+            (`planning_graph` is the one in use).
+        decoder: "routes", "edges", "generator" or "sequential"; None: the protocol's (`planning_decoder`).
         route_radius: decoder "routes": links between observations closer than this (`cigan.planning.routes`).
         epsilon: edge threshold ε on P(s'|s) (data graph) or T(s'|s) (model graph); e⁻³ ≈ 0.05 as the authors.
         count_self: data graph — count pairs that stay in one state (see TransitionGraph.from_labels).
@@ -143,17 +104,19 @@ class CausalInfoGAN(Abstraction):
         **config: any TrainConfig field (latent, iterations, lr_g, ...).
     """
 
-    def __init__(self, domain: PlanarDomain, *, seed: int = 0, protocol: str = "data", graph: str | None = None,
-                 decoder: str | None = None, epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32,
+    PLAN_PARAMS = ("protocol", "graph", "decoder", "epsilon", "count_self", "n_samples", "n_interp", "route_radius")
+    FAMILY = "generative"
+
+    def __init__(self, domain: PlanarDomain, *, seed: int = 0, protocol: Protocol = "data", graph: Graph | None = None,
+                 decoder: Decoder | None = None, epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32,
                  n_interp: int = 10, route_radius: float = ROUTE_RADIUS, restarts: int = 1,
                  restart_target: float = 0.99, progress: bool = True, log_dir: str | Path | None = None,
                  **config) -> None:
-        defaults = protocol_options(protocol)
         self.domain = domain
         self.seed = seed
         self.protocol = protocol
-        self.graph = defaults["graph"] if graph is None else graph
-        self.decoder = defaults["decoder"] if decoder is None else decoder
+        self.graph = graph
+        self.decoder = decoder
         self.epsilon = epsilon
         self.count_self = count_self
         self.n_samples = n_samples
@@ -161,46 +124,101 @@ class CausalInfoGAN(Abstraction):
         self.route_radius = route_radius
         self.restarts = restarts
         self.restart_target = restart_target
-        self.restart_dev_: list[float] = []
-        """Dev feasibility of each restart, in training order (empty with restarts=1)."""
         self.progress = progress
         self.log_dir = log_dir
         self.config = config
-        if self.graph not in GRAPHS:
-            raise CiganError(f"graph must be one of {', '.join(GRAPHS)}, got {self.graph!r}")
-        if self.decoder not in DECODERS:
-            raise CiganError(f"decoder must be one of {', '.join(DECODERS)}, got {self.decoder!r}")
-        if protocol == "imagined" and (self.graph in DATA_GRAPHS or self.decoder in DATA_DECODERS):
-            raise CiganError(f"protocol 'imagined' plans with the networks only; graph={self.graph!r} / "
-                             f"decoder={self.decoder!r} read the training data (use protocol='data')")
-        if restarts < 1:
-            raise CiganError(f"restarts must be ≥ 1, got {restarts}")
-        if restarts > 1 and not domain.has_oracle:
-            raise CiganError(f"restarts keep the best model on the dev pairs' feasibility, which {domain.name!r} "
-                             "cannot measure (recorded data has no oracle): use 1 restart")
-        if "seed" in config:
-            raise CiganError("give the seed as CausalInfoGAN(seed=...), not inside the training config")
-        self.train_config = TrainConfig(seed=seed, **config).validate()
-        if self.graph == "model" and self.train_config.variant != "causal":
-            hint = "use graph='hallucinated'" if protocol == "imagined" else "use graph='data'"
-            raise CiganError(f"graph='model' needs a transition model; variant {self.train_config.variant!r} "
-                             f"has none ({hint})")
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def planning_graph(self) -> str:
+        """The graph this model plans over: `graph`, else the protocol's (`protocol_options`)."""
+        return protocol_options(self.protocol)["graph"] if self.graph is None else self.graph
+
+    @property
+    def planning_decoder(self) -> str:
+        """The decoder this model decodes with: `decoder`, else the protocol's."""
+        return protocol_options(self.protocol)["decoder"] if self.decoder is None else self.decoder
+
+    @property
+    def can_imagine(self) -> bool:
+        """The trained model has the reachability critic the imagined protocol's hallucinated graph needs."""
+        return self._check_fitted().critic is not None
+
+    @property
+    def train_config(self) -> TrainConfig:
+        """The training config of restart 0: `seed` and the TrainConfig fields given as keywords (checked as it
+        is made, `TrainConfig.validate`)."""
+        return TrainConfig(seed=self.seed, **self.config)
+
+    def get_params(self) -> dict:
+        """The constructor's arguments and every TrainConfig field but the seed (the given ones, else defaults)."""
+        defaults = TrainConfig().to_dict()
+        defaults.pop("seed")
+        return {**super().get_params(), **defaults, **self.config}
+
+    def with_params(self, **changes) -> "CausalInfoGAN":
+        """The same trained model with other planning options (`PLAN_PARAMS`), without retraining; a new protocol
+        brings its own graph and decoder unless they are given too."""
+        if "protocol" in changes and changes["protocol"] != self.protocol:
+            changes = {"graph": None, "decoder": None, **changes}
+        return super().with_params(**changes)
+
+    def _replan(self, params: dict) -> "CausalInfoGAN":
+        new = type(self)(self.domain, **params)
+        new.restart_dev_ = self.restart_dev_
+        return new._attach(self.model_, self.planning_tables_)
+
+    def is_fitted(self) -> bool:
+        return hasattr(self, "model_")
+
+    def _check_params(self) -> None:
+        """CiganError for parameters that cannot go together, naming them (run by fit and by every loader)."""
+        graph, decoder = self.planning_graph, self.planning_decoder  # checks the protocol
+        if graph not in GRAPHS:
+            raise CiganError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+        if decoder not in DECODERS:
+            raise CiganError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
+        if self.protocol == "imagined" and (graph in DATA_GRAPHS or decoder in DATA_DECODERS):
+            raise CiganError(f"protocol 'imagined' plans with the networks only; graph={graph!r} / "
+                             f"decoder={decoder!r} read the training data (use protocol='data')")
+        if self.restarts < 1:
+            raise CiganError(f"restarts must be ≥ 1, got {self.restarts}")
+        if self.restarts > 1 and not self.domain.has_oracle:
+            raise CiganError(f"restarts keep the best model on the dev pairs' feasibility, which "
+                             f"{self.domain.name!r} cannot measure (recorded data has no oracle): use 1 restart")
+        variant = self.train_config.variant  # checks every TrainConfig field
+        if graph == "model" and variant != "causal":
+            hint = "use graph='hallucinated'" if self.protocol == "imagined" else "use graph='data'"
+            raise CiganError(f"graph='model' needs a transition model; variant {variant!r} has none ({hint})")
 
     @property
     def planning_options(self) -> dict:
-        """The options that only change how a trained model plans (what `with_options` and `save` carry)."""
-        return {"protocol": self.protocol, "graph": self.graph, "decoder": self.decoder, "epsilon": self.epsilon,
-                "count_self": self.count_self, "n_samples": self.n_samples, "n_interp": self.n_interp,
-                "route_radius": self.route_radius}
+        """The `PLAN_PARAMS` with graph and decoder resolved (`planning_graph`, `planning_decoder`): what `save`
+        stores, so that a checkpoint plans the same whatever the protocol's defaults become."""
+        options = {k: getattr(self, k) for k in self.PLAN_PARAMS}
+        return {**options, "graph": self.planning_graph, "decoder": self.planning_decoder}
 
     @property
     def tables_(self) -> dict[str, np.ndarray]:
         """The planning tables' arrays by field name ("pair_counts", "state_means", ...), for readers that take a
-        mapping (the explorer's state centres); the typed tables are `planning_tables_`."""
+        mapping; the typed tables are `planning_tables_`."""
         t = self.planning_tables_
         if t is None:
             return {}
         return {"pair_counts": t.pair_counts, **{k: getattr(t.routes, k) for k in t.routes.__dataclass_fields__}}
+
+    # ------------------------------------------------------------------ capabilities
+    def transition_graph(self) -> TransitionGraph | None:
+        """The Q-label data graph or T's graph; None for the hallucinated graph and the continuous latent."""
+        return self.graph_
+
+    def state_centres(self) -> np.ndarray | None:
+        """The mean of the training observations of each state (the planning tables'), or None without tables."""
+        return None if self.planning_tables_ is None else self.planning_tables_.routes.state_means
+
+    def embedding(self, obs: np.ndarray) -> np.ndarray:
+        """Q's posterior parameters of the observations (`CausalInfoGANModel.posterior_params`)."""
+        return np.asarray(self._check_fitted().posterior_params(np.asarray(obs, dtype=np.float64)), dtype=np.float64)
 
     # ------------------------------------------------------------------ fitting
     def fit(self, data: Dataset, *, callback=None, state_dir: str | Path | None = None,
@@ -210,7 +228,8 @@ class CausalInfoGAN(Abstraction):
         `restarts` > 1, the best of the restarts on the dev pairs (see the class doc). `state_dir`: a folder for
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
         continues where one was killed."""
-        self.restart_dev_, self._best = [], None
+        self._check_params()
+        self._start_restarts()
         for k in range(self.restarts):
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
@@ -230,7 +249,8 @@ class CausalInfoGAN(Abstraction):
         if any(a.domain.name != abstractions[0].domain.name for a in abstractions):
             raise CiganError("fit_together: every model must be of the same domain")
         for a in abstractions:
-            a.restart_dev_, a._best = [], None
+            a._check_params()
+            a._start_restarts()
         todo = list(range(len(abstractions)))
         for k in range(max(a.restarts for a in abstractions)):
             todo = [i for i in todo if k < abstractions[i].restarts]
@@ -244,66 +264,63 @@ class CausalInfoGAN(Abstraction):
     def _restart_config(self, k: int) -> TrainConfig:
         return replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
 
+    def _start_restarts(self) -> None:
+        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
+
+        self._restarts = BestOnDev(self.restart_target)
+
     def _keep_restart(self, model: CausalInfoGANModel, data: Dataset) -> bool:
         """Score a trained restart on dev and keep it if it is the best so far; True when no further restart is
         needed (one restart only, or this one reached `restart_target`)."""
         self._attach(model, self._tables(model, data))
-        if self.restarts == 1:
-            self._best = (None, model, self.planning_tables_)
+        if self.restarts == 1:  # nothing to choose: no dev score is spent
+            self._restarts.best = (model, self.planning_tables_)
             return True
-        feasibility = self.dev_feasibility()
-        self.restart_dev_.append(feasibility)
-        if self._best is None or feasibility > self._best[0]:
-            self._best = (feasibility, model, self.planning_tables_)
-        return feasibility >= self.restart_target
+        return self._restarts.offer((model, self.planning_tables_), self.dev_feasibility())
 
     def _finish_restarts(self) -> "CausalInfoGAN":
         """Attach the best restart (unless it is the one attached last)."""
-        _, model, tables = self._best
-        del self._best
+        chooser = self._restarts
+        del self._restarts
+        self.restart_dev_ = chooser.scores
+        """Dev feasibility of each restart, in training order (empty with restarts=1)."""
+        model, tables = chooser.best
         return self if model is self.model_ else self._attach(model, tables)
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
-        from cigan.evaluation.metrics import score
-        from cigan.evaluation.pairs import evaluation_set
+        from cigan.evaluation.selection import dev_feasibility
 
-        dev = evaluation_set(self.domain, "dev")
-        return score(self.domain, dev, self.plan_observations(dev.starts, dev.goals))[0]["feasibility"]
+        return dev_feasibility(self.domain, self)
 
     @classmethod
     def from_model(cls, domain: PlanarDomain, model: CausalInfoGANModel, data: Dataset, **options) -> "CausalInfoGAN":
         """Wrap an already trained model; `data` gives the planning tables (labels of the training pairs)."""
         self = cls(domain, seed=model.config.seed, **options, **_config_kwargs(model.config))
+        self._check_params()  # before the tables are built (a second on the full data)
         return self._attach(model, self._tables(model, data))
-
-    def with_options(self, **options) -> "CausalInfoGAN":
-        """The same trained model with other planning options (protocol, graph, decoder, epsilon, ...), without
-        retraining. A new protocol brings its own graph and decoder unless they are given too."""
-        model = self._check_fitted()
-        planning = _override(self.planning_options, options)
-        planning = {"restarts": self.restarts, "restart_target": self.restart_target, "progress": self.progress,
-                    "log_dir": self.log_dir, **planning}
-        new = type(self)(self.domain, seed=self.seed, **planning, **self.config)
-        return new._attach(model, self.planning_tables_)
 
     @staticmethod
     def _tables(model: CausalInfoGANModel, data: Dataset) -> PlanningTables | None:
         return PlanningTables.build(model, data) if model.latent.discrete else None
 
     def _attach(self, model: CausalInfoGANModel, tables: PlanningTables | None) -> "CausalInfoGAN":
+        self._check_params()
         self.model_ = model
+        if not hasattr(self, "restart_dev_"):
+            self.restart_dev_: list[float] = []
         self.planning_tables_ = tables
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
                                                                  missing=self._imagine_state)
         self.graph_ = None
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
-        if self.graph == "hallucinated":
+        graph = self.planning_graph
+        if graph == "hallucinated":
             if model.critic is None:
                 raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
                                  "without one (critic_iterations=0): retrain, or use protocol='data'")
         elif model.latent.discrete:
-            if self.graph == "data":
+            if graph == "data":
                 if tables is None:
                     raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint "
                                      "saved with them)")
@@ -346,13 +363,15 @@ class CausalInfoGAN(Abstraction):
         domain.check_checkpoint_meta(model.meta, repr(str(directory)))
         planning = _override({"protocol": "data", **model.meta.get("planning", {})}, options)
         self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
+        self._check_params()
         tables = None
         if model.latent.discrete and model.extras:
             try:
                 tables = PlanningTables.from_arrays({k: v.numpy() for k, v in model.extras.items()})
             except KeyError as e:
                 raise CiganError(f"checkpoint {str(directory)!r} has incomplete planning tables ({e})") from None
-        if model.latent.discrete and tables is None and (self.graph in DATA_GRAPHS or self.decoder in DATA_DECODERS):
+        if model.latent.discrete and tables is None and (self.planning_graph in DATA_GRAPHS
+                                                      or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
         return self._attach(model, tables)
 
@@ -369,7 +388,7 @@ class CausalInfoGAN(Abstraction):
         """Abstract plans. With graph="hallucinated" there is no abstract search: each plan is just [start, goal]
         and `decode` finds the route among G's samples (its waypoints are the plan)."""
         model = self._check_fitted()
-        if self.graph == "hallucinated":
+        if self.planning_graph == "hallucinated":
             return [[a, b] for a, b in zip(np.asarray(s_start).tolist(), np.asarray(s_goal).tolist())]
         if model.latent.discrete:
             return self.graph_.shortest_paths(s_start, s_goal)
@@ -380,15 +399,15 @@ class CausalInfoGAN(Abstraction):
     def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
         model = self._check_fitted()
         starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
-        if self.graph == "hallucinated":
+        if self.planning_graph == "hallucinated":
             todo = [i for i, p in enumerate(paths) if p is not None]
             found = self.hallucinated().plan(starts[todo], goals[todo]) if todo else []
             out = [None] * len(paths)
             for i, plan in zip(todo, found):
                 out[i] = plan
             return out
-        if model.latent.discrete and self.decoder in DATA_DECODERS and self.routes_ is None:
-            raise CiganError(f"decoder={self.decoder!r} needs the planning tables (fit, from_model, or a "
+        if model.latent.discrete and self.planning_decoder in DATA_DECODERS and self.routes_ is None:
+            raise CiganError(f"decoder={self.planning_decoder!r} needs the planning tables (fit, from_model, or a "
                              "checkpoint saved with them)")
         gen = torch.Generator().manual_seed(self.seed + 2)  # decoding is deterministic for a given model
         out: list[np.ndarray | None] = []
@@ -396,11 +415,11 @@ class CausalInfoGAN(Abstraction):
             if p is None:
                 out.append(None)
                 continue
-            if model.latent.discrete and self.decoder == "routes":
+            if model.latent.discrete and self.planning_decoder == "routes":
                 mid = self.routes_.waypoints(list(p), starts[i], goals[i])
             elif model.latent.discrete and len(p) == 1:
                 mid = np.zeros((0, model.obs_dim))
-            elif model.latent.discrete and self.decoder == "edges":
+            elif model.latent.discrete and self.planning_decoder == "edges":
                 mid = self.routes_.edge_points(list(p))
             else:
                 codes = (model.latent.state_codes()[list(p)] if model.latent.discrete
@@ -429,7 +448,7 @@ class CausalInfoGAN(Abstraction):
         k, m = self.n_samples, codes.shape[0]
         z = model.noise(k, gen)  # one z per candidate plan, fixed along it
         c = codes.to(z.dtype)
-        if self.decoder == "sequential":
+        if self.planning_decoder == "sequential":
             obs = [G.first(z, c[0].expand(k, -1), c[1].expand(k, -1))]
             for j in range(m - 1):
                 obs.append(G.step(z, obs[-1], c[j].expand(k, -1), c[j + 1].expand(k, -1)))

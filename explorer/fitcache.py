@@ -1,7 +1,7 @@
 """A disk cache of fitted centroid baselines, so the explorer opens at once after the first launch.
 
 K-means with k = 256 takes ~11 s to fit on two cores; what it learns is only the centroids and the transition
-matrix, stored here as `.npz` (numpy arrays, no pickle) under `~/.cache/cigan/explorer`
+matrix (`Abstraction.fitted_state`), stored here as `.npz` (numpy arrays, no pickle) under `~/.cache/cigan/explorer`
 (or $CIGAN_CACHE). The key holds a fingerprint of every field of the domain's dataclass (`fingerprint`), the
 method, k and the seed, so an edited maze file never reuses a stale fit. Only the methods `cigan.names` marks
 cacheable are kept (K-means, temporal K-means: they encode by the nearest centroid); spectral keeps a neighbour
@@ -22,7 +22,6 @@ from cigan.abstraction import Abstraction
 from cigan.domains import ASSETS, PlanarDomain
 from cigan.io import write_atomic
 from cigan.names import CACHEABLE
-from cigan.planning import TransitionGraph
 
 VERSION = 2
 """2: the fingerprint covers every field of the domain's dataclass (1 listed 13 by hand)."""
@@ -81,21 +80,20 @@ def load(cache_dir: Path | None, domain: PlanarDomain, method: str, k: int, seed
             centroids, transition, epsilon = f["centroids"], f["transition"], float(f["epsilon"])
     except (OSError, KeyError, ValueError):
         return None
-    model = make(domain, method, k, seed)
-    model.centroids_ = centroids.astype(np.float64)
-    model.graph_ = TransitionGraph(transition, epsilon)
-    return model
+    template = make(domain, method, k, seed)
+    return template.from_fitted_state(domain, {"centroids": centroids, "transition": transition,
+                                               "epsilon": np.float64(epsilon)}, **template.get_params())
 
 
 def save(cache_dir: Path | None, domain: PlanarDomain, method: str, k: int, seed: int, model: Abstraction) -> None:
     """Best effort: a read-only home folder only costs the next launch a refit."""
-    if cache_dir is None or method not in CACHEABLE:
+    state = None if cache_dir is None or method not in CACHEABLE else model.fitted_state()
+    if state is None:
         return
     try:
         cache_dir.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
-        np.savez_compressed(buf, centroids=model.centroids_, transition=model.graph_.transition,
-                            epsilon=np.float64(model.graph_.epsilon))  # mostly-zero transitions: ~20× smaller
+        np.savez_compressed(buf, **state)  # mostly-zero transitions: ~20× smaller
         write_atomic(_path(cache_dir, domain, method, k, seed), buf.getvalue())
     except OSError:
         pass

@@ -26,8 +26,8 @@ class Edges:
 
 
 def transition_graph(model: Abstraction) -> TransitionGraph | None:
-    g = getattr(model, "graph_", None)
-    return g if isinstance(g, TransitionGraph) else None
+    """The graph over abstract states the model plans on (`Abstraction.transition_graph`), or None."""
+    return model.transition_graph()
 
 
 def is_discrete(model: Abstraction) -> bool:
@@ -66,12 +66,9 @@ def state_centres(model: Abstraction, obs: np.ndarray) -> np.ndarray:
     """(K, obs_dim) where each abstract state sits: the centroids of a cluster baseline, the state means of a
     Causal InfoGAN, else the mean of the observations (`obs`) it encodes; NaN rows for empty states."""
     k = n_states(model)
-    centroids = getattr(model, "centroids_", None)
-    if centroids is not None and len(centroids) == k:
-        return np.asarray(centroids, dtype=np.float64)
-    tables = getattr(model, "tables_", None) or {}
-    if "state_means" in tables and len(tables["state_means"]) == k:
-        return np.asarray(tables["state_means"], dtype=np.float64)
+    centres = model.state_centres()
+    if centres is not None and len(centres) == k:
+        return np.asarray(centres, dtype=np.float64)
     obs = np.asarray(obs, dtype=np.float64)
     labels = np.asarray(model.encode(obs)).astype(int)
     sums = np.zeros((k, obs.shape[1]))

@@ -1,7 +1,7 @@
 """The latent view's data: a 3D PCA projection of an embedding of encoded data points, and one node per
 abstract state (the mean projection of the points it encodes).
 
-Embedding, by what the model exposes:
+Embedding, by what the model exposes (`Abstraction.embedding`):
   * Causal InfoGAN: the posterior Q's parameters for each observation (bit logits, state logits or the code mean);
   * centroid baselines: soft assignments exp(-d²/2σ²) to every centroid (σ = median nearest-centroid distance),
     so points of neighbouring clusters sit near each other;
@@ -22,15 +22,9 @@ from explorer.graph import n_states
 
 def embed(model: Abstraction, obs: np.ndarray) -> np.ndarray:
     obs = np.asarray(obs, dtype=np.float64)
-    inner = getattr(model, "model_", None)
-    if inner is not None and hasattr(inner, "posterior_params"):
-        return np.asarray(inner.posterior_params(obs), dtype=np.float64)
-    centroids = getattr(model, "centroids_", None)
-    if centroids is not None:
-        d2 = ((obs[:, None, :] - np.asarray(centroids)[None, :, :obs.shape[1]]) ** 2).sum(-1)
-        sigma2 = max(float(np.median(d2.min(axis=1))), 1e-6)
-        w = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * sigma2))
-        return w / w.sum(axis=1, keepdims=True)
+    coords = model.embedding(obs)  # Q's posterior; a cluster baseline's soft memberships
+    if coords is not None:
+        return coords
     states = np.asarray(model.encode(obs))
     if states.ndim == 2:
         return states.astype(np.float64)

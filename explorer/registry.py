@@ -15,7 +15,7 @@ changes another's model.
 
 Planning protocols (`cigan.protocols`, the panel's "Planning protocol"): `planner(domain, method, model, protocol)`
 is the model each method plans with under a protocol, as `cigan.evaluation.methods.method_options` defines them —
-Causal InfoGAN `with_options(protocol=...)` ("imagined": through the observations G hallucinates, hops accepted by
+Causal InfoGAN `with_params(protocol=...)` ("imagined": through the observations G hallucinates, hops accepted by
 its critic; the graph is built in the background, a few seconds), the clustering baselines by their decoder
 ("imagined": centroids, "data": routes through their labels of the training walks), the replay graph in "data"
 only. A planner that cannot exist (no critic, the replay graph imagined) is a failed future with a sentence for
@@ -28,7 +28,6 @@ can only open what the server itself listed (see explorer.security).
 
 from __future__ import annotations
 
-import copy
 import json
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -42,7 +41,6 @@ from cigan.data import Dataset
 from cigan.domains import ASSETS, PAPER_DOMAINS, PlanarDomain, make_domain
 from cigan.errors import CiganError
 from cigan.names import BASELINES, CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, METHODS, SAMPLING_DECODERS
-from cigan.planning import TransitionGraph
 from cigan.protocols import check_protocol
 from explorer import fitcache
 from explorer.scores import REPO, Score, load_scores
@@ -244,38 +242,32 @@ class ModelRegistry:
         return self.request(domain_name, method).result(timeout)
 
     def with_epsilon(self, model: Abstraction, domain_name: str, method: str, epsilon: float) -> Abstraction:
-        """The model planning with edges P > epsilon: a shallow copy with its own graph (the shared one untouched)."""
-        graph = getattr(model, "graph_", None)
-        if not isinstance(graph, TransitionGraph) or abs(graph.epsilon - epsilon) < 1e-12:
+        """The model planning with edges P > epsilon (`with_params`: its own graph, the shared one untouched)."""
+        graph = model.transition_graph()
+        if graph is None or "epsilon" not in model.PLAN_PARAMS or abs(graph.epsilon - epsilon) < 1e-12:
             return model
-        key = ("eps", domain_name, method, getattr(model, "decoder", None), round(float(epsilon), 6))
-
-        def make() -> Abstraction:
-            clone = copy.copy(model)
-            clone.graph_ = TransitionGraph(graph.transition, float(epsilon))
-            clone.epsilon = float(epsilon)
-            return clone
-        return self._variant(key, model, make)
+        key = ("eps", domain_name, method, model.planning_decoder, round(float(epsilon), 6))
+        return self._variant(key, model, lambda: model.with_params(epsilon=float(epsilon)))
 
     def with_planning(self, model: Abstraction, domain_name: str, method: str, *, epsilon: float | None = None,
                       decoder: str | None = None, n_samples: int | None = None) -> Abstraction:
         """A Causal InfoGAN with other planning options (ε, decoder, best-of-K `n_samples`), sharing the trained
-        network and tables (`CausalInfoGAN.with_options`); other models get only ε (`with_epsilon`).
+        network and tables (`with_params`); other models get only ε (`with_epsilon`).
         None keeps the model's own value; K matters only for the sampling decoders (generator, sequential)."""
-        if not callable(getattr(model, "with_options", None)):
+        if model.FAMILY != "generative":
             return model if epsilon is None else self.with_epsilon(model, domain_name, method, epsilon)
         options = {}
         if epsilon is not None and abs(float(epsilon) - float(model.epsilon)) > 1e-12:
             options["epsilon"] = round(float(epsilon), 6)
-        if decoder is not None and decoder != model.decoder:
+        if decoder is not None and decoder != model.planning_decoder:
             options["decoder"] = decoder
-        sampling = options.get("decoder", model.decoder) in SAMPLING_DECODERS
+        sampling = options.get("decoder", model.planning_decoder) in SAMPLING_DECODERS
         if sampling and n_samples is not None and int(n_samples) != int(model.n_samples):
             options["n_samples"] = int(n_samples)
         if not options:
             return model
         key = ("planning", domain_name, method, tuple(sorted(options.items())))
-        return self._variant(key, model, lambda: model.with_options(**options))
+        return self._variant(key, model, lambda: model.with_params(**options))
 
     # ------------------------------------------------------------------ planning protocols
     def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, *, start: bool = True
@@ -305,23 +297,23 @@ class ModelRegistry:
                       ) -> Future | None:
         if method in DATA_REFERENCES:
             return _done(model) if protocol == "data" else _failed(CiganError(REPLAY_DATA_ONLY))
-        if callable(getattr(model, "with_options", None)):  # Causal InfoGAN
+        if model.FAMILY == "generative":
             if protocol == "data":
                 try:
-                    return _done(model if model.protocol == "data" else model.with_options(protocol="data"))
+                    return _done(model if model.protocol == "data" else model.with_params(protocol="data"))
                 except CiganError as e:
                     return _failed(e)
-            if getattr(getattr(model, "model_", None), "critic", None) is None:
+            if not model.can_imagine:
                 return _failed(CiganError(NO_CRITIC))
             return self._pool.submit(self._imagined, model) if start else None
         decoder = CLUSTER_DECODER_BY_PROTOCOL[protocol]
-        if getattr(model, "decoder", None) == decoder and (decoder != "routes" or model.routes_ is not None):
+        if model.planning_decoder == decoder:
             return _done(model)
         return self._pool.submit(self._with_decoder, domain_name, method, model, decoder) if start else None
 
     def _imagined(self, model: Abstraction) -> Abstraction:
         """Causal InfoGAN in the imagined protocol, its hallucinated graph built (G's samples, critic-scored hops)."""
-        variant = model.with_options(protocol="imagined")
+        variant = model.with_params(protocol="imagined")
         if self.imagined_options:
             from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 
@@ -332,29 +324,11 @@ class ModelRegistry:
         return variant
 
     def _with_decoder(self, domain_name: str, method: str, model: Abstraction, decoder: str) -> Abstraction:
-        """A clustering baseline decoding by `decoder`: a shallow copy; for "routes", with the routes decoder over
-        its labels of the training walks, as `fit(decoder="routes")` builds it. K-means and spectral label every
-        training observation by `encode` at fit time, so their labels are rebuilt from the fitted model; temporal
-        K-means labels them by their window, which a cached fit does not keep, so it is refitted (same seed, same
-        data: the same centroids)."""
-        clone = copy.copy(model)
-        clone.decoder = decoder
-        if decoder != "routes" or getattr(model, "routes_", None) is not None:
-            return clone
-        data = self.dataset(domain_name)
-        if method == "temporal-kmeans":
-            refit = fitcache.make(self.domain(domain_name), method, len(model.centroids_), self.seed)
-            refit.decoder = "routes"
-            return refit.fit(data)
-        from cigan.planning.routes import RoutesDecoder
-
-        labels = model._observation_labels(data)
-        i, t, t_next = data.index.T
-        clone.routes_ = RoutesDecoder.from_walks(labels, data.trajectories, len(model.centroids_),
-                                                 model.route_radius, pairs=(data.o, data.o_next, labels[i, t],
-                                                                            labels[i, t_next]),
-                                                 missing=model._centroid)
-        return clone
+        """A clustering baseline decoding by `decoder`: for "routes", with the routes decoder over its labels of
+        the domain's training walks (`ClusterAbstraction.with_routes`, as `fit(decoder="routes")` builds it)."""
+        if decoder == "routes":
+            return model.with_routes(self.dataset(domain_name))
+        return model.with_params(decoder=decoder)
 
     def _variant(self, key: tuple, source: Abstraction, make) -> Abstraction:
         """Cached derived model; rebuilt when `source` is another object than the one it was made from (a

@@ -118,7 +118,7 @@ class ClientView:
 
     def _is_generative(self, i: int) -> bool:
         v = self.views[i]
-        return v is not None and callable(getattr(v.model, "with_options", None))
+        return v is not None and v.model.FAMILY == "generative"
 
     def _imagines(self, i: int) -> bool:
         """Map i shows a Causal InfoGAN under the imagined protocol (it plans through hallucinated observations)."""
@@ -145,10 +145,11 @@ class ClientView:
         if m is None and self._is_generative(i):
             return f"{s.protocol} protocol"
         if self._is_generative(i):
-            k = f", best of {m.n_samples} noise samples by D's score" if m.decoder in SAMPLING_DECODERS else ""
-            return f"data protocol: Q-label data graph, decoder: {m.decoder}{k}"
+            decoder = m.planning_decoder
+            k = f", best of {m.n_samples} noise samples by D's score" if decoder in SAMPLING_DECODERS else ""
+            return f"data protocol: Q-label data graph, decoder: {decoder}{k}"
         how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
-        decoder = getattr(m, "decoder", "") if m is not None else CLUSTER_DECODER_BY_PROTOCOL.get(s.protocol, "")
+        decoder = (m.planning_decoder or "") if m is not None else CLUSTER_DECODER_BY_PROTOCOL.get(s.protocol, "")
         return f"{s.protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
 
     def _source(self, i: int) -> str:
@@ -156,7 +157,7 @@ class ClientView:
         if self._imagines(i):
             return "imagined (generated waypoints)"
         m = self._model(i)
-        decoder = getattr(m, "decoder", None)
+        decoder = None if m is None else m.planning_decoder
         if self.state.methods[i] in DATA_REFERENCES:
             return "data (training observations)"
         if decoder in SAMPLING_DECODERS:

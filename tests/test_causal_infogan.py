@@ -52,7 +52,7 @@ def test_plans_begin_at_start_and_end_at_goal(fitted, queries):
     starts, goals = queries
     for graph in ("data", "model"):
         for decoder in ("edges", "generator", "sequential") if graph == "data" else ("edges",):
-            a = fitted.with_options(graph=graph, decoder=decoder, n_samples=8)
+            a = fitted.with_params(graph=graph, decoder=decoder, n_samples=8)
             for s, g, p in zip(starts, goals, a.plan_observations(starts, goals)):
                 if p is not None:
                     assert p.shape[1] == 2 and np.allclose(p[0], s) and np.allclose(p[-1], g)
@@ -128,9 +128,9 @@ def test_onehot_and_continuous_variants_run(domain, data, queries):
         assert len(plans) == 5
 
 
-def test_model_graph_needs_a_transition_model(domain):
+def test_model_graph_needs_a_transition_model(domain, data):
     with pytest.raises(CiganError, match="transition model"):
-        CausalInfoGAN(domain, variant="infogan", graph="model")
+        CausalInfoGAN(domain, variant="infogan", graph="model").fit(data)  # refused before any training
 
 
 def test_straddling_share_and_registry():
@@ -176,34 +176,35 @@ def test_restarts_keep_the_best_on_dev(domain, data):
     assert model.dev_feasibility() == pytest.approx(max(model.restart_dev_))
     assert model.model_.config.seed in (0, 1000)
     with pytest.raises(CiganError, match="restarts"):
-        CausalInfoGAN(domain, restarts=0)
+        CausalInfoGAN(domain, restarts=0).fit(data)
 
 
-def test_the_protocol_sets_the_default_graph_and_decoder(domain):
+def test_the_protocol_sets_the_default_graph_and_decoder(domain, data):
     data_model = CausalInfoGAN(domain, progress=False)
-    assert (data_model.protocol, data_model.graph, data_model.decoder) == ("data", "data", "routes")
+    assert (data_model.protocol, data_model.planning_graph, data_model.planning_decoder) == ("data", "data", "routes")
+    assert (data_model.graph, data_model.decoder) == (None, None)  # stored as given
     imagined = CausalInfoGAN(domain, protocol="imagined", progress=False)
-    assert (imagined.graph, imagined.decoder) == ("hallucinated", "generator")
-    assert CausalInfoGAN(domain, protocol="imagined", decoder="sequential").decoder == "sequential"
+    assert (imagined.planning_graph, imagined.planning_decoder) == ("hallucinated", "generator")
+    assert CausalInfoGAN(domain, protocol="imagined", decoder="sequential").planning_decoder == "sequential"
     for reads_data in ({"decoder": "routes"}, {"decoder": "edges"}, {"graph": "data"}):
         with pytest.raises(CiganError, match="imagined"):
-            CausalInfoGAN(domain, protocol="imagined", **reads_data)
+            CausalInfoGAN(domain, protocol="imagined", **reads_data).fit(data)
     with pytest.raises(CiganError, match="transition model"):  # T's graph needs a T; the hallucinated one does not
-        CausalInfoGAN(domain, protocol="imagined", graph="model", variant="infogan")
-    assert CausalInfoGAN(domain, protocol="imagined", variant="infogan").graph == "hallucinated"
+        CausalInfoGAN(domain, protocol="imagined", graph="model", variant="infogan").fit(data)
+    assert CausalInfoGAN(domain, protocol="imagined", variant="infogan").planning_graph == "hallucinated"
     with pytest.raises(CiganError, match="protocol"):
-        CausalInfoGAN(domain, protocol="dreamt")
+        CausalInfoGAN(domain, protocol="dreamt").fit(data)
 
 
 def test_a_new_protocol_brings_its_own_graph_and_decoder(fitted, queries, tmp_path, domain):
-    imagined = fitted.with_options(protocol="imagined", n_samples=4)
-    assert (imagined.graph, imagined.decoder) == ("hallucinated", "generator")
+    imagined = fitted.with_options(protocol="imagined", n_samples=4)  # with_options: with_params's older name
+    assert (imagined.planning_graph, imagined.planning_decoder) == ("hallucinated", "generator")
     starts, goals = queries
     assert len(imagined.plan_observations(starts, goals)) == len(starts)
-    back = imagined.with_options(protocol="data")
-    assert (back.graph, back.decoder) == ("data", "routes")
+    back = imagined.with_params(protocol="data")
+    assert (back.planning_graph, back.planning_decoder) == ("data", "routes")
     imagined.save(tmp_path)
     loaded = CausalInfoGAN.load(tmp_path, domain)
-    assert (loaded.protocol, loaded.graph, loaded.decoder, loaded.n_samples) == ("imagined", "hallucinated",
-                                                                                 "generator", 4)
-    assert CausalInfoGAN.load(tmp_path, domain, protocol="data").decoder == "routes"
+    assert (loaded.protocol, loaded.planning_graph, loaded.planning_decoder, loaded.n_samples) == (
+        "imagined", "hallucinated", "generator", 4)
+    assert CausalInfoGAN.load(tmp_path, domain, protocol="data").planning_decoder == "routes"

@@ -701,7 +701,8 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
         text = "imagined (generated waypoints): **"
         assert _wait_for(lambda: view.plan_for(0) is not None and text in p.results.content, 120), p.results.content
         plan, model = view.plan_for(0), view._model(0)
-        assert s.protocol == "imagined" and model.graph == "hallucinated" and plan.source.startswith("imagined")
+        assert s.protocol == "imagined" and model.planning_graph == "hallucinated"
+        assert plan.source.startswith("imagined")
         nodes = model.hallucinated_.nodes
         if plan.waypoints is not None:  # every waypoint between the real start and goal is a generated one
             assert all((np.abs(nodes - w).max(axis=1) < 1e-9).any() for w in plan.waypoints[1:-1])

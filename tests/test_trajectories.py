@@ -159,8 +159,9 @@ def test_evaluate_reports_held_out_likelihood_for_each_cluster_count(walks_npz):
 def test_restarts_need_an_oracle(walks_npz):
     from cigan.causal_infogan import CausalInfoGAN
 
-    with pytest.raises(CiganError, match="cannot measure"):
-        CausalInfoGAN(make_domain(str(walks_npz[0])), restarts=3)
+    domain = make_domain(str(walks_npz[0]))
+    with pytest.raises(CiganError, match="cannot measure"):  # checked by fit, before any training
+        CausalInfoGAN(domain, restarts=3).fit(Dataset.generate(domain, 0))
 
 
 def test_train_and_plan_on_a_minari_dataset(tmp_path, monkeypatch, capsys):

@@ -28,6 +28,9 @@ class ReplayGraph(Abstraction):
         batch: sources per Dijkstra call (each keeps a row of distances over all observations in memory).
     """
 
+    PLAN_PARAMS = ("batch",)
+    FAMILY = "data-reference"
+
     def __init__(self, domain: PlanarDomain, *, route_radius: float = ROUTE_RADIUS, batch: int = 32) -> None:
         self.domain = domain
         self.route_radius = route_radius

@@ -17,6 +17,8 @@ from cigan.domains import PlanarDomain
 
 
 class SpectralAbstraction(ClusterAbstraction):
+    ENCODES_BY_CENTROID = False  # by the nearest fitted point's label (`nn_`)
+
     def __init__(self, domain: PlanarDomain, *, n_neighbors: int = 10, n_fit: int = 3000, **kwargs) -> None:
         super().__init__(domain, **kwargs)
         self.n_neighbors = n_neighbors

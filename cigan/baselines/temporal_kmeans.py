@@ -22,6 +22,13 @@ class TemporalKMeansAbstraction(ClusterAbstraction):
         self.window = window
         """Half-width w of the window: 2w + 1 consecutive observations."""
 
+    def with_routes(self, data: Dataset) -> "TemporalKMeansAbstraction":
+        """Decoding by routes: the training observations are labelled by their windows, which the fitted model
+        does not keep, so this fits again with decoder="routes" (the same seed and data: the same centroids)."""
+        if self.routes_ is not None:
+            return self.with_params(decoder="routes")
+        return type(self)(self.domain, **{**self.get_params(), "decoder": "routes"}).fit(data)
+
     def _windows(self, trajectories: np.ndarray) -> np.ndarray:
         n, length, d = trajectories.shape
         offsets = np.arange(-self.window, self.window + 1)

@@ -19,10 +19,10 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from cigan.abstraction import Abstraction
 from cigan.data import Dataset
 from cigan.evaluation.methods import GENERATIVE, method_options, method_spec
 from cigan.evaluation.pairs import N_PAIRS
-from cigan.planning import TransitionGraph
 from cigan.sources.domain import NOT_MEASURED, TrajectoryDomain
 
 LOG_FLOOR = np.log(1e-6)
@@ -46,9 +46,9 @@ def held_out_pairs(domain: TrajectoryDomain) -> tuple[np.ndarray, np.ndarray, np
 def score_held_out(domain: TrajectoryDomain, model, pairs: tuple[np.ndarray, ...]) -> dict:
     """The measures of the module doc for one fitted model."""
     o, o_next, starts, goals = pairs
-    graph = getattr(model, "graph_", None)
+    graph = model.transition_graph() if isinstance(model, Abstraction) else None  # references have none
     log_lik = moved = None
-    if isinstance(graph, TransitionGraph):
+    if graph is not None:
         s, s_next = np.asarray(model.encode(o)), np.asarray(model.encode(o_next))
         differ = s != s_next
         moved = float(differ.mean())
