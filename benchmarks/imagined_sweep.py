@@ -13,11 +13,12 @@ of FIELD=VALUE overrides of the defaults ("" is the defaults). Dev pairs only: t
 from __future__ import annotations
 
 import ast
+import copy
 import json
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmar
 from imagined import failure_kind  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "imagined_sweep"
+LINK_FIELDS = ("link_threshold", "link_trust")
+"""ImaginedConfig fields used only for the hops that link a start or goal (not for the graph's nodes and edges)."""
 
 
 @dataclass
@@ -70,14 +73,24 @@ def main(args: Args) -> None:
     variants = [(v, parse_variant(v)) for v in args.variants]  # every variant checked before any work
     for seed in args.seeds:
         model = CausalInfoGAN.load(args.checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
+        built: dict[ImaginedConfig, tuple[HallucinatedGraph, np.ndarray]] = {}
         for variant, overrides in variants:
             config = replace(ImaginedConfig(seed=seed), **overrides)
             t0 = time.perf_counter()
-            model.hallucinated_ = HallucinatedGraph(model.model_, config)
+            # the links of starts and goals are made per plan call: variants that differ only there share nodes
+            # and edges (each starting from the unchecked margin state, as a new graph would)
+            key = replace(config, **{f: ImaginedConfig.__dataclass_fields__[f].default for f in LINK_FIELDS})
+            if key not in built:
+                graph = HallucinatedGraph(model.model_, config)
+                built[key] = graph, graph._margin_state.copy()
+            graph = copy.copy(built[key][0])
+            graph.config, graph._margin_state = config, built[key][1].copy()
+            model.hallucinated_ = graph
             plans = model.plan_observations(dev.starts, dev.goals)
             metrics, verdicts = score(domain, dev, plans)
             failures = Counter(failure_kind(v.reason) for v in verdicts if not v.feasible)
-            row = {"domain": args.domain, "seed": seed, "variant": variant, "dev": metrics["feasibility"],
+            row = {"domain": args.domain, "seed": seed, "variant": variant, "config": asdict(config),
+                   "dev": metrics["feasibility"],
                    "time_s": time.perf_counter() - t0, "failures": dict(failures)}
             tag = variant.replace("=", "").replace(",", "_").replace(".", "p") or "defaults"
             write_json(RESULTS / f"{name}_seed{seed}_{tag}.json", row)
@@ -89,7 +102,9 @@ def main(args: Args) -> None:
 def table() -> str:
     rows = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
     lines = ["Dev feasibility of the imagined planner per plan-time variant, on saved models "
-             "(`python benchmarks/imagined_sweep.py`).", ""]
+             "(`python benchmarks/imagined_sweep.py`). A variant overrides the defaults of its day; each row's "
+             "JSON has the whole config (rows made before the defaults of 2026-12-19 spell out the four fields "
+             "that changed then).", ""]
     for domain in sorted({r["domain"] for r in rows}):
         rs = [r for r in rows if r["domain"] == domain]
         seeds = sorted({r["seed"] for r in rs})

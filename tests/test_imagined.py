@@ -133,3 +133,40 @@ def test_the_sweep_names_a_bad_variant():
         sweep.parse_variant("thresh=0.4")
     with pytest.raises(CiganError, match="threshold expects a Python literal.*'abc'"):
         sweep.parse_variant("threshold=abc")
+
+
+def _bare_graph(config, critic=None):
+    """A HallucinatedGraph with no nodes, for its per-hop helpers (they read only the config and the critic)."""
+    from cigan.planning.imagined import HallucinatedGraph
+    graph = HallucinatedGraph.__new__(HallucinatedGraph)
+    graph.config, graph.critic = config, critic
+    return graph
+
+
+def test_link_trust_cuts_only_the_real_ends():
+    """The unchecked part of a link is cut next to the real start or goal only, in x, y only, and a short hop
+    keeps its middle."""
+    from cigan.planning.imagined import ImaginedConfig
+    graph = _bare_graph(ImaginedConfig(link_trust=0.01))
+    a = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    b = np.array([[0.1, 0.0, 1.0], [0.0, 0.004, 1.0]])
+    a2, b2 = graph._trust(a, b, np.array([True, True]), np.array([False, True]))
+    assert np.allclose(a2[0], [0.01, 0.0, 1.0]) and np.array_equal(b2[0], b[0])  # from the start only
+    assert np.allclose(a2[1, :2], [0.0, 0.002]) and np.allclose(b2[1, :2], [0.0, 0.002])  # met in the middle
+    assert a2[1, 2] == 0.0 and b2[1, 2] == 1.0  # the flags are left as they are
+    same = _bare_graph(ImaginedConfig(link_trust=0.0))._trust(a, b, True, True)
+    assert all(np.array_equal(x, y) for x, y in zip(same, (a, b)))  # 0: off
+
+
+def test_change_cost_weighs_only_key_changes_by_the_critics_doubt():
+    dom = make_domain("door-key")
+    critic = fit_critic(Dataset.generate(dom, 0).trajectories[:200], np.ones(3), CriticConfig(iterations=30))
+    from cigan.planning.imagined import ImaginedConfig
+    config = ImaginedConfig(change_cost=0.3)
+    graph = _bare_graph(config, critic)
+    a = np.array([[0.5, 0.5, 0.0], [0.5, 0.5, 0.0]])
+    b = np.array([[0.55, 0.5, 0.0], [0.55, 0.5, 1.0]])
+    extra = graph._change_cost(a, b)
+    p = critic.probability(a[1:], b[1:], spacing=config.spacing, change_margin=config.change_margin)
+    assert extra[0] == 0.0 and np.isclose(extra[1], 0.3 * (1 - p[0])) and extra[1] > 0
+    assert np.all(_bare_graph(ImaginedConfig(change_cost=0.0), critic)._change_cost(a, b) == 0.0)

@@ -32,14 +32,20 @@ class ImaginedConfig:
     n_nodes: int = 16000
     """Generated observations (half G1's o, half G2's o'), the states cycled in turn. With 8,000 the 0.06-wide
     top tunnel got 11 nodes on the shipped tunnels model and its chain broke (dev 84%); 16,000: 38, dev 100%."""
-    threshold: float = 0.3
-    """A hop is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall crossing ~0). 0.4
-    until 2026-12-18: the field's noise in free space (±0.15 over 0.003, door-key seed 0) then left real starts
-    with no accepted hop (dev 95.0% → 98.0% at 0.3 with `change_threshold`); at 0.2 tunnels seed 4 went through the meridian."""
-    link_threshold: float | None = None
-    """The threshold of the hops that link a start or goal (a real observation) to the nodes; None: `threshold`.
-    The critic's field is noisy at single points, and a start in a low spot has no accepted hop at all, while a
-    wrong hop between nodes becomes a wormhole for every plan."""
+    threshold: float = 0.4
+    """A hop between two nodes is accepted when C(o, o') exceeds this (a possible move scores about 0.5, a wall
+    crossing ~0). A wrong hop between nodes is a wormhole for every plan, so this is stricter than
+    `link_threshold` (dev, threshold 0.3 for every hop → 0.4 here: four-rooms seed 0 70.25 → 98.5%, spiral seed 3
+    65.75 → 98.75%; docs/decisions.md)."""
+    link_threshold: float | None = 0.3
+    """The threshold of the hops that link a real start or goal to the nodes (None: `threshold`). The critic's
+    field is noisy at single points (±0.15 within 0.003 in free space, door-key seed 0), and a start in a low spot
+    would have no accepted hop at all; a wrong link misleads only the plans from that start."""
+    link_trust: float = 0.01
+    """The first this much (data units) of a hop out of a real start, and the last of a hop into a real goal, is
+    not checked: the point itself is known to be free, and the critic's field is low within about a wall's blur
+    of walls and of the map's edge, where starts and goals may lie. Less than half the thinnest wall (0.02), so
+    no wall fits in the part left out."""
     change_threshold: float = 0.4
     """... and a hop that changes a one-way dimension (picks up the key) when C exceeds this (with 0.3: 21 of
     door-key seed 0's 400 dev plans picked the key up just outside its region)."""
@@ -67,6 +73,10 @@ class ImaginedConfig:
     far either way in x and y (`ReachabilityCritic.forward`). Measured on door-key seed 0 (dev): without it the
     shortest paths turned the key on 0.003-0.015 outside the key region, where the learned region's edge is
     blurred. 0: off."""
+    change_cost: float = 0.3
+    """A hop that changes a one-way dimension costs this × (1 − C) on top of its length, so that of the
+    pick-ups along the way the search takes the one the critic is surest of, not the first above the threshold
+    (those are at the learned region's blurred edge). 0: length only."""
     repair_rounds: int = 30
     """At most this many rounds of search and removal per plan call; a pair still unresolved gets "no plan"."""
     uniform_transitions: bool = False
@@ -111,7 +121,7 @@ class HallucinatedGraph:
         self.edges = np.concatenate([pairs[ok], more[self._accept(self.nodes[more[:, 0]], self.nodes[more[:, 1]])]])
         n = len(self.nodes)
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
-        self._length = length + 1e-9
+        self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
         self._graph = coo_matrix((self._length, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
         self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
         """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
@@ -155,12 +165,41 @@ class HallucinatedGraph:
         inside = np.all((nodes[:, :2] >= lo[:2]) & (nodes[:, :2] <= hi[:2]), axis=1)  # the data's extent
         return nodes[inside]
 
+    def _trust(self, a: np.ndarray, b: np.ndarray, from_real: bool | np.ndarray,
+               to_real: bool | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """a, b with the `link_trust` part next to a real start (`from_real`) or goal (`to_real`) cut off (x, y
+        only; a hop shorter than twice it keeps its middle point)."""
+        trust = self.config.link_trust
+        if trust <= 0:
+            return a, b
+        d = b[:, :2] - a[:, :2]
+        length = np.linalg.norm(d, axis=1, keepdims=True)
+        cut = np.minimum(trust, length / 2) / np.maximum(length, 1e-12) * d
+        a, b = a.copy(), b.copy()
+        a[:, :2] += np.where(np.broadcast_to(np.asarray(from_real)[..., None], (len(a), 1)), cut, 0.0)
+        b[:, :2] -= np.where(np.broadcast_to(np.asarray(to_real)[..., None], (len(b), 1)), cut, 0.0)
+        return a, b
+
+    def _changed(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether each hop a → b changes a one-way dimension (picks up the key)."""
+        flags = self.critic.one_way.numpy()
+        return (np.abs(b[:, flags] - a[:, flags]) > 1e-6).any(1) if flags.any() else np.zeros(len(a), bool)
+
+    def _change_cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The extra cost of each hop a → b (`ImaginedConfig.change_cost`; 0 for a hop that changes no flag)."""
+        extra = np.zeros(len(a))
+        changed = np.flatnonzero(self._changed(a, b))
+        if self.config.change_cost > 0 and len(changed):
+            p = self.critic.probability(a[changed], b[changed], spacing=self.config.spacing,
+                                        change_margin=self.config.change_margin)
+            extra[changed] = self.config.change_cost * (1.0 - p)
+        return extra
+
     def _bar(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
         """The acceptance threshold of each hop a → b (a one-way change has its own; `link`: the hop links a start
         or goal)."""
         cfg = self.config
-        flags = self.critic.one_way.numpy()
-        changed = (np.abs(b[:, flags] - a[:, flags]) > 1e-6).any(1) if flags.any() else np.zeros(len(a), bool)
+        changed = self._changed(a, b)
         move = np.where(link, cfg.threshold if cfg.link_threshold is None else cfg.link_threshold, cfg.threshold)
         return np.where(changed, cfg.change_threshold, move)
 
@@ -199,13 +238,14 @@ class HallucinatedGraph:
         def accepted(pairs: np.ndarray) -> np.ndarray:
             a, b = (points[pairs[:, 0]], self.nodes[pairs[:, 1]]) if outgoing else \
                 (self.nodes[pairs[:, 1]], points[pairs[:, 0]])
-            return self._accept(a, b, link=True)
+            return self._accept(*self._trust(a, b, outgoing, not outgoing), link=True)
 
         first = self._near(points)
         ok = accepted(first)
         more = self._second_look(points, first, ok)
         p, q = np.concatenate([first[ok], more[accepted(more)]]).T
-        return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9
+        a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
+        return p, q, np.linalg.norm(points[p, :2] - self.nodes[q, :2], axis=1) + 1e-9 + self._change_cost(a, b)
 
     def _accept_margin(self, a: np.ndarray, b: np.ndarray, link: bool | np.ndarray = False) -> np.ndarray:
         return self.critic.probability(a, b, spacing=self.config.spacing, margin=self.config.margin,
@@ -217,9 +257,9 @@ class HallucinatedGraph:
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         n, q = len(self.nodes), len(starts)
         direct = ((np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius)
-                  & self._accept(starts, goals, link=True))
+                  & self._accept(*self._trust(starts, goals, True, True), link=True))
         if self.config.margin > 0 and direct.any():
-            direct[direct] = self._accept_margin(starts[direct], goals[direct], link=True)
+            direct[direct] = self._accept_margin(*self._trust(starts[direct], goals[direct], True, True), link=True)
         # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
         sp, sn, sl = self._links(starts, outgoing=True)
         gp, gn, gl = self._links(goals, outgoing=False)
@@ -258,8 +298,8 @@ class HallucinatedGraph:
             hops = {i: order[np.searchsorted(sorted_keys, p[:-1] * (n + 2 * q) + p[1:])] for i, p in paths.items()}
             new = np.unique(np.concatenate([h[state[h] == 0] for h in hops.values()])) if hops else []
             if len(new):
-                state[new] = (np.where(self._accept_margin(points[rows[new]], points[cols[new]],
-                                                              link=(rows[new] >= n) | (cols[new] >= n)), 1, -1)
+                a, b = self._trust(points[rows[new]], points[cols[new]], rows[new] >= n, cols[new] >= n)
+                state[new] = (np.where(self._accept_margin(a, b, link=(rows[new] >= n) | (cols[new] >= n)), 1, -1)
                               if self.config.margin > 0 else 1)
             failed = []
             for i, path in paths.items():
