@@ -100,8 +100,12 @@ def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None =
 def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
     """Node indices of a shortest route src → dst in `g` (both included), or None if there is none (found
     without a search when they lie in different weak components)."""
-    from scipy.sparse.csgraph import dijkstra
+    path = _shortest_route_nodes(g, src, dst)
+    return None if path is None else path.tolist()
 
+
+def _shortest_route_nodes(g: RouteGraph, src: int, dst: int) -> np.ndarray | None:
+    """`shortest_route` as an array of node indices."""
     if g.components[src] != g.components[dst]:
         return None
     # Dijkstra settles nodes in order of distance and, with `limit`, stops there; every edge costs at least its
@@ -114,19 +118,28 @@ def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
     limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
     settled = -1
     while True:
-        dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
-        if np.isfinite(dist[dst]):
-            break
-        now = int(np.isfinite(dist).sum())
+        now, path = _ball_search(g, src, dst, limit)
+        if path is not None:
+            return path
         # (the longest edge is looked up only in that rare case: not on every click's search)
         if limit == np.inf or (now == settled and limit >= 2 * float(g.edges.data.max(initial=0.0))):
             return None
         settled = now
         limit = limit * ROUTE_SEARCH_BALL if now < g.edges.shape[0] else np.inf
+
+
+def _ball_search(g: RouteGraph, src: int, dst: int, limit: float) -> tuple[int, np.ndarray | None]:
+    """Dijkstra from src with `limit`: (how many nodes it settles, the route to dst or None if dst is not
+    settled)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
+    if not np.isfinite(dist[dst]):
+        return int(np.isfinite(dist).sum()), None
     path = [dst]
-    while path[-1] != src:
+    while path[-1] != src:  # the predecessor chain is sequential: one step per node of the route
         path.append(int(pred[path[-1]]))
-    return path[::-1]
+    return -1, np.asarray(path[::-1], dtype=np.intp)
 
 
 def crossing_moves(labels: np.ndarray, walks: np.ndarray, n_states: int) -> tuple[np.ndarray, np.ndarray]:
@@ -247,6 +260,12 @@ class RoutesDecoder:
         self.missing = missing
         self.one_way = one_way_dims(tables.walks)
         self._graphs: dict[tuple[int | None, float], RouteGraph | None] = {}
+        self._routes: dict[tuple[int | None, float, int, int], np.ndarray | None] = {}
+        """Found routes (node indices or None) by (state, radius, source node, target node)."""
+        self._strong: dict[tuple[int | None, float], np.ndarray] = {}
+        """Strong components of each graph, by (state, radius)."""
+        self._reached: dict[tuple[int | None, float, int], np.ndarray] = {}
+        """The strong components reachable from a source node (sorted), by (state, radius, source node)."""
 
     @classmethod
     def from_walks(cls, labels: np.ndarray, walks: np.ndarray, n_states: int, route_radius: float = ROUTE_RADIUS,
@@ -264,55 +283,89 @@ class RoutesDecoder:
     def waypoints(self, path: list[int], start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """The waypoints strictly between start and goal: through each state a route from where the plan enters
         it to where it leaves, and each edge's exit and entry (`edge_points` with crossings)."""
-        edge_pts = self.edge_points(path, crossings=True) if len(path) > 1 else np.zeros((0, len(start)))
+        d = len(start)
+        edge_pts = self.edge_points(path, crossings=True) if len(path) > 1 else np.zeros((0, d))
         ends = np.concatenate([start[None], edge_pts, goal[None]])  # start, exit1, entry1, ..., goal
-        pts: list[np.ndarray] = []
-        for j, s in enumerate(path):
+        pieces: list[np.ndarray] = []
+        for j, s in enumerate(path):  # one route per state of the path
             a, b = ends[2 * j], ends[2 * j + 1]
             if j > 0:
-                pts.append(a)
-            pts.extend(self.route(s, a, b))
+                pieces.append(a[None])
+            pieces.append(self._route_points(int(s), a, b))
             if j < len(path) - 1:
-                pts.append(b)
-        return np.asarray(pts, dtype=np.float64).reshape(-1, len(start))
+                pieces.append(b[None])
+        return np.concatenate(pieces).astype(np.float64, copy=False).reshape(-1, d)
 
     def edge_points(self, path: list[int], crossings: bool = False) -> np.ndarray:
         """Exit and entry of every edge of the path, (2 (len(path) - 1), d): the edge's pair means, or with
         `crossings` its real one-step crossing where the walks have one; the states' means where an edge has no
-        pair, then `missing(state)` where a state has no observation."""
+        pair, then `missing(state)` where a state has no observation (called in path order)."""
         t = self.tables
-        pts = []
-        for s, s_next in zip(path[:-1], path[1:]):
-            exits, entries = t.exits, t.entries
-            if crossings and not np.isnan(t.crossings[s, s_next]).any():
-                exits, entries = t.crossings, t.crossing_entries
-            for table, state in ((exits, s), (entries, s_next)):
-                q = table[s, s_next]
-                if np.isnan(q).any():
-                    q = t.state_means[state]
-                if np.isnan(q).any():
-                    if self.missing is None:
-                        raise CiganError(f"state {state} has no training observation to decode it with")
-                    q = self.missing(state)
-                pts.append(q)
-        return np.asarray(pts, dtype=np.float64).reshape(-1, t.walks.shape[-1])
+        d = t.walks.shape[-1]
+        path = np.asarray(path, dtype=np.intp).reshape(-1)
+        s, s_next = path[:-1], path[1:]
+        pts = np.stack([t.exits[s, s_next], t.entries[s, s_next]], axis=1)  # (edges, exit/entry, d)
+        if crossings:
+            real = ~np.isnan(t.crossings[s, s_next]).any(axis=1)
+            pts[real] = np.stack([t.crossings[s, s_next], t.crossing_entries[s, s_next]], axis=1)[real]
+        states = np.stack([s, s_next], axis=1)
+        no_pair = np.isnan(pts).any(axis=2)
+        pts[no_pair] = t.state_means[states[no_pair]]
+        for e, k in zip(*np.nonzero(np.isnan(pts).any(axis=2))):  # states without observations only (rare)
+            if self.missing is None:
+                raise CiganError(f"state {states[e, k]} has no training observation to decode it with")
+            pts[e, k] = self.missing(int(states[e, k]))
+        return pts.reshape(-1, d)
 
     def route(self, state: int, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
         """Real observations from near a to near b (shortest route; [] if none): first through the observations
         of `state` only; where those leave a and b unconnected (a state can have several pieces), through all
         the observations, at `route_radius` and then at twice it. (Doubling inside the state was measured worse:
         on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
+        return list(self._route_points(state, a, b))
+
+    def _route_points(self, state: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`route` as an (m, d) array."""
         for s, radius in ((state, self.route_radius), (None, self.route_radius), (None, 2 * self.route_radius)):
             g = self.graph(s, radius)
             if g is None:
                 continue
             src, dst = int(g.tree.query(a)[1]), int(g.tree.query(b)[1])
             if src == dst:
-                return [g.points[src]]
-            path = shortest_route(g, src, dst)
+                return g.points[[src]]
+            # plans cross the same edges again and again, so most (state, entry, exit) searches repeat
+            key = (s, radius, src, dst)
+            if key not in self._routes:
+                self._routes[key] = _shortest_route_nodes(g, src, dst) if self._reaches(s, radius, src, dst) else None
+            path = self._routes[key]
             if path is not None:
-                return [g.points[k] for k in path]
-        return []
+                return g.points[path]
+        return np.zeros((0, self.tables.walks.shape[-1]))
+
+    def _reaches(self, state: int | None, radius: float, src: int, dst: int) -> bool:
+        """Whether any route src → dst exists in `graph(state, radius)`.
+
+        `shortest_route` answers None exactly when there is none, but in the start's weak component it finds
+        that out only by widening its search until a round settles nothing new: on door-key, where the key is
+        one-way, such searches settled the whole no-key half several times over (rescaled door-key, K-means
+        k=64: 256 of them took 8.4 s of the dev pairs' 15 s). A breadth-first search from src (once per source,
+        cached as the strong components it reaches) tells it at the cost of one pass."""
+        from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+        g = self.graph(state, radius)
+        if g.components[src] != g.components[dst]:
+            return False
+        if (state, radius) not in self._strong:
+            self._strong[state, radius] = connected_components(g.edges, directed=True, connection="strong")[1]
+        strong = self._strong[state, radius]
+        if strong[src] == strong[dst]:
+            return True
+        if (state, radius, src) not in self._reached:
+            order = breadth_first_order(g.edges, src, directed=True, return_predecessors=False)
+            self._reached[state, radius, src] = np.unique(strong[order])
+        reached = self._reached[state, radius, src]
+        i = np.searchsorted(reached, strong[dst])
+        return bool(i < len(reached) and reached[i] == strong[dst])
 
     def graph(self, state: int | None, radius: float) -> RouteGraph | None:
         """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius)."""
