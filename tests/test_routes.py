@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cigan.errors import CiganError
+from cigan.planning.route_search import RouteSearch, shortest_route
 from cigan.planning.routes import RoutesDecoder, RouteTables, crossing_moves, one_way_dims, route_graph
 
 
@@ -83,3 +84,48 @@ def test_route_graph_links_close_observations_at_three_times_their_length():
     assert w[0, 1] == pytest.approx(0.1) and w[1, 0] == pytest.approx(0.1)  # a move, both ways
     assert w[1, 3] == pytest.approx(3 * 0.004) and w[3, 1] == pytest.approx(3 * 0.004)  # a link
     assert w[0, 3] == 0 and w[0, 2] == 0 and route_graph(walks, 0.005, member=np.zeros((2, 2), dtype=bool)) is None
+
+
+def lattice_walks() -> np.ndarray:
+    """Walks on a lattice of step 0.125 (exact in float32): many routes of exactly equal length, so Dijkstra's
+    ties decide the predecessors."""
+    rng = np.random.default_rng(3)
+    steps = np.array([[0.125, 0.0], [-0.125, 0.0], [0.0, 0.125], [0.0, -0.125]])
+    return np.cumsum(steps[rng.integers(4, size=(6, 40))], axis=1)
+
+
+def test_batched_searches_find_exactly_the_routes_of_one_search_at_a_time(monkeypatch):
+    """RouteSearch.routes (one Dijkstra run per source, a tie check along each route) against shortest_route
+    pair by pair: on a lattice full of equal-length routes (where the tie check sends routes to a search of
+    their own), and across a one-way key pick-up (unreachable targets in the start's weak component)."""
+    verdicts = []
+    check = RouteSearch._unique_offers
+    monkeypatch.setattr(RouteSearch, "_unique_offers", lambda self, *a: verdicts.append(check(self, *a)) or verdicts[-1])
+    for walks in (lattice_walks(), key_walks()):
+        g = route_graph(walks, 0.005)
+        src, dst = (x.ravel() for x in np.meshgrid(np.arange(len(g.points)), np.arange(len(g.points))))
+        found = RouteSearch(g).routes(src, dst)
+        for s, t, path in zip(src, dst, found):
+            want = shortest_route(g, int(s), int(t))
+            assert (path is None) == (want is None) and (path is None or path.tolist() == want), (s, t)
+    assert False in verdicts and True in verdicts  # ties along some routes, none along others
+    assert found[int(np.flatnonzero((src == 3) & (dst == 0))[0])] is None  # would drop the key
+
+
+def test_a_batch_decodes_as_each_path_alone():
+    """RoutesDecoder.decode (all the routes of the batch searched together, `routes`) gives the waypoints that
+    `waypoints` gives path by path, on states of several pieces (routes that fall back to all the observations)."""
+    rng = np.random.default_rng(1)
+    walks = np.cumsum(rng.normal(0, 0.01, size=(20, 30, 2)), axis=1).astype(np.float32).astype(np.float64)
+    labels = (walks[..., 0] > 0).astype(int) + 2 * (walks[..., 1] > 0)
+    obs = walks.reshape(-1, 2)
+    starts, goals = obs[rng.integers(len(obs), size=40)], obs[rng.integers(len(obs), size=40)]
+    paths = [None if i % 7 == 0 else [int(x) for x in rng.integers(4, size=1 + i % 4)] for i in range(40)]
+    batch = RoutesDecoder.from_walks(labels, walks, 4).decode(paths, starts, goals)
+    alone = RoutesDecoder.from_walks(labels, walks, 4)
+    for p, s, g, got in zip(paths, starts, goals, batch):
+        if p is None:
+            assert got is None
+            continue
+        np.testing.assert_array_equal(got, np.concatenate([s[None], alone.waypoints(p, s, g), g[None]]))
+    assert len(alone._searches) > 4  # some routes went through all the observations

@@ -15,131 +15,21 @@ to its exit can cross a wall; a route through the real observations does not.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import numpy as np
 
 from cigan.errors import CiganError
+from cigan.planning.route_search import (LINK_PENALTY, ROUTE_SEARCH_BALL, RouteGraph, RouteSearch, one_way_dims,
+                                        route_graph, shortest_route)
 
-LINK_PENALTY = 3.0
-"""A short link between two observations costs this many times its length (a walk's move costs its length):
-shortest routes hug wall corners, and a link there can clip a corner (tunnels dev: penalty 1 planned 95.25%, 3 and
-10 planned 100%, 10 with longer plans)."""
 ROUTE_RADIUS = 0.005
 """Links join observations closer than this; it must stay well below the thinnest wall (0.02). Tunnels dev:
 0.005 planned 99.25%, 0.01 92.0% (links cut wall corners), 0.003 96.75% (routes broke up)."""
 
-ROUTE_SEARCH_BALL = 2.0
-"""`shortest_route` first searches the nodes within this many times the straight-line distance, then widens the
-search by this factor until the goal is in it."""
-
-__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves", "shortest_route",
-           "one_way_dims", "route_graph"]
-
-
-class RouteGraph(NamedTuple):
-    """A graph over real observations: their positions, a KD-tree over them, and the sparse weighted edges."""
-
-    points: np.ndarray
-    """(n, d) the observations (nodes)."""
-    tree: object
-    """scipy.spatial.cKDTree over `points`."""
-    edges: object
-    """(n, n) scipy.sparse CSR matrix of directed edge weights."""
-    components: np.ndarray
-    """(n,) weakly connected component of each node: nodes in different components have no route."""
-
-
-def one_way_dims(walks: np.ndarray) -> np.ndarray:
-    """Dimensions (bool mask, (d,)) that change in only one direction over all the walks' moves, e.g. a key flag
-    that is picked up and never dropped. walks: (N, T, d)."""
-    d = walks.shape[-1]
-    delta = np.diff(walks, axis=1).reshape(-1, d)
-    return (delta > 0).any(0) != (delta < 0).any(0)
-
-
-def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None = None,
-                one_way: np.ndarray | None = None) -> RouteGraph | None:
-    """The graph over the observations of the walks (N, T, d) selected by `member` ((N, T) bool; None: all):
-    the walks' one-step moves between selected observations, plus links between selected observations closer
-    than `radius` (weight LINK_PENALTY × length). None if nothing is selected.
-
-    A move is taken backwards too, unless it changes a dimension of `one_way` (default: `one_way_dims(walks)`):
-    the reverse of a key pick-up would drop the key. A link that changes such a dimension is dropped. Mazes and
-    tunnels have no such dimension: every move goes both ways."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    n, length, d = walks.shape
-    pts_all = walks.reshape(-1, d)
-    member = np.ones(len(pts_all), dtype=bool) if member is None else np.asarray(member, dtype=bool).reshape(-1)
-    one_way = one_way_dims(walks) if one_way is None else one_way
-    idx = np.flatnonzero(member)
-    if len(idx) == 0:
-        return None
-    pts = pts_all[idx]
-    local = np.full(len(member), -1)
-    local[idx] = np.arange(len(idx))
-    step = idx[(idx % length != length - 1)]  # one-step moves of the walks inside the selection
-    step = step[member[np.minimum(step + 1, len(member) - 1)]]
-    i1, j1 = local[step], local[step + 1]
-    tree = cKDTree(pts)
-    near = tree.query_pairs(radius, output_type="ndarray")
-    moved_one_way = np.abs(pts[j1] - pts[i1])[:, one_way].max(1, initial=0.0) > 0
-    near = near[~(np.abs(pts[near[:, 1]] - pts[near[:, 0]])[:, one_way].max(1, initial=0.0) > 0)]
-    back = ~moved_one_way
-    i = np.concatenate([i1, j1[back], near[:, 0], near[:, 1]])
-    j = np.concatenate([j1, i1[back], near[:, 1], near[:, 0]])
-    w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
-    w[len(i1) + int(back.sum()):] *= LINK_PENALTY
-    edges = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
-    return RouteGraph(pts, tree, edges, connected_components(edges, directed=True, connection="weak")[1])
-
-
-def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
-    """Node indices of a shortest route src → dst in `g` (both included), or None if there is none (found
-    without a search when they lie in different weak components)."""
-    path = _shortest_route_nodes(g, src, dst)
-    return None if path is None else path.tolist()
-
-
-def _shortest_route_nodes(g: RouteGraph, src: int, dst: int) -> np.ndarray | None:
-    """`shortest_route` as an array of node indices."""
-    if g.components[src] != g.components[dst]:
-        return None
-    # Dijkstra settles nodes in order of distance and, with `limit`, stops there; every edge costs at least its
-    # length, so the route is at least the straight line long. Searching a ball of a few times that first, and a
-    # wider one only if dst is not in it, finds the same route without settling all the graph's nodes (a click on
-    # the full-data graph of 10⁵ observations: from ~23 ms to a few).
-    # The widening stops as soon as a round settles no new node although the ball grew by at least the longest
-    # edge: a node beyond would need a predecessor inside the new shell, so nothing more is reachable (a goal in
-    # the start's weak component but not reachable from it, e.g. across a one-way key pick-up).
-    limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
-    settled = -1
-    while True:
-        now, path = _ball_search(g, src, dst, limit)
-        if path is not None:
-            return path
-        # (the longest edge is looked up only in that rare case: not on every click's search)
-        if limit == np.inf or (now == settled and limit >= 2 * float(g.edges.data.max(initial=0.0))):
-            return None
-        settled = now
-        limit = limit * ROUTE_SEARCH_BALL if now < g.edges.shape[0] else np.inf
-
-
-def _ball_search(g: RouteGraph, src: int, dst: int, limit: float) -> tuple[int, np.ndarray | None]:
-    """Dijkstra from src with `limit`: (how many nodes it settles, the route to dst or None if dst is not
-    settled)."""
-    from scipy.sparse.csgraph import dijkstra
-
-    dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
-    if not np.isfinite(dist[dst]):
-        return int(np.isfinite(dist).sum()), None
-    path = [dst]
-    while path[-1] != src:  # the predecessor chain is sequential: one step per node of the route
-        path.append(int(pred[path[-1]]))
-    return -1, np.asarray(path[::-1], dtype=np.intp)
+# the graphs and their searches live in cigan.planning.route_search; their names stay importable from here
+__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "ROUTE_SEARCH_BALL", "RouteGraph", "RouteTables", "RoutesDecoder",
+           "crossing_moves", "shortest_route", "one_way_dims", "route_graph"]
 
 
 def crossing_moves(labels: np.ndarray, walks: np.ndarray, n_states: int) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +141,13 @@ class RoutesDecoder:
         route_radius: links between observations closer than this.
         missing: missing(state) → an observation for a state that no training observation has (Causal InfoGAN
             passes its generator; None: decoding through such a state is an error).
+
+    `decode` plans a batch at once (`routes`); `waypoints` one path, route by route (`route`). Both give the same
+    waypoints (tests/test_routes.py) and share the graphs and the routes found, kept per (state, radius).
     """
+
+    LEVELS = ((True, 1.0), (False, 1.0), (False, 2.0))
+    """Where `route` searches, in turn: (inside the state only?, radius as a multiple of `route_radius`)."""
 
     def __init__(self, tables: RouteTables, route_radius: float = ROUTE_RADIUS, *,
                  missing: Callable[[int], np.ndarray] | None = None) -> None:
@@ -260,12 +156,7 @@ class RoutesDecoder:
         self.missing = missing
         self.one_way = one_way_dims(tables.walks)
         self._graphs: dict[tuple[int | None, float], RouteGraph | None] = {}
-        self._routes: dict[tuple[int | None, float, int, int], np.ndarray | None] = {}
-        """Found routes (node indices or None) by (state, radius, source node, target node)."""
-        self._strong: dict[tuple[int | None, float], np.ndarray] = {}
-        """Strong components of each graph, by (state, radius)."""
-        self._reached: dict[tuple[int | None, float, int], np.ndarray] = {}
-        """The strong components reachable from a source node (sorted), by (state, radius, source node)."""
+        self._searches: dict[tuple[int | None, float], RouteSearch] = {}
 
     @classmethod
     def from_walks(cls, labels: np.ndarray, walks: np.ndarray, n_states: int, route_radius: float = ROUTE_RADIUS,
@@ -274,11 +165,25 @@ class RoutesDecoder:
         return cls(RouteTables.build(labels, walks, n_states, pairs=pairs), route_radius, missing=missing)
 
     def decode(self, paths, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
-        """Plans (m, d) from each start to its goal along each state path; None stays None ("no plan")."""
+        """Plans (m, d) from each start to its goal along each state path; None stays None ("no plan"): for each
+        path, as `waypoints` between its start and goal, with the routes of all the paths found together."""
         starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
-        return [None if p is None else
-                np.concatenate([starts[i:i + 1], self.waypoints(list(p), starts[i], goals[i]), goals[i:i + 1]])
-                for i, p in enumerate(paths)]
+        todo = [i for i, p in enumerate(paths) if p is not None]
+        states = [np.asarray(list(paths[i]), dtype=np.intp) for i in todo]
+        edge_pts = [self.edge_points(p, crossings=True) for p in states]  # in path order: `missing` may draw
+        ends = [np.concatenate([starts[i:i + 1], e, goals[i:i + 1]]) for i, e in zip(todo, edge_pts)]
+        found = self.routes(np.concatenate(states or [np.zeros(0, np.intp)]),
+                            np.concatenate([e[0::2] for e in ends] or [np.zeros((0, starts.shape[1]))]),
+                            np.concatenate([e[1::2] for e in ends] or [np.zeros((0, starts.shape[1]))]))
+        out: list[np.ndarray | None] = [None] * len(paths)
+        at = 0
+        for i, p, e in zip(todo, states, edge_pts):
+            pieces = [starts[i:i + 1]]
+            for j in range(len(p)):  # the route through each state, then the edge's exit and entry
+                pieces += [found[at + j], e[2 * j:2 * j + 2]]
+            out[i] = np.concatenate(pieces + [goals[i:i + 1]]).astype(np.float64, copy=False)
+            at += len(p)
+        return out
 
     def waypoints(self, path: list[int], start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """The waypoints strictly between start and goal: through each state a route from where the plan enters
@@ -320,52 +225,59 @@ class RoutesDecoder:
     def route(self, state: int, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
         """Real observations from near a to near b (shortest route; [] if none): first through the observations
         of `state` only; where those leave a and b unconnected (a state can have several pieces), through all
-        the observations, at `route_radius` and then at twice it. (Doubling inside the state was measured worse:
-        on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
+        the observations, at `route_radius` and then at twice it (`LEVELS`). (Doubling inside the state was
+        measured worse: on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
         return list(self._route_points(state, a, b))
 
     def _route_points(self, state: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """`route` as an (m, d) array."""
-        for s, radius in ((state, self.route_radius), (None, self.route_radius), (None, 2 * self.route_radius)):
+        for inside, scale in self.LEVELS:
+            s, radius = (state if inside else None), scale * self.route_radius
             g = self.graph(s, radius)
             if g is None:
                 continue
             src, dst = int(g.tree.query(a)[1]), int(g.tree.query(b)[1])
             if src == dst:
                 return g.points[[src]]
-            # plans cross the same edges again and again, so most (state, entry, exit) searches repeat
-            key = (s, radius, src, dst)
-            if key not in self._routes:
-                self._routes[key] = _shortest_route_nodes(g, src, dst) if self._reaches(s, radius, src, dst) else None
-            path = self._routes[key]
+            path = self.search(s, radius).route(src, dst)
             if path is not None:
                 return g.points[path]
         return np.zeros((0, self.tables.walks.shape[-1]))
 
-    def _reaches(self, state: int | None, radius: float, src: int, dst: int) -> bool:
-        """Whether any route src → dst exists in `graph(state, radius)`.
+    def routes(self, states: np.ndarray, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+        """`route(states[i], a[i], b[i])` for every i as (m, d) arrays: each level's nearest nodes looked up in
+        one query per graph, and its searches batched (`RouteSearch.routes`)."""
+        states = np.asarray(states, dtype=np.intp)
+        out = [np.zeros((0, self.tables.walks.shape[-1]))] * len(states)
+        pending = np.arange(len(states))
+        for inside, scale in self.LEVELS:
+            radius = scale * self.route_radius
+            groups = ([(int(s), pending[states[pending] == s]) for s in np.unique(states[pending])] if inside
+                      else [(None, pending)])
+            unrouted = []
+            for s, idx in groups:  # one graph at a time
+                g = self.graph(s, radius) if len(idx) else None
+                if g is None:
+                    unrouted.append(idx)
+                    continue
+                src, dst = g.tree.query(a[idx])[1], g.tree.query(b[idx])[1]
+                moved = src != dst
+                found = self.search(s, radius).routes(src[moved], dst[moved])
+                for i, node in zip(idx[~moved], src[~moved]):
+                    out[i] = g.points[[node]]
+                for i, path in zip(idx[moved], found):
+                    if path is not None:
+                        out[i] = g.points[path]
+                unrouted.append(idx[moved][np.array([p is None for p in found], dtype=bool)])
+            pending = np.concatenate(unrouted) if unrouted else pending[:0]
+        return out
 
-        `shortest_route` answers None exactly when there is none, but in the start's weak component it finds
-        that out only by widening its search until a round settles nothing new: on door-key, where the key is
-        one-way, such searches settled the whole no-key half several times over (rescaled door-key, K-means
-        k=64: 256 of them took 8.4 s of the dev pairs' 15 s). A breadth-first search from src (once per source,
-        cached as the strong components it reaches) tells it at the cost of one pass."""
-        from scipy.sparse.csgraph import breadth_first_order, connected_components
-
-        g = self.graph(state, radius)
-        if g.components[src] != g.components[dst]:
-            return False
-        if (state, radius) not in self._strong:
-            self._strong[state, radius] = connected_components(g.edges, directed=True, connection="strong")[1]
-        strong = self._strong[state, radius]
-        if strong[src] == strong[dst]:
-            return True
-        if (state, radius, src) not in self._reached:
-            order = breadth_first_order(g.edges, src, directed=True, return_predecessors=False)
-            self._reached[state, radius, src] = np.unique(strong[order])
-        reached = self._reached[state, radius, src]
-        i = np.searchsorted(reached, strong[dst])
-        return bool(i < len(reached) and reached[i] == strong[dst])
+    def search(self, state: int | None, radius: float) -> RouteSearch:
+        """The searches in `graph(state, radius)` (which must exist), kept with the routes they found."""
+        key = (state, radius)
+        if key not in self._searches:
+            self._searches[key] = RouteSearch(self.graph(state, radius))
+        return self._searches[key]
 
     def graph(self, state: int | None, radius: float) -> RouteGraph | None:
         """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius)."""
