@@ -46,10 +46,11 @@ def one_way_dims(walks: np.ndarray) -> np.ndarray:
 
 
 def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None = None,
-                one_way: np.ndarray | None = None) -> RouteGraph | None:
-    """The graph over the observations of the walks (N, T, d) selected by `member` ((N, T) bool; None: all):
-    the walks' one-step moves between selected observations, plus links between selected observations closer
-    than `radius` (weight LINK_PENALTY × length). None if nothing is selected.
+                one_way: np.ndarray | None = None, select: np.ndarray | None = None) -> RouteGraph | None:
+    """The graph over the observations of the walks (N, T, d) selected by `member` ((N, T) bool; None: all) or
+    `select` (their sorted indices into walks.reshape(-1, d)): the walks' one-step moves between selected
+    observations, plus links between selected observations closer than `radius` (weight LINK_PENALTY ×
+    length). None if nothing is selected.
 
     A move is taken backwards too, unless it changes a dimension of `one_way` (default: `one_way_dims(walks)`):
     the reverse of a key pick-up would drop the key. A link that changes such a dimension is dropped. Mazes and
@@ -60,17 +61,20 @@ def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None =
 
     n, length, d = walks.shape
     pts_all = walks.reshape(-1, d)
-    member = np.ones(len(pts_all), dtype=bool) if member is None else np.asarray(member, dtype=bool).reshape(-1)
     one_way = one_way_dims(walks) if one_way is None else one_way
-    idx = np.flatnonzero(member)
+    if select is not None:  # (the routes decoder's states: no pass over all the observations per state)
+        idx = np.asarray(select, dtype=np.intp)
+    elif member is None:
+        idx = np.arange(len(pts_all))
+    else:
+        idx = np.flatnonzero(np.asarray(member, dtype=bool).reshape(-1))
     if len(idx) == 0:
         return None
     pts = pts_all[idx]
-    local = np.full(len(member), -1)
-    local[idx] = np.arange(len(idx))
     step = idx[(idx % length != length - 1)]  # one-step moves of the walks inside the selection
-    step = step[member[np.minimum(step + 1, len(member) - 1)]]
-    i1, j1 = local[step], local[step + 1]
+    after = np.minimum(np.searchsorted(idx, step + 1), len(idx) - 1)
+    inside = idx[after] == step + 1
+    i1, j1 = np.searchsorted(idx, step[inside]), after[inside]
     tree = cKDTree(pts)
     near = tree.query_pairs(radius, output_type="ndarray")
     moved_one_way = np.abs(pts[j1] - pts[i1])[:, one_way].max(1, initial=0.0) > 0

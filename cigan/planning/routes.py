@@ -157,6 +157,9 @@ class RoutesDecoder:
         self.one_way = one_way_dims(tables.walks)
         self._graphs: dict[tuple[int | None, float], RouteGraph | None] = {}
         self._searches: dict[tuple[int | None, float], RouteSearch] = {}
+        order = np.argsort(tables.labels.reshape(-1), kind="stable")  # each state's observations, in order
+        bounds = np.searchsorted(tables.labels.reshape(-1)[order], np.arange(tables.n_states + 1))
+        self._members = [order[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
 
     @classmethod
     def from_walks(cls, labels: np.ndarray, walks: np.ndarray, n_states: int, route_radius: float = ROUTE_RADIUS,
@@ -283,6 +286,6 @@ class RoutesDecoder:
         """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius)."""
         key = (state, radius)
         if key not in self._graphs:
-            member = None if state is None else self.tables.labels == state
-            self._graphs[key] = route_graph(self.tables.walks, radius, member=member, one_way=self.one_way)
+            select = None if state is None else self._members[state]
+            self._graphs[key] = route_graph(self.tables.walks, radius, select=select, one_way=self.one_way)
         return self._graphs[key]
