@@ -1,11 +1,15 @@
-"""The routes decoder alone (cigan.planning.routes): tables that round-trip, routes through real observations that
-respect one-way dimensions, and edges crossed by real one-step moves."""
+"""The routes decoder alone (cigan.planning.routes, cigan.planning.route_search): tables that round-trip, routes
+through real observations that respect one-way dimensions, edges crossed by real one-step moves, and the batched
+searches and decoding that find exactly the routes of one search at a time."""
 
 from __future__ import annotations
+
+from collections import OrderedDict
 
 import numpy as np
 import pytest
 
+import cigan.planning.routes as routes_module
 from cigan.errors import CiganError
 from cigan.planning.route_search import RouteSearch, shortest_route
 from cigan.planning.routes import RoutesDecoder, RouteTables, crossing_moves, one_way_dims, route_graph
@@ -112,9 +116,10 @@ def test_batched_searches_find_exactly_the_routes_of_one_search_at_a_time(monkey
     assert found[int(np.flatnonzero((src == 3) & (dst == 0))[0])] is None  # would drop the key
 
 
-def test_a_batch_decodes_as_each_path_alone():
+def test_a_batch_decodes_as_each_path_alone(monkeypatch):
     """RoutesDecoder.decode (all the routes of the batch searched together, `routes`) gives the waypoints that
-    `waypoints` gives path by path, on states of several pieces (routes that fall back to all the observations)."""
+    `waypoints` gives path by path, on states of several pieces (routes that fall back to all the observations,
+    whose graph decoders of the same walks share: not here, so that each finds its own routes)."""
     rng = np.random.default_rng(1)
     walks = np.cumsum(rng.normal(0, 0.01, size=(20, 30, 2)), axis=1).astype(np.float32).astype(np.float64)
     labels = (walks[..., 0] > 0).astype(int) + 2 * (walks[..., 1] > 0)
@@ -122,6 +127,7 @@ def test_a_batch_decodes_as_each_path_alone():
     starts, goals = obs[rng.integers(len(obs), size=40)], obs[rng.integers(len(obs), size=40)]
     paths = [None if i % 7 == 0 else [int(x) for x in rng.integers(4, size=1 + i % 4)] for i in range(40)]
     batch = RoutesDecoder.from_walks(labels, walks, 4).decode(paths, starts, goals)
+    monkeypatch.setattr(routes_module, "_SHARED", OrderedDict())
     alone = RoutesDecoder.from_walks(labels, walks, 4)
     for p, s, g, got in zip(paths, starts, goals, batch):
         if p is None:
@@ -129,3 +135,14 @@ def test_a_batch_decodes_as_each_path_alone():
             continue
         np.testing.assert_array_equal(got, np.concatenate([s[None], alone.waypoints(p, s, g), g[None]]))
     assert len(alone._searches) > 4  # some routes went through all the observations
+
+
+def test_decoders_of_the_same_walks_share_the_graph_over_all_observations():
+    rng = np.random.default_rng(2)
+    walks = np.cumsum(rng.normal(0, 0.01, size=(5, 20, 2)), axis=1)
+    a = RoutesDecoder.from_walks((walks[..., 0] > 0).astype(int), walks, 2)
+    b = RoutesDecoder.from_walks((walks[..., 1] > 0).astype(int), walks, 2)
+    other = RoutesDecoder.from_walks((walks[..., 1] > 0).astype(int), walks + 1.0, 2)
+    assert a.graph(None, 0.005) is b.graph(None, 0.005) and a.search(None, 0.005) is b.search(None, 0.005)
+    assert a.graph(None, 0.005) is not a.graph(None, 0.01) and other.graph(None, 0.005) is not a.graph(None, 0.005)
+    assert a.graph(0, 0.005) is not b.graph(0, 0.005)

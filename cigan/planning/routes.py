@@ -14,6 +14,8 @@ to its exit can cross a wall; a route through the real observations does not.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass, fields
 from typing import Callable
 
@@ -279,13 +281,41 @@ class RoutesDecoder:
         """The searches in `graph(state, radius)` (which must exist), kept with the routes they found."""
         key = (state, radius)
         if key not in self._searches:
-            self._searches[key] = RouteSearch(self.graph(state, radius))
+            self._searches[key] = (_shared(self.tables.walks, radius, self.one_way)[1] if state is None
+                                   else RouteSearch(self.graph(state, radius)))
         return self._searches[key]
 
     def graph(self, state: int | None, radius: float) -> RouteGraph | None:
-        """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius)."""
+        """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius);
+        the one over all of them is shared by every decoder of the same walks (`_shared`)."""
         key = (state, radius)
         if key not in self._graphs:
-            select = None if state is None else self._members[state]
-            self._graphs[key] = route_graph(self.tables.walks, radius, select=select, one_way=self.one_way)
+            self._graphs[key] = (_shared(self.tables.walks, radius, self.one_way)[0] if state is None else
+                                 route_graph(self.tables.walks, radius, select=self._members[state],
+                                             one_way=self.one_way))
         return self._graphs[key]
+
+
+_SHARED: OrderedDict[bytes, tuple[RouteGraph, RouteSearch]] = OrderedDict()
+SHARED_GRAPHS = 4
+"""How many graphs over all the observations `_shared` keeps (a tunnels one at twice ROUTE_RADIUS: ~10⁶ edges)."""
+
+
+def _shared(walks: np.ndarray, radius: float, one_way: np.ndarray) -> tuple[RouteGraph, RouteSearch]:
+    """The graph over all of `walks`' observations and its searches, kept for the next decoder of the same walks.
+
+    A sweep fits one seed's data with every candidate (k clusters, each baseline): their decoders read the same
+    walks, and each built this graph at both radii again (tunnels: ~0.9 s each) and searched the same routes
+    through it from the dev pairs' starts. The graph and its routes are functions of the walks' values alone, so
+    the key is a digest of them."""
+    key = hashlib.blake2b(np.ascontiguousarray(walks).tobytes() + np.float64(radius).tobytes()
+                          + np.asarray(one_way, dtype=bool).tobytes() + str(walks.shape).encode(),
+                          digest_size=16).digest()
+    if key in _SHARED:
+        _SHARED.move_to_end(key)
+    else:
+        g = route_graph(walks, radius, one_way=one_way)
+        _SHARED[key] = (g, RouteSearch(g))
+        while len(_SHARED) > SHARED_GRAPHS:
+            _SHARED.popitem(last=False)
+    return _SHARED[key]
