@@ -14,119 +14,24 @@ to its exit can cross a wall; a route through the real observations does not.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass, fields
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import numpy as np
 
 from cigan.errors import CiganError
+from cigan.planning.route_search import (LINK_PENALTY, ROUTE_SEARCH_BALL, RouteGraph, RouteSearch, one_way_dims,
+                                        route_graph, shortest_route)
 
-LINK_PENALTY = 3.0
-"""A short link between two observations costs this many times its length (a walk's move costs its length):
-shortest routes hug wall corners, and a link there can clip a corner (tunnels dev: penalty 1 planned 95.25%, 3 and
-10 planned 100%, 10 with longer plans)."""
 ROUTE_RADIUS = 0.005
 """Links join observations closer than this; it must stay well below the thinnest wall (0.02). Tunnels dev:
 0.005 planned 99.25%, 0.01 92.0% (links cut wall corners), 0.003 96.75% (routes broke up)."""
 
-ROUTE_SEARCH_BALL = 2.0
-"""`shortest_route` first searches the nodes within this many times the straight-line distance, then widens the
-search by this factor until the goal is in it."""
-
-__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "RouteGraph", "RouteTables", "RoutesDecoder", "crossing_moves", "shortest_route",
-           "one_way_dims", "route_graph"]
-
-
-class RouteGraph(NamedTuple):
-    """A graph over real observations: their positions, a KD-tree over them, and the sparse weighted edges."""
-
-    points: np.ndarray
-    """(n, d) the observations (nodes)."""
-    tree: object
-    """scipy.spatial.cKDTree over `points`."""
-    edges: object
-    """(n, n) scipy.sparse CSR matrix of directed edge weights."""
-    components: np.ndarray
-    """(n,) weakly connected component of each node: nodes in different components have no route."""
-
-
-def one_way_dims(walks: np.ndarray) -> np.ndarray:
-    """Dimensions (bool mask, (d,)) that change in only one direction over all the walks' moves, e.g. a key flag
-    that is picked up and never dropped. walks: (N, T, d)."""
-    d = walks.shape[-1]
-    delta = np.diff(walks, axis=1).reshape(-1, d)
-    return (delta > 0).any(0) != (delta < 0).any(0)
-
-
-def route_graph(walks: np.ndarray, radius: float, *, member: np.ndarray | None = None,
-                one_way: np.ndarray | None = None) -> RouteGraph | None:
-    """The graph over the observations of the walks (N, T, d) selected by `member` ((N, T) bool; None: all):
-    the walks' one-step moves between selected observations, plus links between selected observations closer
-    than `radius` (weight LINK_PENALTY × length). None if nothing is selected.
-
-    A move is taken backwards too, unless it changes a dimension of `one_way` (default: `one_way_dims(walks)`):
-    the reverse of a key pick-up would drop the key. A link that changes such a dimension is dropped. Mazes and
-    tunnels have no such dimension: every move goes both ways."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    n, length, d = walks.shape
-    pts_all = walks.reshape(-1, d)
-    member = np.ones(len(pts_all), dtype=bool) if member is None else np.asarray(member, dtype=bool).reshape(-1)
-    one_way = one_way_dims(walks) if one_way is None else one_way
-    idx = np.flatnonzero(member)
-    if len(idx) == 0:
-        return None
-    pts = pts_all[idx]
-    local = np.full(len(member), -1)
-    local[idx] = np.arange(len(idx))
-    step = idx[(idx % length != length - 1)]  # one-step moves of the walks inside the selection
-    step = step[member[np.minimum(step + 1, len(member) - 1)]]
-    i1, j1 = local[step], local[step + 1]
-    tree = cKDTree(pts)
-    near = tree.query_pairs(radius, output_type="ndarray")
-    moved_one_way = np.abs(pts[j1] - pts[i1])[:, one_way].max(1, initial=0.0) > 0
-    near = near[~(np.abs(pts[near[:, 1]] - pts[near[:, 0]])[:, one_way].max(1, initial=0.0) > 0)]
-    back = ~moved_one_way
-    i = np.concatenate([i1, j1[back], near[:, 0], near[:, 1]])
-    j = np.concatenate([j1, i1[back], near[:, 1], near[:, 0]])
-    w = np.linalg.norm(pts[i] - pts[j], axis=1) + 1e-9
-    w[len(i1) + int(back.sum()):] *= LINK_PENALTY
-    edges = coo_matrix((w, (i, j)), shape=(len(idx), len(idx))).tocsr()
-    return RouteGraph(pts, tree, edges, connected_components(edges, directed=True, connection="weak")[1])
-
-
-def shortest_route(g: RouteGraph, src: int, dst: int) -> list[int] | None:
-    """Node indices of a shortest route src → dst in `g` (both included), or None if there is none (found
-    without a search when they lie in different weak components)."""
-    from scipy.sparse.csgraph import dijkstra
-
-    if g.components[src] != g.components[dst]:
-        return None
-    # Dijkstra settles nodes in order of distance and, with `limit`, stops there; every edge costs at least its
-    # length, so the route is at least the straight line long. Searching a ball of a few times that first, and a
-    # wider one only if dst is not in it, finds the same route without settling all the graph's nodes (a click on
-    # the full-data graph of 10⁵ observations: from ~23 ms to a few).
-    # The widening stops as soon as a round settles no new node although the ball grew by at least the longest
-    # edge: a node beyond would need a predecessor inside the new shell, so nothing more is reachable (a goal in
-    # the start's weak component but not reachable from it, e.g. across a one-way key pick-up).
-    limit = ROUTE_SEARCH_BALL * float(np.linalg.norm(g.points[src] - g.points[dst])) + g.edges.data.min(initial=1.0)
-    settled = -1
-    while True:
-        dist, pred = dijkstra(g.edges, directed=True, indices=src, return_predecessors=True, limit=limit)
-        if np.isfinite(dist[dst]):
-            break
-        now = int(np.isfinite(dist).sum())
-        # (the longest edge is looked up only in that rare case: not on every click's search)
-        if limit == np.inf or (now == settled and limit >= 2 * float(g.edges.data.max(initial=0.0))):
-            return None
-        settled = now
-        limit = limit * ROUTE_SEARCH_BALL if now < g.edges.shape[0] else np.inf
-    path = [dst]
-    while path[-1] != src:
-        path.append(int(pred[path[-1]]))
-    return path[::-1]
+# the graphs and their searches live in cigan.planning.route_search; their names stay importable from here
+__all__ = ["LINK_PENALTY", "ROUTE_RADIUS", "ROUTE_SEARCH_BALL", "RouteGraph", "RouteTables", "RoutesDecoder",
+           "crossing_moves", "shortest_route", "one_way_dims", "route_graph"]
 
 
 def crossing_moves(labels: np.ndarray, walks: np.ndarray, n_states: int) -> tuple[np.ndarray, np.ndarray]:
@@ -238,7 +143,13 @@ class RoutesDecoder:
         route_radius: links between observations closer than this.
         missing: missing(state) → an observation for a state that no training observation has (Causal InfoGAN
             passes its generator; None: decoding through such a state is an error).
+
+    `decode` plans a batch at once (`routes`); `waypoints` one path, route by route (`route`). Both give the same
+    waypoints (tests/test_routes.py) and share the graphs and the routes found, kept per (state, radius).
     """
+
+    LEVELS = ((True, 1.0), (False, 1.0), (False, 2.0))
+    """Where `route` searches, in turn: (inside the state only?, radius as a multiple of `route_radius`)."""
 
     def __init__(self, tables: RouteTables, route_radius: float = ROUTE_RADIUS, *,
                  missing: Callable[[int], np.ndarray] | None = None) -> None:
@@ -247,6 +158,10 @@ class RoutesDecoder:
         self.missing = missing
         self.one_way = one_way_dims(tables.walks)
         self._graphs: dict[tuple[int | None, float], RouteGraph | None] = {}
+        self._searches: dict[tuple[int | None, float], RouteSearch] = {}
+        order = np.argsort(tables.labels.reshape(-1), kind="stable")  # each state's observations, in order
+        bounds = np.searchsorted(tables.labels.reshape(-1)[order], np.arange(tables.n_states + 1))
+        self._members = [order[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
 
     @classmethod
     def from_walks(cls, labels: np.ndarray, walks: np.ndarray, n_states: int, route_radius: float = ROUTE_RADIUS,
@@ -255,69 +170,152 @@ class RoutesDecoder:
         return cls(RouteTables.build(labels, walks, n_states, pairs=pairs), route_radius, missing=missing)
 
     def decode(self, paths, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
-        """Plans (m, d) from each start to its goal along each state path; None stays None ("no plan")."""
+        """Plans (m, d) from each start to its goal along each state path; None stays None ("no plan"): for each
+        path, as `waypoints` between its start and goal, with the routes of all the paths found together."""
         starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
-        return [None if p is None else
-                np.concatenate([starts[i:i + 1], self.waypoints(list(p), starts[i], goals[i]), goals[i:i + 1]])
-                for i, p in enumerate(paths)]
+        todo = [i for i, p in enumerate(paths) if p is not None]
+        states = [np.asarray(list(paths[i]), dtype=np.intp) for i in todo]
+        edge_pts = [self.edge_points(p, crossings=True) for p in states]  # in path order: `missing` may draw
+        ends = [np.concatenate([starts[i:i + 1], e, goals[i:i + 1]]) for i, e in zip(todo, edge_pts)]
+        found = self.routes(np.concatenate(states or [np.zeros(0, np.intp)]),
+                            np.concatenate([e[0::2] for e in ends] or [np.zeros((0, starts.shape[1]))]),
+                            np.concatenate([e[1::2] for e in ends] or [np.zeros((0, starts.shape[1]))]))
+        out: list[np.ndarray | None] = [None] * len(paths)
+        at = 0
+        for i, p, e in zip(todo, states, edge_pts):
+            pieces = [starts[i:i + 1]]
+            for j in range(len(p)):  # the route through each state, then the edge's exit and entry
+                pieces += [found[at + j], e[2 * j:2 * j + 2]]
+            out[i] = np.concatenate(pieces + [goals[i:i + 1]]).astype(np.float64, copy=False)
+            at += len(p)
+        return out
 
     def waypoints(self, path: list[int], start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """The waypoints strictly between start and goal: through each state a route from where the plan enters
         it to where it leaves, and each edge's exit and entry (`edge_points` with crossings)."""
-        edge_pts = self.edge_points(path, crossings=True) if len(path) > 1 else np.zeros((0, len(start)))
+        d = len(start)
+        edge_pts = self.edge_points(path, crossings=True) if len(path) > 1 else np.zeros((0, d))
         ends = np.concatenate([start[None], edge_pts, goal[None]])  # start, exit1, entry1, ..., goal
-        pts: list[np.ndarray] = []
-        for j, s in enumerate(path):
+        pieces: list[np.ndarray] = []
+        for j, s in enumerate(path):  # one route per state of the path
             a, b = ends[2 * j], ends[2 * j + 1]
             if j > 0:
-                pts.append(a)
-            pts.extend(self.route(s, a, b))
+                pieces.append(a[None])
+            pieces.append(self._route_points(int(s), a, b))
             if j < len(path) - 1:
-                pts.append(b)
-        return np.asarray(pts, dtype=np.float64).reshape(-1, len(start))
+                pieces.append(b[None])
+        return np.concatenate(pieces).astype(np.float64, copy=False).reshape(-1, d)
 
     def edge_points(self, path: list[int], crossings: bool = False) -> np.ndarray:
         """Exit and entry of every edge of the path, (2 (len(path) - 1), d): the edge's pair means, or with
         `crossings` its real one-step crossing where the walks have one; the states' means where an edge has no
-        pair, then `missing(state)` where a state has no observation."""
+        pair, then `missing(state)` where a state has no observation (called in path order)."""
         t = self.tables
-        pts = []
-        for s, s_next in zip(path[:-1], path[1:]):
-            exits, entries = t.exits, t.entries
-            if crossings and not np.isnan(t.crossings[s, s_next]).any():
-                exits, entries = t.crossings, t.crossing_entries
-            for table, state in ((exits, s), (entries, s_next)):
-                q = table[s, s_next]
-                if np.isnan(q).any():
-                    q = t.state_means[state]
-                if np.isnan(q).any():
-                    if self.missing is None:
-                        raise CiganError(f"state {state} has no training observation to decode it with")
-                    q = self.missing(state)
-                pts.append(q)
-        return np.asarray(pts, dtype=np.float64).reshape(-1, t.walks.shape[-1])
+        d = t.walks.shape[-1]
+        path = np.asarray(path, dtype=np.intp).reshape(-1)
+        s, s_next = path[:-1], path[1:]
+        pts = np.stack([t.exits[s, s_next], t.entries[s, s_next]], axis=1)  # (edges, exit/entry, d)
+        if crossings:
+            real = ~np.isnan(t.crossings[s, s_next]).any(axis=1)
+            pts[real] = np.stack([t.crossings[s, s_next], t.crossing_entries[s, s_next]], axis=1)[real]
+        states = np.stack([s, s_next], axis=1)
+        no_pair = np.isnan(pts).any(axis=2)
+        pts[no_pair] = t.state_means[states[no_pair]]
+        for e, k in zip(*np.nonzero(np.isnan(pts).any(axis=2))):  # states without observations only (rare)
+            if self.missing is None:
+                raise CiganError(f"state {states[e, k]} has no training observation to decode it with")
+            pts[e, k] = self.missing(int(states[e, k]))
+        return pts.reshape(-1, d)
 
     def route(self, state: int, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
         """Real observations from near a to near b (shortest route; [] if none): first through the observations
         of `state` only; where those leave a and b unconnected (a state can have several pieces), through all
-        the observations, at `route_radius` and then at twice it. (Doubling inside the state was measured worse:
-        on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
-        for s, radius in ((state, self.route_radius), (None, self.route_radius), (None, 2 * self.route_radius)):
+        the observations, at `route_radius` and then at twice it (`LEVELS`). (Doubling inside the state was
+        measured worse: on a tunnels seed the wider links joined two pieces of a state across a wall.)"""
+        return list(self._route_points(state, a, b))
+
+    def _route_points(self, state: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`route` as an (m, d) array."""
+        for inside, scale in self.LEVELS:
+            s, radius = (state if inside else None), scale * self.route_radius
             g = self.graph(s, radius)
             if g is None:
                 continue
             src, dst = int(g.tree.query(a)[1]), int(g.tree.query(b)[1])
             if src == dst:
-                return [g.points[src]]
-            path = shortest_route(g, src, dst)
+                return g.points[[src]]
+            path = self.search(s, radius).route(src, dst)
             if path is not None:
-                return [g.points[k] for k in path]
-        return []
+                return g.points[path]
+        return np.zeros((0, self.tables.walks.shape[-1]))
+
+    def routes(self, states: np.ndarray, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+        """`route(states[i], a[i], b[i])` for every i as (m, d) arrays: each level's nearest nodes looked up in
+        one query per graph, and its searches batched (`RouteSearch.routes`)."""
+        states = np.asarray(states, dtype=np.intp)
+        out = [np.zeros((0, self.tables.walks.shape[-1]))] * len(states)
+        pending = np.arange(len(states))
+        for inside, scale in self.LEVELS:
+            radius = scale * self.route_radius
+            groups = ([(int(s), pending[states[pending] == s]) for s in np.unique(states[pending])] if inside
+                      else [(None, pending)])
+            unrouted = []
+            for s, idx in groups:  # one graph at a time
+                g = self.graph(s, radius) if len(idx) else None
+                if g is None:
+                    unrouted.append(idx)
+                    continue
+                src, dst = g.tree.query(a[idx])[1], g.tree.query(b[idx])[1]
+                moved = src != dst
+                found = self.search(s, radius).routes(src[moved], dst[moved])
+                for i, node in zip(idx[~moved], src[~moved]):
+                    out[i] = g.points[[node]]
+                for i, path in zip(idx[moved], found):
+                    if path is not None:
+                        out[i] = g.points[path]
+                unrouted.append(idx[moved][np.array([p is None for p in found], dtype=bool)])
+            pending = np.concatenate(unrouted) if unrouted else pending[:0]
+        return out
+
+    def search(self, state: int | None, radius: float) -> RouteSearch:
+        """The searches in `graph(state, radius)` (which must exist), kept with the routes they found."""
+        key = (state, radius)
+        if key not in self._searches:
+            self._searches[key] = (_shared(self.tables.walks, radius, self.one_way)[1] if state is None
+                                   else RouteSearch(self.graph(state, radius)))
+        return self._searches[key]
 
     def graph(self, state: int | None, radius: float) -> RouteGraph | None:
-        """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius)."""
+        """`route_graph` over the observations of `state` (None: all of them), built once per (state, radius);
+        the one over all of them is shared by every decoder of the same walks (`_shared`)."""
         key = (state, radius)
         if key not in self._graphs:
-            member = None if state is None else self.tables.labels == state
-            self._graphs[key] = route_graph(self.tables.walks, radius, member=member, one_way=self.one_way)
+            self._graphs[key] = (_shared(self.tables.walks, radius, self.one_way)[0] if state is None else
+                                 route_graph(self.tables.walks, radius, select=self._members[state],
+                                             one_way=self.one_way))
         return self._graphs[key]
+
+
+_SHARED: OrderedDict[bytes, tuple[RouteGraph, RouteSearch]] = OrderedDict()
+SHARED_GRAPHS = 4
+"""How many graphs over all the observations `_shared` keeps (a tunnels one at twice ROUTE_RADIUS: ~10⁶ edges)."""
+
+
+def _shared(walks: np.ndarray, radius: float, one_way: np.ndarray) -> tuple[RouteGraph, RouteSearch]:
+    """The graph over all of `walks`' observations and its searches, kept for the next decoder of the same walks.
+
+    A sweep fits one seed's data with every candidate (k clusters, each baseline): their decoders read the same
+    walks, and each built this graph at both radii again (tunnels: ~0.9 s each) and searched the same routes
+    through it from the dev pairs' starts. The graph and its routes are functions of the walks' values alone, so
+    the key is a digest of them."""
+    key = hashlib.blake2b(np.ascontiguousarray(walks).tobytes() + np.float64(radius).tobytes()
+                          + np.asarray(one_way, dtype=bool).tobytes() + str(walks.shape).encode(),
+                          digest_size=16).digest()
+    if key in _SHARED:
+        _SHARED.move_to_end(key)
+    else:
+        g = route_graph(walks, radius, one_way=one_way)
+        _SHARED[key] = (g, RouteSearch(g))
+        while len(_SHARED) > SHARED_GRAPHS:
+            _SHARED.popitem(last=False)
+    return _SHARED[key]
