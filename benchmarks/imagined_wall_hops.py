@@ -3,8 +3,9 @@
     python benchmarks/imagined_wall_hops.py --checkpoint DIR --domain tunnels
 
 Loads a checkpoint trained with the imagined protocol's parts, plans the dev pairs through its hallucinated
-graph, and lists the wall-crossing hops of the infeasible plans (end points, whether each end lies in free space),
-most frequent first, with the number of generated nodes inside walls.
+graph, and lists the wall-crossing hops of the infeasible plans (end points, whether each end lies in free space,
+the critic's score C of the hop against the acceptance threshold), most frequent first, with the number of
+generated nodes inside walls.
 """
 
 from __future__ import annotations
@@ -50,8 +51,12 @@ def main(args: Args) -> None:
             free = tuple(bool(x) for x in domain.is_free(np.stack([a[i], b[i]])))
             hops[(ends, free)] += 1
     print(f"{sum(hops.values())} wall-crossing hops in the infeasible plans; most frequent:")
+    graph = model.hallucinated()
     for ((p, q), (fp, fq)), n in hops.most_common(args.top):
-        print(f"  {n:4d}  {p} ({'free' if fp else 'in a wall'}) -> {q} ({'free' if fq else 'in a wall'})")
+        a, b = (np.array([list(x) + [0.0] * (nodes.shape[1] - 2)]) for x in (p, q))
+        c = float(graph.critic.probability(a, b, spacing=graph.config.spacing)[0])
+        print(f"  {n:4d}  {p} ({'free' if fp else 'in a wall'}) -> {q} ({'free' if fq else 'in a wall'})  "
+              f"C = {c:.2f} (threshold {graph.config.threshold})")
 
 
 if __name__ == "__main__":
