@@ -38,7 +38,8 @@ from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.model import checkpoint
 from cigan.model.config import TrainConfig
-from cigan.model.train import CausalInfoGANModel, train
+from cigan.model.model import CausalInfoGANModel
+from cigan.model.train import train
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig

@@ -8,7 +8,8 @@ import torch
 from cigan.errors import CiganError
 from cigan.model.config import TrainConfig
 from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior, as_images
-from cigan.model.train import CausalInfoGANModel, fit_pairs
+from cigan.model.model import CausalInfoGANModel
+from cigan.model.train import fit_pairs
 
 
 def tiny_config(**kw) -> TrainConfig:

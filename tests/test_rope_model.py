@@ -125,7 +125,7 @@ def test_rope_pairs_checks_shapes(data):
 def sharp_model(code_dim: int = 3, **config) -> "CausalInfoGANModel":
     """A random width-4 Causal InfoGAN whose images depend strongly on the codes (larger output weights, BN running
     statistics set from 256 samples), in eval mode: a stand-in for a trained G."""
-    from cigan.model.train import CausalInfoGANModel
+    from cigan.model.model import CausalInfoGANModel
 
     cfg = rope_config(width=4, code_dim=code_dim, **config)
     torch.manual_seed(0)

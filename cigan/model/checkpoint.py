@@ -28,7 +28,7 @@ from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.io import fsync_dir, read_capped, read_text_capped, sha256, stale_temporaries, write_atomic, write_json
 from cigan.model.config import LATENTS, TrainConfig
-from cigan.model.train import CausalInfoGANModel
+from cigan.model.model import CausalInfoGANModel
 
 FORMAT_VERSION = 1
 KIND = "causal-infogan"

@@ -38,7 +38,8 @@ from cigan.domains import PlanarDomain
 from cigan.errors import CiganError, TrainingDiverged
 from cigan.model import step
 from cigan.model.config import TrainConfig
-from cigan.model.train import CausalInfoGANModel, _non_finite, attach_imagination, prepare
+from cigan.model.model import CausalInfoGANModel
+from cigan.model.train import _non_finite, attach_imagination, prepare
 
 __all__ = ["train_ensemble", "check_ensemble_configs"]
 

@@ -12,7 +12,7 @@ from cigan.data import Dataset
 from cigan.planning.routes import RouteTables
 
 if TYPE_CHECKING:
-    from cigan.model.train import CausalInfoGANModel
+    from cigan.model.model import CausalInfoGANModel
 
 __all__ = ["PlanningTables"]
 

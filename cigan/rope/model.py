@@ -30,7 +30,8 @@ from cigan.errors import CiganError
 from cigan.model import checkpoint
 from cigan.model.config import VARIANTS, TrainConfig
 from cigan.model.dcgan import as_images, conv_trunk, init_dcgan
-from cigan.model.train import CausalInfoGANModel, fit_pairs
+from cigan.model.model import CausalInfoGANModel
+from cigan.model.train import fit_pairs
 
 __all__ = ["STEP_SIGMA", "rope_config", "train_rope", "frame_diversity", "transition_sigma", "RopePairs",
            "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "DOMAIN"]
