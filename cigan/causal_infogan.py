@@ -350,7 +350,7 @@ class CausalInfoGAN(Abstraction):
         """Checkpoint the model and its planning tables (see cigan.model.checkpoint)."""
         model = self._check_fitted()
         tables = self.planning_tables_
-        extras = {} if tables is None else {k: torch.from_numpy(v) for k, v in tables.to_arrays().items()}
+        extras = {} if tables is None else tables.to_extras()
         return checkpoint.save(model, directory, extras=extras, meta={
             "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_,
             **self.domain.checkpoint_meta()})
@@ -360,17 +360,15 @@ class CausalInfoGAN(Abstraction):
              ) -> "CausalInfoGAN":
         """Load a checkpoint saved by `save`; planning options default to the saved ones, `options` override (a
         new protocol brings its own graph and decoder unless they are given too)."""
-        model = checkpoint.load(directory, domain, latent=latent)
-        domain.check_checkpoint_meta(model.meta, repr(str(directory)))
-        planning = _override({"protocol": "data", **model.meta.get("planning", {})}, options)
+        loaded = checkpoint.load(directory, domain, latent=latent)
+        model = loaded.model
+        domain.check_checkpoint_meta(loaded.meta, repr(str(directory)))
+        planning = _override({"protocol": "data", **loaded.meta.get("planning", {})}, options)
         self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
         self._check_params()
         tables = None
-        if model.latent.discrete and model.extras:
-            try:
-                tables = PlanningTables.from_arrays({k: v.numpy() for k, v in model.extras.items()})
-            except KeyError as e:
-                raise CiganError(f"checkpoint {str(directory)!r} has incomplete planning tables ({e})") from None
+        if model.latent.discrete and loaded.extras:
+            tables = PlanningTables.from_extras(loaded.extras, f"checkpoint {str(directory)!r}")
         if model.latent.discrete and tables is None and (self.planning_graph in DATA_GRAPHS
                                                       or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")

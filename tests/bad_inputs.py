@@ -232,7 +232,7 @@ def loads_the_next_weights(tmp: Path) -> None:
 
     from cigan.model import checkpoint
 
-    loaded = checkpoint.load(tmp / "ckpt").state_dict()["generator.g1.0.bias"]
+    loaded = checkpoint.load(tmp / "ckpt").model.state_dict()["generator.g1.0.bias"]
     assert (loaded == load((tmp / "ckpt" / "model.safetensors.next").read_bytes())["generator.g1.0.bias"]).all()
     assert (tmp / "ckpt" / "model.safetensors.next").exists()  # load reads the folder, it does not change it
 

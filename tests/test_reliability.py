@@ -90,7 +90,7 @@ def test_save_killed_at_every_step_leaves_the_old_or_the_new_checkpoint(tmp_path
                 os._exit(0 if calls[0] <= k else 9)
         _, status = os.waitpid(pid, 0)
         finished = os.waitstatus_to_exitcode(status) == 0
-        loaded = checkpoint.load(folder, "tunnels")
+        loaded = checkpoint.load(folder, "tunnels").model
         is_old, is_new = _same(old, loaded), _same(new, loaded)
         assert is_old != is_new, f"killed before step {k}: neither the old nor the new checkpoint"
         outcomes.append("new" if is_new else "old")
@@ -98,7 +98,7 @@ def test_save_killed_at_every_step_leaves_the_old_or_the_new_checkpoint(tmp_path
             assert is_new and _leftovers(folder) == []
             break
         checkpoint.save(new, folder)  # the next save finishes or drops what the killed one left
-        assert _same(new, checkpoint.load(folder, "tunnels")) and _leftovers(folder) == []
+        assert _same(new, checkpoint.load(folder, "tunnels").model) and _leftovers(folder) == []
     assert finished, "the save never completed within 20 steps"
     assert "old" in outcomes and "new" in outcomes[:-1], outcomes  # killed both before and after the commit point
 
@@ -119,7 +119,7 @@ def test_stale_temporaries_are_removed_by_the_next_save(tmp_path):
         (tmp_path / junk).write_bytes(b"half")
     checkpoint.save(model, tmp_path)
     assert _leftovers(tmp_path) == []
-    assert _same(model, checkpoint.load(tmp_path))
+    assert _same(model, checkpoint.load(tmp_path).model)
 
 
 # ============================================================================ training: resume, folders
@@ -181,7 +181,7 @@ def test_out_overwrite_and_one_tensorboard_folder_per_run(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "mine"
     assert len(list((out / "tensorboard").iterdir())) == 2
     assert not (out / "train-state").exists()
-    assert checkpoint.load(out, "tunnels").config.iterations == 20
+    assert checkpoint.load(out, "tunnels").model.config.iterations == 20
 
 
 def test_evaluate_out_is_written_whole_and_leaves_no_temporary(tmp_path, capsys):

@@ -18,6 +18,7 @@ import inspect
 import json
 import math
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -41,7 +42,18 @@ MAX_CONFIG_BYTES = 16 << 20
 MAX_WEIGHTS_BYTES = 4 << 30
 MAX_OBS_DIM = 64 * 64  # the rope's 64×64 frames are the largest observations
 
-__all__ = ["save", "load", "recover", "is_checkpoint", "FORMAT_VERSION", "WEIGHTS", "CONFIG", "KIND"]
+__all__ = ["save", "load", "Loaded", "recover", "is_checkpoint", "FORMAT_VERSION", "WEIGHTS", "CONFIG", "KIND"]
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """What `load` reads: the model (in eval mode) and what was saved beside it, kept off the module."""
+
+    model: CausalInfoGANModel
+    extras: dict[str, torch.Tensor] = field(default_factory=dict)
+    """The `extras` tensors given to `save`, by name."""
+    meta: dict = field(default_factory=dict)
+    """The `meta` given to `save`."""
 
 
 def is_checkpoint(directory: str | Path) -> bool:
@@ -87,8 +99,8 @@ def save(model: CausalInfoGANModel, directory: str | Path, *, extras: dict[str, 
     """Write `directory`/model.safetensors and `directory`/config.json as one unit (see the module doc; the folder
     is created if missing). Non-finite weights are refused: nothing is written.
 
-    `extras`: more tensors stored beside the weights (loaded back into `model.extras`); `meta`: JSON-ready
-    metadata stored in config.json (loaded back into `model.meta`)."""
+    `extras`: more tensors stored beside the weights; `meta`: JSON-ready metadata stored in config.json (both
+    come back with the model from `load`)."""
     directory = Path(directory)
     if directory.exists() and not directory.is_dir():
         raise CiganError(f"cannot save a checkpoint to {str(directory)!r}: it is a file, expected a folder")
@@ -127,10 +139,10 @@ def save(model: CausalInfoGANModel, directory: str | Path, *, extras: dict[str, 
     return directory
 
 
-def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, latent: str | None = None
-         ) -> CausalInfoGANModel:
-    """Load a checkpoint written by `save`. With `domain` (a domain or its name) or `latent`, a checkpoint of
-    another domain / latent type is refused; with a domain, its obs_dim must match too."""
+def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, latent: str | None = None) -> Loaded:
+    """Load a checkpoint written by `save`: the model with its extras and meta (`Loaded`). With `domain` (a domain
+    or its name) or `latent`, a checkpoint of another domain / latent type is refused; with a domain, its obs_dim
+    must match too."""
     directory = Path(directory)
     cfg_path, w_path = directory / CONFIG, directory / WEIGHTS
     if not directory.is_dir():
@@ -201,15 +213,14 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
     _check_finite(state, repr(str(w_path)))
     model.load_state_dict(state)
     model.eval()
-    model.extras = {k[len(EXTRA_PREFIX):]: v for k, v in tensors.items() if k.startswith(EXTRA_PREFIX)}
-    missing_extras = sorted(set(info["extras"]) - set(model.extras))
+    extras = {k[len(EXTRA_PREFIX):]: v for k, v in tensors.items() if k.startswith(EXTRA_PREFIX)}
+    missing_extras = sorted(set(info["extras"]) - set(extras))
     if missing_extras:
         raise CiganError(f"{str(w_path)!r} lacks the tensors {missing_extras} named in {CONFIG}")
     if model.latent.discrete:
-        _check_tables(model.extras, model.latent.num_states, info["obs_dim"], w_path)
-    model.meta = info["meta"]
+        _check_tables(extras, model.latent.num_states, info["obs_dim"], w_path)
     model.train_time_s = info.get("train_time_s")
-    return model
+    return Loaded(model, extras, info["meta"])
 
 
 def _parse(data: bytes, w_path: Path) -> dict[str, torch.Tensor]:

@@ -7,8 +7,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from cigan.data import Dataset
+from cigan.errors import CiganError
 from cigan.planning.routes import RouteTables
 
 if TYPE_CHECKING:
@@ -49,6 +51,19 @@ class PlanningTables:
             return _from_legacy_arrays(arrays)
         routes = RouteTables.from_arrays({k[len("routes."):]: v for k, v in arrays.items() if k.startswith("routes.")})
         return cls(arrays["pair_counts"].astype(np.float64), routes)
+
+    def to_extras(self) -> dict[str, torch.Tensor]:
+        """`to_arrays` as tensors: the extras `cigan.model.checkpoint.save` stores beside the weights."""
+        return {k: torch.from_numpy(v) for k, v in self.to_arrays().items()}
+
+    @classmethod
+    def from_extras(cls, extras: dict[str, torch.Tensor], where: str) -> "PlanningTables":
+        """Inverse of `to_extras` (the extras `cigan.model.checkpoint.load` returns); a missing table is a
+        CiganError naming `where`."""
+        try:
+            return cls.from_arrays({k: v.numpy() for k, v in extras.items()})
+        except KeyError as e:
+            raise CiganError(f"{where} has incomplete planning tables ({e})") from None
 
 
 def _from_legacy_arrays(a: dict[str, np.ndarray]) -> PlanningTables:

@@ -414,15 +414,16 @@ class RopeAbstraction:
 
     @classmethod
     def load(cls, directory: str | Path, *, classifier: TrajectoryScorer | None = None, **options) -> "RopeAbstraction":
-        model = checkpoint.load(directory, DOMAIN, latent="continuous")
+        loaded = checkpoint.load(directory, DOMAIN, latent="continuous")
+        model = loaded.model
         if model.config.network != "dcgan":
             raise CiganError(f"checkpoint {str(directory)!r} is not a DCGAN (image) model")
-        saved = dict(model.meta.get("rope_abstraction", {}))
+        saved = dict(loaded.meta.get("rope_abstraction", {}))
         spec = saved.pop("encoder_spec", None)
         encoder = None
         if spec is not None:
             encoder = RopeEncoder(spec["code_dim"], spec["noise_dim"], spec["width"], free_next=spec["free_next"])
-            state = {k[len("encoder."):]: v for k, v in model.extras.items() if k.startswith("encoder.")}
+            state = {k[len("encoder."):]: v for k, v in loaded.extras.items() if k.startswith("encoder.")}
             try:
                 encoder.load_state_dict(state)
             except RuntimeError as e:
