@@ -1,8 +1,9 @@
 """Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
 
 Protocols (`protocol`, `cigan.protocols`; defaults in `protocol_options`): "imagined" plans with the trained
-networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol sets the default graph and
-decoder; any option given explicitly overrides it, and the imagined protocol refuses options that read data.
+networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol
+sets the default graph and decoder; any option given explicitly overrides it, and the imagined protocol refuses
+options that read data.
 
 Planning graph (discrete latents):
   * graph="hallucinated" (the imagined protocol's default): no abstract graph search — a graph over observations
@@ -10,17 +11,13 @@ Planning graph (discrete latents):
     waypoint is generated. Works for the continuous latent and for InfoGAN too (nodes from the prior's codes).
   * graph="model" (the paper, §4.3): T's transition matrix, edges where T(s'|s) > ε.
   * graph="data": P(s'|s) from counts of Q's hard labels on the real training pairs (pairs that stay in one state
-    not counted unless `count_self`), edges where P > ε.
-Decoders:
-  * decoder="routes": the planned edges' real crossings and, inside each state, a route through the state's real
-    observations (`cigan.planning.routes.RoutesDecoder`).
-  * decoder="edges": for each planned edge s→s', the means of the real o and o' of the training pairs labelled
-    (s, s'). Waypoints: start, exit₁, entry₁, …, goal.
-  * decoder="generator": with one z per plan, each edge decoded as the generated pair G(z, s, s') (G1 then G2);
-    the best of `n_samples` z by the mean discriminator logit (the paper's best-of-K by D).
-  * decoder="sequential": the paper's chain o₁ = G1(z, s₁, s₂), o_{t+1} = G2(z, o_t, s_t, s_{t+1}), best of K by D.
-Continuous latents: the plan is a linear interpolation between the Q means of start and goal (`n_interp` steps),
-decoded by the generator. Plans always begin at the real start and end at the real goal.
+    not counted unless `count_self`), edges where P > ε (`PlanningTables.pair_counts`).
+Decoders (`cigan.planning.decoders`, one class each): "routes" (real crossings and routes through each state's
+real observations), "edges" (the means of each edge's real pairs), "generator" (each edge a generated pair, best
+of `n_samples` z by D) and "sequential" (the paper's chain of G1 then G2, best of K by D). Continuous latents: the
+plan is a linear interpolation between the Q means of start and goal (`n_interp` steps), decoded by the
+generator. Plans always begin at the real start and end at the real goal. The model is `CausalInfoGANModel`
+(`cigan.model.model`); the training data enters planning only through `PlanningTables` (`cigan.planning.tables`).
 """
 
 from __future__ import annotations
@@ -42,6 +39,7 @@ from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import train
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph
+from cigan.planning.decoders import EdgePoints, GeneratedWaypoints, ImaginedPlans, PathDecoder, RoutesWaypoints
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
 from cigan.planning.tables import PlanningTables
@@ -311,8 +309,10 @@ class CausalInfoGAN(Abstraction):
         if not hasattr(self, "restart_dev_"):
             self.restart_dev_: list[float] = []
         self.planning_tables_ = tables
+        imagine = GeneratedWaypoints(model, self.n_samples, sequential=self.planning_decoder == "sequential",
+                                     seed=self.seed + 3)  # an observation for a state the training data lacks
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
-                                                                 missing=self._imagine_state)
+                                                                 missing=imagine.observation_of)
         self.graph_ = None
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
         graph = self.planning_graph
@@ -396,68 +396,33 @@ class CausalInfoGAN(Abstraction):
         return [(1 - w) * a[None] + w * b[None] for a, b in zip(s_start, s_goal)]
 
     def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
+        """Waypoints of the abstract plans from each start to its goal, by `path_decoder`."""
+        return self.path_decoder().decode(paths, starts, goals)
+
+    def path_decoder(self) -> PathDecoder:
+        """The decoder of this model's plans (`cigan.planning.decoders`): the imagined planner for the hallucinated
+        graph, else the one `planning_decoder` names; the continuous latent always generates its waypoints (as
+        a chain with "sequential", else as pairs)."""
         model = self._check_fitted()
-        starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
         if self.planning_graph == "hallucinated":
-            todo = [i for i, p in enumerate(paths) if p is not None]
-            found = self.hallucinated().plan(starts[todo], goals[todo]) if todo else []
-            out = [None] * len(paths)
-            for i, plan in zip(todo, found):
-                out[i] = plan
-            return out
-        if model.latent.discrete and self.planning_decoder in DATA_DECODERS and self.routes_ is None:
-            raise CiganError(f"decoder={self.planning_decoder!r} needs the planning tables (fit, from_model, or a "
-                             "checkpoint saved with them)")
-        gen = torch.Generator().manual_seed(self.seed + 2)  # decoding is deterministic for a given model
-        out: list[np.ndarray | None] = []
-        for i, p in enumerate(paths):
-            if p is None:
-                out.append(None)
-                continue
-            if model.latent.discrete and self.planning_decoder == "routes":
-                mid = self.routes_.waypoints(list(p), starts[i], goals[i])
-            elif model.latent.discrete and len(p) == 1:
-                mid = np.zeros((0, model.obs_dim))
-            elif model.latent.discrete and self.planning_decoder == "edges":
-                mid = self.routes_.edge_points(list(p))
-            else:
-                codes = (model.latent.state_codes()[list(p)] if model.latent.discrete
-                         else torch.as_tensor(np.asarray(p), dtype=torch.float32))
-                mid = self._generate(codes, gen)
-            out.append(np.concatenate([starts[i:i + 1], mid, goals[i:i + 1]]))
-        return out
+            return ImaginedPlans(self.hallucinated())
+        name = self.planning_decoder
+        if name in DATA_DECODERS and not model.latent.discrete:
+            name = "generator"
+        elif name in DATA_DECODERS and self.routes_ is None:
+            raise CiganError(f"decoder={name!r} needs the planning tables (fit, from_model, or a checkpoint saved "
+                             "with them)")
+        decoders = {"routes": lambda: RoutesWaypoints(self.routes_), "edges": lambda: EdgePoints(self.routes_),
+                    "generator": lambda: GeneratedWaypoints(model, self.n_samples, seed=self.seed + 2),
+                    "sequential": lambda: GeneratedWaypoints(model, self.n_samples, sequential=True,
+                                                             seed=self.seed + 2)}
+        return decoders[name]()
 
     def hallucinated(self) -> HallucinatedGraph:
         """The graph of the imagined protocol for this model (built once, then cached)."""
         if self.hallucinated_ is None:
             self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed))
         return self.hallucinated_
-
-    def _imagine_state(self, state: int) -> np.ndarray:
-        """An observation of a state no training observation has (routes and edges decoders): G's first frame of
-        the pair (state, state), best of `n_samples` z by D."""
-        codes = self.model_.latent.state_codes()[[state, state]]
-        return self._generate(codes, torch.Generator().manual_seed(self.seed + 3))[0]
-
-    @torch.no_grad()
-    def _generate(self, codes: torch.Tensor, gen: torch.Generator) -> np.ndarray:
-        """Waypoints for a code sequence (m, dim), m ≥ 2: best of n_samples z by the mean D logit."""
-        model = self.model_
-        G, D = model.generator, model.discriminator
-        k, m = self.n_samples, codes.shape[0]
-        z = model.noise(k, gen)  # one z per candidate plan, fixed along it
-        c = codes.to(z.dtype)
-        if self.planning_decoder == "sequential":
-            obs = [G.first(z, c[0].expand(k, -1), c[1].expand(k, -1))]
-            for j in range(m - 1):
-                obs.append(G.step(z, obs[-1], c[j].expand(k, -1), c[j + 1].expand(k, -1)))
-            seq = torch.stack(obs, 1)  # (k, m, obs_dim)
-            score = torch.stack([D(seq[:, j], seq[:, j + 1]) for j in range(m - 1)], 1).mean(1)
-        else:  # each edge as a generated pair G(z, s, s') = (exit, entry)
-            pairs = [G(z, c[j].expand(k, -1), c[j + 1].expand(k, -1)) for j in range(m - 1)]
-            seq = torch.stack([x for pair in pairs for x in pair], 1)  # (k, 2(m-1), obs_dim)
-            score = torch.stack([D(a, b) for a, b in pairs], 1).mean(1)
-        return model.from_net(seq[int(score.argmax())]).double().numpy()
 
     # ------------------------------------------------------------------ diagnostics
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
