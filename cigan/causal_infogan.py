@@ -228,15 +228,15 @@ class CausalInfoGAN(Abstraction):
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
         continues where one was killed."""
         self._check_params()
-        self._start_restarts()
+        restarts = _Restarts(self)
         for k in range(self.restarts):
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
-            model = train(self.domain, data, self._restart_config(k), log_dir=log_dir, progress=self.progress,
+            model = train(self.domain, data, restarts.config(k), log_dir=log_dir, progress=self.progress,
                           callback=callback, state_path=state, checkpoint_every=checkpoint_every)
-            if self._keep_restart(model, data):
+            if restarts.keep(model, data):
                 break
-        return self._finish_restarts()
+        return restarts.finish()
 
     @classmethod
     def fit_together(cls, abstractions: list["CausalInfoGAN"], datas: list[Dataset]) -> list["CausalInfoGAN"]:
@@ -249,42 +249,16 @@ class CausalInfoGAN(Abstraction):
             raise CiganError("fit_together: every model must be of the same domain")
         for a in abstractions:
             a._check_params()
-            a._start_restarts()
+        restarts = [_Restarts(a) for a in abstractions]
         todo = list(range(len(abstractions)))
         for k in range(max(a.restarts for a in abstractions)):
             todo = [i for i in todo if k < abstractions[i].restarts]
             if not todo:
                 break
             models = train_ensemble(abstractions[0].domain, [datas[i] for i in todo],
-                                    [abstractions[i]._restart_config(k) for i in todo])
-            todo = [i for i, m in zip(todo, models) if not abstractions[i]._keep_restart(m, datas[i])]
-        return [a._finish_restarts() for a in abstractions]
-
-    def _restart_config(self, k: int) -> TrainConfig:
-        return replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
-
-    def _start_restarts(self) -> None:
-        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
-
-        self._restarts = BestOnDev(self.restart_target)
-
-    def _keep_restart(self, model: CausalInfoGANModel, data: Dataset) -> bool:
-        """Score a trained restart on dev and keep it if it is the best so far; True when no further restart is
-        needed (one restart only, or this one reached `restart_target`)."""
-        self._attach(model, self._tables(model, data))
-        if self.restarts == 1:  # nothing to choose: no dev score is spent
-            self._restarts.best = (model, self.planning_tables_)
-            return True
-        return self._restarts.offer((model, self.planning_tables_), self.dev_feasibility())
-
-    def _finish_restarts(self) -> "CausalInfoGAN":
-        """Attach the best restart (unless it is the one attached last)."""
-        chooser = self._restarts
-        del self._restarts
-        self.restart_dev_ = chooser.scores
-        """Dev feasibility of each restart, in training order (empty with restarts=1)."""
-        model, tables = chooser.best
-        return self if model is self.model_ else self._attach(model, tables)
+                                    [restarts[i].config(k) for i in todo])
+            todo = [i for i, m in zip(todo, models) if not restarts[i].keep(m, datas[i])]
+        return [r.finish() for r in restarts]
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
@@ -428,6 +402,39 @@ class CausalInfoGAN(Abstraction):
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
         """`straddling_share` of the Q labels of `obs` against their region ids (discrete latents)."""
         return straddling_share(self.encode(obs), regions)
+
+
+class _Restarts:
+    """One fit's restarts of a `CausalInfoGAN` (its `restarts`): each trained model is attached and, with more
+    than one restart, scored on the dev pairs; `finish` attaches the best (`BestOnDev`: a tie keeps the earlier)."""
+
+    def __init__(self, owner: CausalInfoGAN) -> None:
+        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
+
+        self.owner = owner
+        self.chooser: BestOnDev[tuple[CausalInfoGANModel, PlanningTables | None]] = BestOnDev(owner.restart_target)
+
+    def config(self, k: int) -> TrainConfig:
+        """The training config of restart k: seed + k · RESTART_SEED_STEP."""
+        return replace(self.owner.train_config, seed=self.owner.seed + RESTART_SEED_STEP * k)
+
+    def keep(self, model: CausalInfoGANModel, data: Dataset) -> bool:
+        """Attach a trained restart, score it on dev and keep it if it is the best so far; True when no further
+        restart is needed (one restart only, or this one reached `restart_target`)."""
+        owner = self.owner
+        owner._attach(model, owner._tables(model, data))
+        if owner.restarts == 1:  # nothing to choose: no dev score is spent
+            self.chooser.best = (model, owner.planning_tables_)
+            return True
+        return self.chooser.offer((model, owner.planning_tables_), owner.dev_feasibility())
+
+    def finish(self) -> CausalInfoGAN:
+        """The owner with the best restart attached (unless it is the one attached last); `restart_dev_` is the dev
+        feasibility of each restart, in training order (empty with restarts=1)."""
+        owner = self.owner
+        owner.restart_dev_ = self.chooser.scores
+        model, tables = self.chooser.best
+        return owner if model is owner.model_ else owner._attach(model, tables)
 
 
 def _override(planning: dict, changes: dict) -> dict:
