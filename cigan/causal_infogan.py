@@ -287,31 +287,8 @@ class CausalInfoGAN(Abstraction):
                                      seed=self.seed + 3)  # an observation for a state the training data lacks
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
                                                                  missing=imagine.observation_of)
-        self.graph_ = None
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
-        graph = self.planning_graph
-        if graph == "hallucinated":
-            if model.critic is None:
-                raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
-                                 "without one (critic_iterations=0): retrain, or use protocol='data'")
-        elif model.latent.discrete:
-            if graph == "data":
-                if tables is None:
-                    raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint "
-                                     "saved with them)")
-                counts = tables.pair_counts.copy()
-                if not self.count_self:
-                    np.fill_diagonal(counts, 0.0)
-                rows = counts.sum(axis=1, keepdims=True)
-                p = np.divide(counts, rows, out=np.zeros_like(counts), where=rows > 0)
-                self.graph_ = TransitionGraph(p, self.epsilon)
-            else:
-                if model.config.variant != "causal":
-                    raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} "
-                                     "has none (use graph='data')")
-                with torch.no_grad():
-                    t = model.latent.transition_matrix().double().numpy()
-                self.graph_ = TransitionGraph(t, self.epsilon)
+        self.graph_ = _abstract_graph(self.planning_graph, model, tables, self.epsilon, self.count_self)
         return self
 
     def _check_fitted(self) -> CausalInfoGANModel:
@@ -435,6 +412,30 @@ class _Restarts:
         owner.restart_dev_ = self.chooser.scores
         model, tables = self.chooser.best
         return owner if model is owner.model_ else owner._attach(model, tables)
+
+
+def _abstract_graph(graph: str, model: CausalInfoGANModel, tables: PlanningTables | None, epsilon: float,
+                    count_self: bool) -> TransitionGraph | None:
+    """The graph `plan` searches: the data graph from the tables' pair counts or T's (graph="model"); None for the
+    hallucinated graph (which needs the critic) and the continuous latent. CiganError for a model that lacks what
+    the graph needs."""
+    if graph == "hallucinated":
+        if model.critic is None:
+            raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
+                             "without one (critic_iterations=0): retrain, or use protocol='data'")
+        return None
+    if not model.latent.discrete:
+        return None
+    if graph == "data":
+        if tables is None:
+            raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint saved with "
+                             "them)")
+        return TransitionGraph.from_counts(tables.pair_counts, epsilon, count_self=count_self)
+    if model.config.variant != "causal":
+        raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} has none (use "
+                         "graph='data')")
+    with torch.no_grad():
+        return TransitionGraph(model.latent.transition_matrix().double().numpy(), epsilon)
 
 
 def _override(planning: dict, changes: dict) -> dict:

@@ -38,6 +38,20 @@ def test_probability_one_edges_are_usable():
     assert TransitionGraph(P).shortest_paths(np.array([0]), np.array([2])) == [[0, 1, 2]]
 
 
+def test_counts_and_labels_give_the_same_graph_and_self_pairs_count_only_when_asked():
+    labels, labels_next = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 0, 2])
+    counts = np.zeros((3, 3))
+    np.add.at(counts, (labels, labels_next), 1.0)
+    for count_self in (False, True):
+        a = TransitionGraph.from_labels(labels, labels_next, 3, count_self=count_self)
+        b = TransitionGraph.from_counts(counts, count_self=count_self)
+        np.testing.assert_array_equal(a.transition, b.transition)
+    np.testing.assert_array_equal(TransitionGraph.from_counts(counts).transition,
+                                  [[0.0, 0.5, 0.5], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(TransitionGraph.from_counts(counts, count_self=True).transition[0], [1 / 3] * 3)
+    assert counts[0, 0] == 1.0  # the counts given are not changed
+
+
 def test_epsilon_drops_edges_with_probability_at_most_epsilon():
     P = np.array([[0.0, 0.95, 0.05], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     g = TransitionGraph(P, epsilon=0.05)

@@ -39,12 +39,18 @@ class TransitionGraph:
         moving to s' given that the walk leaves s. Dijkstra never uses self-loops, and counting them makes ε mean
         different things for large and small states (a large state keeps most pairs inside itself).
         """
-        labels, labels_next = np.asarray(labels), np.asarray(labels_next)
-        if not count_self:
-            moved = labels != labels_next
-            labels, labels_next = labels[moved], labels_next[moved]
         counts = np.zeros((n_states, n_states))
-        np.add.at(counts, (labels, labels_next), 1.0)
+        np.add.at(counts, (np.asarray(labels), np.asarray(labels_next)), 1.0)
+        return cls.from_counts(counts, epsilon, count_self=count_self)
+
+    @classmethod
+    def from_counts(cls, counts: np.ndarray, epsilon: float = 0.05, *, count_self: bool = False
+                    ) -> "TransitionGraph":
+        """P(s'|s) from (S, S) counts of transitions s → s' (rows without data stay 0); the diagonal (pairs that
+        stay in one state) is dropped unless `count_self` (see `from_labels`)."""
+        counts = np.array(counts, dtype=np.float64)
+        if not count_self:
+            np.fill_diagonal(counts, 0.0)
         rows = counts.sum(axis=1, keepdims=True)
         return cls(np.divide(counts, rows, out=np.zeros_like(counts), where=rows > 0), epsilon)
 
