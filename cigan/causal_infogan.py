@@ -1,8 +1,9 @@
 """Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
 
 Protocols (`protocol`, `cigan.protocols`; defaults in `protocol_options`): "imagined" plans with the trained
-networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol sets the default graph and
-decoder; any option given explicitly overrides it, and the imagined protocol refuses options that read data.
+networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol
+sets the default graph and decoder; any option given explicitly overrides it, and the imagined protocol refuses
+options that read data.
 
 Planning graph (discrete latents):
   * graph="hallucinated" (the imagined protocol's default): no abstract graph search — a graph over observations
@@ -10,17 +11,13 @@ Planning graph (discrete latents):
     waypoint is generated. Works for the continuous latent and for InfoGAN too (nodes from the prior's codes).
   * graph="model" (the paper, §4.3): T's transition matrix, edges where T(s'|s) > ε.
   * graph="data": P(s'|s) from counts of Q's hard labels on the real training pairs (pairs that stay in one state
-    not counted unless `count_self`), edges where P > ε.
-Decoders:
-  * decoder="routes": the planned edges' real crossings and, inside each state, a route through the state's real
-    observations (`cigan.planning.routes.RoutesDecoder`).
-  * decoder="edges": for each planned edge s→s', the means of the real o and o' of the training pairs labelled
-    (s, s'). Waypoints: start, exit₁, entry₁, …, goal.
-  * decoder="generator": with one z per plan, each edge decoded as the generated pair G(z, s, s') (G1 then G2);
-    the best of `n_samples` z by the mean discriminator logit (the paper's best-of-K by D).
-  * decoder="sequential": the paper's chain o₁ = G1(z, s₁, s₂), o_{t+1} = G2(z, o_t, s_t, s_{t+1}), best of K by D.
-Continuous latents: the plan is a linear interpolation between the Q means of start and goal (`n_interp` steps),
-decoded by the generator. Plans always begin at the real start and end at the real goal.
+    not counted unless `count_self`), edges where P > ε (`PlanningTables.pair_counts`).
+Decoders (`cigan.planning.decoders`, one class each): "routes" (real crossings and routes through each state's
+real observations), "edges" (the means of each edge's real pairs), "generator" (each edge a generated pair, best
+of `n_samples` z by D) and "sequential" (the paper's chain of G1 then G2, best of K by D). Continuous latents: the
+plan is a linear interpolation between the Q means of start and goal (`n_interp` steps), decoded by the
+generator. Plans always begin at the real start and end at the real goal. The model is `CausalInfoGANModel`
+(`cigan.model.model`); the training data enters planning only through `PlanningTables` (`cigan.planning.tables`).
 """
 
 from __future__ import annotations
@@ -38,9 +35,11 @@ from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.model import checkpoint
 from cigan.model.config import TrainConfig
-from cigan.model.train import CausalInfoGANModel, train
+from cigan.model.model import CausalInfoGANModel
+from cigan.model.train import train
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph
+from cigan.planning.decoders import EdgePoints, GeneratedWaypoints, ImaginedPlans, PathDecoder, RoutesWaypoints
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
 from cigan.planning.tables import PlanningTables
@@ -229,15 +228,15 @@ class CausalInfoGAN(Abstraction):
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
         continues where one was killed."""
         self._check_params()
-        self._start_restarts()
+        restarts = _Restarts(self)
         for k in range(self.restarts):
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
-            model = train(self.domain, data, self._restart_config(k), log_dir=log_dir, progress=self.progress,
+            model = train(self.domain, data, restarts.config(k), log_dir=log_dir, progress=self.progress,
                           callback=callback, state_path=state, checkpoint_every=checkpoint_every)
-            if self._keep_restart(model, data):
+            if restarts.keep(model, data):
                 break
-        return self._finish_restarts()
+        return restarts.finish()
 
     @classmethod
     def fit_together(cls, abstractions: list["CausalInfoGAN"], datas: list[Dataset]) -> list["CausalInfoGAN"]:
@@ -250,42 +249,16 @@ class CausalInfoGAN(Abstraction):
             raise CiganError("fit_together: every model must be of the same domain")
         for a in abstractions:
             a._check_params()
-            a._start_restarts()
+        restarts = [_Restarts(a) for a in abstractions]
         todo = list(range(len(abstractions)))
         for k in range(max(a.restarts for a in abstractions)):
             todo = [i for i in todo if k < abstractions[i].restarts]
             if not todo:
                 break
             models = train_ensemble(abstractions[0].domain, [datas[i] for i in todo],
-                                    [abstractions[i]._restart_config(k) for i in todo])
-            todo = [i for i, m in zip(todo, models) if not abstractions[i]._keep_restart(m, datas[i])]
-        return [a._finish_restarts() for a in abstractions]
-
-    def _restart_config(self, k: int) -> TrainConfig:
-        return replace(self.train_config, seed=self.seed + RESTART_SEED_STEP * k)
-
-    def _start_restarts(self) -> None:
-        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
-
-        self._restarts = BestOnDev(self.restart_target)
-
-    def _keep_restart(self, model: CausalInfoGANModel, data: Dataset) -> bool:
-        """Score a trained restart on dev and keep it if it is the best so far; True when no further restart is
-        needed (one restart only, or this one reached `restart_target`)."""
-        self._attach(model, self._tables(model, data))
-        if self.restarts == 1:  # nothing to choose: no dev score is spent
-            self._restarts.best = (model, self.planning_tables_)
-            return True
-        return self._restarts.offer((model, self.planning_tables_), self.dev_feasibility())
-
-    def _finish_restarts(self) -> "CausalInfoGAN":
-        """Attach the best restart (unless it is the one attached last)."""
-        chooser = self._restarts
-        del self._restarts
-        self.restart_dev_ = chooser.scores
-        """Dev feasibility of each restart, in training order (empty with restarts=1)."""
-        model, tables = chooser.best
-        return self if model is self.model_ else self._attach(model, tables)
+                                    [restarts[i].config(k) for i in todo])
+            todo = [i for i, m in zip(todo, models) if not restarts[i].keep(m, datas[i])]
+        return [r.finish() for r in restarts]
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
@@ -310,33 +283,12 @@ class CausalInfoGAN(Abstraction):
         if not hasattr(self, "restart_dev_"):
             self.restart_dev_: list[float] = []
         self.planning_tables_ = tables
+        imagine = GeneratedWaypoints(model, self.n_samples, sequential=self.planning_decoder == "sequential",
+                                     seed=self.seed + 3)  # an observation for a state the training data lacks
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
-                                                                 missing=self._imagine_state)
-        self.graph_ = None
+                                                                 missing=imagine.observation_of)
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
-        graph = self.planning_graph
-        if graph == "hallucinated":
-            if model.critic is None:
-                raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
-                                 "without one (critic_iterations=0): retrain, or use protocol='data'")
-        elif model.latent.discrete:
-            if graph == "data":
-                if tables is None:
-                    raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint "
-                                     "saved with them)")
-                counts = tables.pair_counts.copy()
-                if not self.count_self:
-                    np.fill_diagonal(counts, 0.0)
-                rows = counts.sum(axis=1, keepdims=True)
-                p = np.divide(counts, rows, out=np.zeros_like(counts), where=rows > 0)
-                self.graph_ = TransitionGraph(p, self.epsilon)
-            else:
-                if model.config.variant != "causal":
-                    raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} "
-                                     "has none (use graph='data')")
-                with torch.no_grad():
-                    t = model.latent.transition_matrix().double().numpy()
-                self.graph_ = TransitionGraph(t, self.epsilon)
+        self.graph_ = _abstract_graph(self.planning_graph, model, tables, self.epsilon, self.count_self)
         return self
 
     def _check_fitted(self) -> CausalInfoGANModel:
@@ -349,7 +301,7 @@ class CausalInfoGAN(Abstraction):
         """Checkpoint the model and its planning tables (see cigan.model.checkpoint)."""
         model = self._check_fitted()
         tables = self.planning_tables_
-        extras = {} if tables is None else {k: torch.from_numpy(v) for k, v in tables.to_arrays().items()}
+        extras = {} if tables is None else tables.to_extras()
         return checkpoint.save(model, directory, extras=extras, meta={
             "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_,
             **self.domain.checkpoint_meta()})
@@ -359,17 +311,15 @@ class CausalInfoGAN(Abstraction):
              ) -> "CausalInfoGAN":
         """Load a checkpoint saved by `save`; planning options default to the saved ones, `options` override (a
         new protocol brings its own graph and decoder unless they are given too)."""
-        model = checkpoint.load(directory, domain, latent=latent)
-        domain.check_checkpoint_meta(model.meta, repr(str(directory)))
-        planning = _override({"protocol": "data", **model.meta.get("planning", {})}, options)
+        loaded = checkpoint.load(directory, domain, latent=latent)
+        model = loaded.model
+        domain.check_checkpoint_meta(loaded.meta, repr(str(directory)))
+        planning = _override({"protocol": "data", **loaded.meta.get("planning", {})}, options)
         self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
         self._check_params()
         tables = None
-        if model.latent.discrete and model.extras:
-            try:
-                tables = PlanningTables.from_arrays({k: v.numpy() for k, v in model.extras.items()})
-            except KeyError as e:
-                raise CiganError(f"checkpoint {str(directory)!r} has incomplete planning tables ({e})") from None
+        if model.latent.discrete and loaded.extras:
+            tables = PlanningTables.from_extras(loaded.extras, f"checkpoint {str(directory)!r}")
         if model.latent.discrete and tables is None and (self.planning_graph in DATA_GRAPHS
                                                       or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
@@ -397,36 +347,27 @@ class CausalInfoGAN(Abstraction):
         return [(1 - w) * a[None] + w * b[None] for a, b in zip(s_start, s_goal)]
 
     def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
+        """Waypoints of the abstract plans from each start to its goal, by `path_decoder`."""
+        return self.path_decoder().decode(paths, starts, goals)
+
+    def path_decoder(self) -> PathDecoder:
+        """The decoder of this model's plans (`cigan.planning.decoders`): the imagined planner for the hallucinated
+        graph, else the one `planning_decoder` names; the continuous latent always generates its waypoints (as
+        a chain with "sequential", else as pairs)."""
         model = self._check_fitted()
-        starts, goals = np.asarray(starts, dtype=np.float64), np.asarray(goals, dtype=np.float64)
         if self.planning_graph == "hallucinated":
-            todo = [i for i, p in enumerate(paths) if p is not None]
-            found = self.hallucinated().plan(starts[todo], goals[todo]) if todo else []
-            out = [None] * len(paths)
-            for i, plan in zip(todo, found):
-                out[i] = plan
-            return out
-        if model.latent.discrete and self.planning_decoder in DATA_DECODERS and self.routes_ is None:
-            raise CiganError(f"decoder={self.planning_decoder!r} needs the planning tables (fit, from_model, or a "
-                             "checkpoint saved with them)")
-        gen = torch.Generator().manual_seed(self.seed + 2)  # decoding is deterministic for a given model
-        out: list[np.ndarray | None] = []
-        for i, p in enumerate(paths):
-            if p is None:
-                out.append(None)
-                continue
-            if model.latent.discrete and self.planning_decoder == "routes":
-                mid = self.routes_.waypoints(list(p), starts[i], goals[i])
-            elif model.latent.discrete and len(p) == 1:
-                mid = np.zeros((0, model.obs_dim))
-            elif model.latent.discrete and self.planning_decoder == "edges":
-                mid = self.routes_.edge_points(list(p))
-            else:
-                codes = (model.latent.state_codes()[list(p)] if model.latent.discrete
-                         else torch.as_tensor(np.asarray(p), dtype=torch.float32))
-                mid = self._generate(codes, gen)
-            out.append(np.concatenate([starts[i:i + 1], mid, goals[i:i + 1]]))
-        return out
+            return ImaginedPlans(self.hallucinated())
+        name = self.planning_decoder
+        if name in DATA_DECODERS and not model.latent.discrete:
+            name = "generator"
+        elif name in DATA_DECODERS and self.routes_ is None:
+            raise CiganError(f"decoder={name!r} needs the planning tables (fit, from_model, or a checkpoint saved "
+                             "with them)")
+        decoders = {"routes": lambda: RoutesWaypoints(self.routes_), "edges": lambda: EdgePoints(self.routes_),
+                    "generator": lambda: GeneratedWaypoints(model, self.n_samples, seed=self.seed + 2),
+                    "sequential": lambda: GeneratedWaypoints(model, self.n_samples, sequential=True,
+                                                             seed=self.seed + 2)}
+        return decoders[name]()
 
     def hallucinated(self) -> HallucinatedGraph:
         """The graph of the imagined protocol for this model (built once, then cached)."""
@@ -434,36 +375,67 @@ class CausalInfoGAN(Abstraction):
             self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed))
         return self.hallucinated_
 
-    def _imagine_state(self, state: int) -> np.ndarray:
-        """An observation of a state no training observation has (routes and edges decoders): G's first frame of
-        the pair (state, state), best of `n_samples` z by D."""
-        codes = self.model_.latent.state_codes()[[state, state]]
-        return self._generate(codes, torch.Generator().manual_seed(self.seed + 3))[0]
-
-    @torch.no_grad()
-    def _generate(self, codes: torch.Tensor, gen: torch.Generator) -> np.ndarray:
-        """Waypoints for a code sequence (m, dim), m ≥ 2: best of n_samples z by the mean D logit."""
-        model = self.model_
-        G, D = model.generator, model.discriminator
-        k, m = self.n_samples, codes.shape[0]
-        z = model.noise(k, gen)  # one z per candidate plan, fixed along it
-        c = codes.to(z.dtype)
-        if self.planning_decoder == "sequential":
-            obs = [G.first(z, c[0].expand(k, -1), c[1].expand(k, -1))]
-            for j in range(m - 1):
-                obs.append(G.step(z, obs[-1], c[j].expand(k, -1), c[j + 1].expand(k, -1)))
-            seq = torch.stack(obs, 1)  # (k, m, obs_dim)
-            score = torch.stack([D(seq[:, j], seq[:, j + 1]) for j in range(m - 1)], 1).mean(1)
-        else:  # each edge as a generated pair G(z, s, s') = (exit, entry)
-            pairs = [G(z, c[j].expand(k, -1), c[j + 1].expand(k, -1)) for j in range(m - 1)]
-            seq = torch.stack([x for pair in pairs for x in pair], 1)  # (k, 2(m-1), obs_dim)
-            score = torch.stack([D(a, b) for a, b in pairs], 1).mean(1)
-        return model.from_net(seq[int(score.argmax())]).double().numpy()
-
     # ------------------------------------------------------------------ diagnostics
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
         """`straddling_share` of the Q labels of `obs` against their region ids (discrete latents)."""
         return straddling_share(self.encode(obs), regions)
+
+
+class _Restarts:
+    """One fit's restarts of a `CausalInfoGAN` (its `restarts`): each trained model is attached and, with more
+    than one restart, scored on the dev pairs; `finish` attaches the best (`BestOnDev`: a tie keeps the earlier)."""
+
+    def __init__(self, owner: CausalInfoGAN) -> None:
+        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
+
+        self.owner = owner
+        self.chooser: BestOnDev[tuple[CausalInfoGANModel, PlanningTables | None]] = BestOnDev(owner.restart_target)
+
+    def config(self, k: int) -> TrainConfig:
+        """The training config of restart k: seed + k · RESTART_SEED_STEP."""
+        return replace(self.owner.train_config, seed=self.owner.seed + RESTART_SEED_STEP * k)
+
+    def keep(self, model: CausalInfoGANModel, data: Dataset) -> bool:
+        """Attach a trained restart, score it on dev and keep it if it is the best so far; True when no further
+        restart is needed (one restart only, or this one reached `restart_target`)."""
+        owner = self.owner
+        owner._attach(model, owner._tables(model, data))
+        if owner.restarts == 1:  # nothing to choose: no dev score is spent
+            self.chooser.best = (model, owner.planning_tables_)
+            return True
+        return self.chooser.offer((model, owner.planning_tables_), owner.dev_feasibility())
+
+    def finish(self) -> CausalInfoGAN:
+        """The owner with the best restart attached (unless it is the one attached last); `restart_dev_` is the dev
+        feasibility of each restart, in training order (empty with restarts=1)."""
+        owner = self.owner
+        owner.restart_dev_ = self.chooser.scores
+        model, tables = self.chooser.best
+        return owner if model is owner.model_ else owner._attach(model, tables)
+
+
+def _abstract_graph(graph: str, model: CausalInfoGANModel, tables: PlanningTables | None, epsilon: float,
+                    count_self: bool) -> TransitionGraph | None:
+    """The graph `plan` searches: the data graph from the tables' pair counts or T's (graph="model"); None for the
+    hallucinated graph (which needs the critic) and the continuous latent. CiganError for a model that lacks what
+    the graph needs."""
+    if graph == "hallucinated":
+        if model.critic is None:
+            raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
+                             "without one (critic_iterations=0): retrain, or use protocol='data'")
+        return None
+    if not model.latent.discrete:
+        return None
+    if graph == "data":
+        if tables is None:
+            raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint saved with "
+                             "them)")
+        return TransitionGraph.from_counts(tables.pair_counts, epsilon, count_self=count_self)
+    if model.config.variant != "causal":
+        raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} has none (use "
+                         "graph='data')")
+    with torch.no_grad():
+        return TransitionGraph(model.latent.transition_matrix().double().numpy(), epsilon)
 
 
 def _override(planning: dict, changes: dict) -> dict:
