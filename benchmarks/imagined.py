@@ -67,6 +67,21 @@ def failure_kind(reason: str) -> str:
     return re.sub(r"(segment|hop|waypoint) \d+", r"a \1", reason.split(" at waypoint")[0].split(" (")[0])
 
 
+def score_splits(domain, planner) -> dict:
+    """{"dev": ..., "test": ...}: the planner's metrics on the domain's fixed pairs of each split, with its plan time
+    (the first split's includes building the hallucinated graph, once per model) and its failures by kind."""
+    entry = {}
+    for split in ("dev", "test"):
+        pairs = evaluation_set(domain, split)
+        t0 = time.perf_counter()
+        plans = planner.plan_observations(pairs.starts, pairs.goals)
+        plan_time = time.perf_counter() - t0
+        metrics, verdicts = score(domain, pairs, plans)
+        entry[split] = {**metrics, "plan_time_s": plan_time,
+                        "failures": dict(Counter(failure_kind(v.reason) for v in verdicts if not v.feasible))}
+    return entry
+
+
 def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | None = None) -> dict:
     domain = make_domain(domain_name)
     name = domain_name.replace(':', '-')
@@ -97,16 +112,7 @@ def run_one(domain_name: str, seed: int, save: Path | None, checkpoints: Path | 
     out = {"domain": domain_name, "seed": seed, "fit_time_s": fit_time,
            "critic_train_time_s": getattr(model.model_.critic, "train_time_s", None), "planners": {}}
     for name, planner in planners.items():
-        entry = {}
-        for split in ("dev", "test"):
-            pairs = evaluation_set(domain, split)
-            t1 = time.perf_counter()
-            plans = planner.plan_observations(pairs.starts, pairs.goals)
-            plan_time = time.perf_counter() - t1
-            metrics, verdicts = score(domain, pairs, plans)
-            entry[split] = {**metrics, "plan_time_s": plan_time,
-                            "failures": dict(Counter(failure_kind(v.reason) for v in verdicts if not v.feasible))}
-        out["planners"][name] = entry
+        out["planners"][name] = entry = score_splits(domain, planner)
         print(f"{domain_name} seed {seed} {name}: dev {100 * entry['dev']['feasibility']:.1f}% "
               f"test {100 * entry['test']['feasibility']:.1f}% (reach {entry['test']['reach_rate']}) "
               f"{entry['test']['failures']}", flush=True)

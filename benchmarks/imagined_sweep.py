@@ -13,7 +13,6 @@ of FIELD=VALUE overrides of the defaults ("" is the defaults). Dev pairs only: t
 from __future__ import annotations
 
 import ast
-import copy
 import json
 import sys
 import time
@@ -30,14 +29,12 @@ from cigan.errors import CiganError
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
-from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+from cigan.planning.imagined import LINK_FIELDS, HallucinatedGraph, ImaginedConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
 from imagined import failure_kind  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "imagined_sweep"
-LINK_FIELDS = ("link_threshold", "link_trust")
-"""ImaginedConfig fields used only for the hops that link a start or goal (not for the graph's nodes and edges)."""
 
 
 @dataclass
@@ -73,19 +70,15 @@ def main(args: Args) -> None:
     variants = [(v, parse_variant(v)) for v in args.variants]  # every variant checked before any work
     for seed in args.seeds:
         model = CausalInfoGAN.load(args.checkpoints / f"{name}-seed{seed}", domain, protocol="imagined")
-        built: dict[ImaginedConfig, tuple[HallucinatedGraph, np.ndarray]] = {}
+        built: dict[ImaginedConfig, HallucinatedGraph] = {}
         for variant, overrides in variants:
             config = replace(ImaginedConfig(seed=seed), **overrides)
             t0 = time.perf_counter()
-            # the links of starts and goals are made per plan call: variants that differ only there share nodes
-            # and edges (each starting from the unchecked margin state, as a new graph would)
+            # variants that differ only in the links of starts and goals share one graph's nodes and edges
             key = replace(config, **{f: ImaginedConfig.__dataclass_fields__[f].default for f in LINK_FIELDS})
             if key not in built:
-                graph = HallucinatedGraph(model.model_, config)
-                built[key] = graph, graph._margin_state.copy()
-            graph = copy.copy(built[key][0])
-            graph.config, graph._margin_state = config, built[key][1].copy()
-            model.hallucinated_ = graph
+                built[key] = HallucinatedGraph(model.model_, config)
+            model.hallucinated_ = built[key].relinked(config)
             plans = model.plan_observations(dev.starts, dev.goals)
             metrics, verdicts = score(domain, dev, plans)
             failures = Counter(failure_kind(v.reason) for v in verdicts if not v.feasible)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,9 +21,10 @@ import tyro
 from cigan.causal_infogan import CausalInfoGAN
 from cigan.domains import ASSETS, make_domain
 from cigan.errors import CiganError
-from cigan.evaluation.metrics import score
-from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark's per-split scoring
+from imagined import score_splits  # noqa: E402
 
 
 RESULTS = Path(__file__).parent / "results" / "shipped_models.json"
@@ -48,13 +48,7 @@ def run_one(domain_name: str, folder: Path, protocol: str) -> dict:
         model = CausalInfoGAN.load(folder, domain, protocol=protocol)
     except CiganError as e:
         return {"error": str(e)}
-    entry = {}
-    for split in ("dev", "test"):
-        pairs = evaluation_set(domain, split)
-        t0 = time.perf_counter()  # the dev split's time includes building the hallucinated graph (once per model)
-        plans = model.plan_observations(pairs.starts, pairs.goals)
-        entry[split] = {**score(domain, pairs, plans)[0], "plan_time_s": time.perf_counter() - t0}
-    return entry
+    return score_splits(domain, model)
 
 
 def table(results: dict) -> str:

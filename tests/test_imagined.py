@@ -170,3 +170,17 @@ def test_change_cost_weighs_only_key_changes_by_the_critics_doubt():
     p = critic.probability(a[1:], b[1:], spacing=config.spacing, change_margin=config.change_margin)
     assert extra[0] == 0.0 and np.isclose(extra[1], 0.3 * (1 - p[0])) and extra[1] > 0
     assert np.all(_bare_graph(ImaginedConfig(change_cost=0.0), critic)._change_cost(a, b) == 0.0)
+
+
+def test_relinked_shares_nodes_and_edges_and_refuses_other_fields():
+    """A sweep over the link fields reuses one graph: `relinked` keeps its nodes and edges, starts its margin checks
+    afresh, and refuses a change of any field the nodes or edges depend on."""
+    from cigan.planning.imagined import ImaginedConfig
+    graph = _bare_graph(ImaginedConfig())
+    graph.nodes, graph.edges = np.zeros((3, 2)), np.array([[0, 1], [1, 2]])
+    graph._margin_state = np.array([1, -1], dtype=np.int8)
+    other = graph.relinked(ImaginedConfig(link_threshold=0.2, link_trust=0.0))
+    assert other.nodes is graph.nodes and other.edges is graph.edges and other.config.link_threshold == 0.2
+    assert np.array_equal(other._margin_state, [0, 0]) and np.array_equal(graph._margin_state, [1, -1])
+    with pytest.raises(ValueError, match="link_threshold, link_trust"):
+        graph.relinked(ImaginedConfig(threshold=0.5))

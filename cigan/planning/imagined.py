@@ -14,7 +14,8 @@ a generative model, edges scored by a learned model, shortest path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -22,7 +23,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-__all__ = ["ImaginedConfig", "HallucinatedGraph"]
+__all__ = ["ImaginedConfig", "HallucinatedGraph", "LINK_FIELDS"]
+
+LINK_FIELDS = ("link_threshold", "link_trust")
+"""ImaginedConfig fields used only for the hops that link a start or goal, not for the graph's nodes and edges."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,15 @@ class HallucinatedGraph:
         """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
         the graph searched is always "every hop that passes both checks", whatever was asked before)."""
 
+    def relinked(self, config: ImaginedConfig) -> "HallucinatedGraph":
+        """This graph's nodes and edges under `config`, which may differ from this graph's only in LINK_FIELDS (the
+        links of starts and goals are made per `plan` call); the margin checks start afresh, as in a new graph."""
+        if replace(config, **{f: getattr(self.config, f) for f in LINK_FIELDS}) != self.config:
+            raise ValueError(f"relinked: only {', '.join(LINK_FIELDS)} may differ from the graph's config")
+        graph = copy.copy(self)
+        graph.config, graph._margin_state = config, np.zeros_like(self._margin_state)
+        return graph
+
     @torch.no_grad()
     def _hallucinate(self) -> np.ndarray:
         model, cfg = self.model, self.config
@@ -176,8 +189,8 @@ class HallucinatedGraph:
         length = np.linalg.norm(d, axis=1, keepdims=True)
         cut = np.minimum(trust, length / 2) / np.maximum(length, 1e-12) * d
         a, b = a.copy(), b.copy()
-        a[:, :2] += np.where(np.broadcast_to(np.asarray(from_real)[..., None], (len(a), 1)), cut, 0.0)
-        b[:, :2] -= np.where(np.broadcast_to(np.asarray(to_real)[..., None], (len(b), 1)), cut, 0.0)
+        a[:, :2] += cut * np.asarray(from_real, dtype=np.float64).reshape(-1, 1)
+        b[:, :2] -= cut * np.asarray(to_real, dtype=np.float64).reshape(-1, 1)
         return a, b
 
     def _changed(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
