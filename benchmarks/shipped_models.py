@@ -69,9 +69,12 @@ def table(results: dict) -> str:
 def main(args: Args) -> None:
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     if not args.table_only:
+        unknown = [d for d in args.domains if d not in MODELS]
+        if unknown:
+            raise CiganError(f"--domains: no shipped model for {unknown}; expected some of {list(MODELS)}")
+        if not args.models.is_dir():
+            raise CiganError(f"--models: {str(args.models)!r} is not a folder of checkpoints")
         for domain in args.domains:
-            if domain not in MODELS:
-                raise CiganError(f"--domains: no shipped model for {domain!r}; expected one of {list(MODELS)}")
             for protocol in args.protocols:
                 results.setdefault(domain, {})[protocol] = run_one(domain, args.models / MODELS[domain], protocol)
                 print(domain, protocol, json.dumps(results[domain][protocol])[:300], flush=True)

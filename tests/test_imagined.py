@@ -114,19 +114,25 @@ def test_critic_learns_where_the_key_is_picked_up():
     assert touching.mean() > 0.3 and missing.mean() < 0.5 * touching.mean()
 
 
-def test_the_sweep_names_a_bad_variant():
-    """benchmarks/imagined_sweep.py: an unknown field or a value that is not a literal is an error naming it."""
+def _benchmark(name: str):
+    """The module benchmarks/NAME.py, imported from its file."""
     import importlib.util
     import sys
     from pathlib import Path
 
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_bench_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_sweep_names_a_bad_variant():
+    """benchmarks/imagined_sweep.py: an unknown field or a value that is not a literal is an error naming it."""
     from cigan.errors import CiganError
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "imagined_sweep.py"
-    spec = importlib.util.spec_from_file_location("_bench_imagined_sweep", path)
-    sweep = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = sweep  # dataclasses look their module up
-    spec.loader.exec_module(sweep)
+    sweep = _benchmark("imagined_sweep")
     assert sweep.parse_variant("") == {}
     assert sweep.parse_variant("threshold=0.4, link_threshold=0.3") == {"threshold": 0.4, "link_threshold": 0.3}
     with pytest.raises(CiganError, match="'thresh=0.4'.*FIELD one of"):
@@ -184,3 +190,15 @@ def test_relinked_shares_nodes_and_edges_and_refuses_other_fields():
     assert np.array_equal(other._margin_state, [0, 0]) and np.array_equal(graph._margin_state, [1, -1])
     with pytest.raises(ValueError, match="link_threshold, link_trust"):
         graph.relinked(ImaginedConfig(threshold=0.5))
+
+
+def test_shipped_models_names_a_bad_domain_or_folder(tmp_path):
+    """benchmarks/shipped_models.py: a domain without a shipped model, or a --models path that is not a folder, is
+    an error naming it, raised before any model is loaded or any result written."""
+    from cigan.errors import CiganError
+
+    shipped = _benchmark("shipped_models")
+    with pytest.raises(CiganError, match=r"no shipped model for \['maze:nowhere'\]"):
+        shipped.main(shipped.Args(domains=["tunnels", "maze:nowhere"]))
+    with pytest.raises(CiganError, match="--models: .*missing.* is not a folder"):
+        shipped.main(shipped.Args(domains=["tunnels"], models=tmp_path / "missing"))
