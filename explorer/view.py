@@ -170,8 +170,10 @@ class ClientView:
 
     def show_rejected(self, text: str) -> None:
         """A value this tab sent was not one the server offered (explorer.security): say so, change nothing.
-        Runs on viser's event loop, so it takes no lock."""
-        self.panel.status.content = f"**{text}**"
+        Runs on viser's event loop, so it takes no lock. The sentence is also the state's message (one attribute
+        store, atomic), so a redraw still in flight (the tab's first draw, a plan) shows it instead of the old one."""
+        self.state.message = f"**{text}**"
+        self.panel.status.content = self.state.message
 
     def set_camera(self, preset: CameraPreset) -> None:
         with self.client.atomic():
