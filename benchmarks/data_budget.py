@@ -10,7 +10,8 @@ Each (domain, method, walks, seed) is one fit on the first `walks` walks of that
 walk length) and one score on the domain's fixed test pairs, stored as results/data_budget/*.json; the figure
 (results/data_budget.png) and the table (results/data_budget.md) are made from every stored file. The clustering
 baselines choose k on the dev pairs per budget (k ≤ the number of observations / 4); Causal InfoGAN runs its
-defaults once per seed (no restarts) and the same trained model is scored in both protocols.
+defaults once per seed (no restarts) and the same trained model is scored in both protocols; on all of a seed's
+walks that model is the imagined benchmark's (benchmarks/imagined.py), whose stored scores are used.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
 
 RESULTS = Path(__file__).parent / "results" / "data_budget"
+IMAGINED = Path(__file__).parent / "results" / "imagined"
 METHODS = ("replay-graph", "kmeans", "temporal-kmeans", "cigan")
 CURVES = {"replay-graph": "replay graph (data, no learning)", "kmeans": "K-means, centroids (imagined)",
           "kmeans+routes": "K-means + routes (data)", "temporal-kmeans": "temporal K-means, centroids (imagined)",
@@ -89,6 +91,19 @@ def run_cell(domain, method: str, data: Dataset, seed: int) -> dict[str, dict]:
             dev, k, model, fit = best
             out[curve] = {"test": _feasibility(domain, "test", model), "dev": dev, "n_clusters": k, "fit_time_s": fit}
     return out
+
+
+def from_imagined_benchmark(domain: str, data: Dataset, full: Dataset, seed: int) -> dict[str, dict] | None:
+    """Causal InfoGAN on ALL of the seed's walks is the imagined benchmark's model of that seed (the same data,
+    seed and recipe: `benchmarks/imagined.py`), so its stored scores are taken instead of a second training
+    (None when that benchmark has not run the seed)."""
+    path = IMAGINED / f"{domain.replace(':', '-')}_seed{seed}.json"
+    if len(data.trajectories) != len(full.trajectories) or not path.is_file():
+        return None
+    r = json.loads(path.read_text())
+    return {curve: {"test": r["planners"][planner]["test"]["feasibility"], "fit_time_s": r["fit_time_s"],
+                    "from": str(path.relative_to(RESULTS.parents[1]))}
+            for curve, planner in (("cigan-imagined", "imagined"), ("cigan-data", "data"))}
 
 
 def _path(domain: str, method: str, walks: int, seed: int) -> Path:
@@ -165,7 +180,8 @@ def main(args: Args) -> None:
                         if path.exists() and not args.force:
                             continue
                         t0 = time.perf_counter()
-                        curves = run_cell(domain, method, data, seed)
+                        curves = (method == "cigan" and from_imagined_benchmark(name, data, full, seed)
+                                  or run_cell(domain, method, data, seed))
                         write_json(path, {"domain": name, "method": method, "walks": walks, "seed": seed,
                                           "curves": curves, "wall_time_s": time.perf_counter() - t0})
                         print(f"{name} {method} walks={walks} seed={seed}: "

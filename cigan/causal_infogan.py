@@ -40,7 +40,7 @@ from cigan.model.train import train
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph
 from cigan.planning.decoders import EdgePoints, GeneratedWaypoints, ImaginedPlans, PathDecoder, RoutesWaypoints
-from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+from cigan.planning.imagined import SAVED_PREFIX, HallucinatedGraph, ImaginedConfig
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
 from cigan.planning.tables import PlanningTables
 from cigan.protocols import PROTOCOLS, check_protocol
@@ -302,6 +302,9 @@ class CausalInfoGAN(Abstraction):
         model = self._check_fitted()
         tables = self.planning_tables_
         extras = {} if tables is None else tables.to_extras()
+        graph = self.hallucinated_  # the imagined protocol's graph, if built: a load then skips its build
+        if graph is not None:
+            extras.update(graph.to_extras())
         return checkpoint.save(model, directory, extras=extras, meta={
             "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_,
             **self.domain.checkpoint_meta()})
@@ -317,13 +320,17 @@ class CausalInfoGAN(Abstraction):
         planning = _override({"protocol": "data", **loaded.meta.get("planning", {})}, options)
         self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
         self._check_params()
+        saved_graph = {k: v for k, v in loaded.extras.items() if k.startswith(SAVED_PREFIX)}
+        table_extras = {k: v for k, v in loaded.extras.items() if not k.startswith(SAVED_PREFIX)}
         tables = None
-        if model.latent.discrete and loaded.extras:
-            tables = PlanningTables.from_extras(loaded.extras, f"checkpoint {str(directory)!r}")
+        if model.latent.discrete and table_extras:
+            tables = PlanningTables.from_extras(table_extras, f"checkpoint {str(directory)!r}")
         if model.latent.discrete and tables is None and (self.planning_graph in DATA_GRAPHS
                                                       or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
-        return self._attach(model, tables)
+        self._attach(model, tables)
+        self.saved_graph_ = saved_graph  # a saved HallucinatedGraph (`hallucinated` uses it if its config fits)
+        return self
 
     # ------------------------------------------------------------------ encode / plan / decode
     def encode(self, obs: np.ndarray) -> np.ndarray:
@@ -372,7 +379,8 @@ class CausalInfoGAN(Abstraction):
     def hallucinated(self) -> HallucinatedGraph:
         """The graph of the imagined protocol for this model (built once, then cached)."""
         if self.hallucinated_ is None:
-            self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed))
+            self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed),
+                                                   saved=getattr(self, "saved_graph_", None))
         return self.hallucinated_
 
     # ------------------------------------------------------------------ diagnostics

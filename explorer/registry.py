@@ -318,7 +318,7 @@ class ModelRegistry:
             from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
 
             variant.hallucinated_ = HallucinatedGraph(variant.model_, ImaginedConfig(
-                **{"seed": variant.seed, **self.imagined_options}))
+                **{"seed": variant.seed, **self.imagined_options}), saved=getattr(variant, "saved_graph_", None))
         else:
             variant.hallucinated()
         return variant

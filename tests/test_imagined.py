@@ -63,6 +63,41 @@ def test_save_load_gives_identical_imagined_plans(imagined_model, tunnels, tmp_p
                  loaded.plan_observations(dev.starts[:40], dev.goals[:40]))
 
 
+def test_a_saved_graph_is_reused_only_when_it_fits(imagined_model, tunnels, tmp_path, monkeypatch, caplog):
+    """A checkpoint saved after the graph was built holds it (nodes and one verdict bit per candidate hop): the
+    load plans the same without generating nodes or judging hops again; under another config, or with verdicts
+    that do not fit the candidates, it is built afresh."""
+    from cigan.planning.imagined import SAVED_PREFIX, HallucinatedGraph, ImaginedConfig
+    dev = evaluation_set(tunnels, "dev")
+    before = imagined_model.plan_observations(dev.starts[:40], dev.goals[:40])  # builds the graph
+    imagined_model.save(tmp_path)
+    loaded = CausalInfoGAN.load(tmp_path, tunnels)
+    assert sorted(loaded.saved_graph_) == [f"{SAVED_PREFIX}{k}" for k in
+                                           ("config", "counts", "hops_sha256", "nodes", "verdicts")]
+    assert loaded.planning_tables_ is not None  # the graph's extras are not taken for planning tables
+
+    def never(*_a, **_k):
+        raise AssertionError("the saved graph was not used")
+    with monkeypatch.context() as m:
+        m.setattr(HallucinatedGraph, "_hallucinate", never)
+        m.setattr(HallucinatedGraph, "_accept", never)
+        graph = HallucinatedGraph(loaded.model_, ImaginedConfig(seed=loaded.seed), saved=loaded.saved_graph_)
+    built = imagined_model.hallucinated()
+    assert np.array_equal(graph.nodes, built.nodes) and np.array_equal(graph.edges, built.edges)
+    assert _same(before, loaded.plan_observations(dev.starts[:40], dev.goals[:40]))
+
+    calls = []
+    monkeypatch.setattr(HallucinatedGraph, "_hallucinate",
+                        lambda self: calls.append(1) or np.asarray(loaded.saved_graph_[f"{SAVED_PREFIX}nodes"],
+                                                                   dtype=np.float64))
+    HallucinatedGraph(loaded.model_, ImaginedConfig(seed=loaded.seed, threshold=0.45), saved=loaded.saved_graph_)
+    assert calls == [1]  # another config: built afresh
+    bad = dict(loaded.saved_graph_)
+    bad[f"{SAVED_PREFIX}hops_sha256"] = torch.zeros(32, dtype=torch.uint8)
+    again = HallucinatedGraph(loaded.model_, ImaginedConfig(seed=loaded.seed), saved=bad)
+    assert "judged afresh" in caplog.text and np.array_equal(again.edges, built.edges)
+
+
 def test_the_data_protocol_refuses_a_model_without_tables_and_imagined_refuses_no_critic(tunnels):
     data = Dataset.generate(tunnels, 0)
     m = CausalInfoGAN(tunnels, protocol="data", iterations=20, critic_iterations=0, progress=False).fit(data)

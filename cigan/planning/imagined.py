@@ -15,7 +15,10 @@ a generative model, edges scored by a learned model, shortest path.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+import hashlib
+import json
+import logging
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
@@ -23,7 +26,12 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-__all__ = ["ImaginedConfig", "HallucinatedGraph", "LINK_FIELDS"]
+__all__ = ["ImaginedConfig", "HallucinatedGraph", "LINK_FIELDS", "SAVED_PREFIX"]
+
+log = logging.getLogger(__name__)
+
+SAVED_PREFIX = "imagined."
+"""Checkpoint extras of a saved hallucinated graph (`HallucinatedGraph.to_extras`) start with this."""
 
 LINK_FIELDS = ("link_threshold", "link_trust")
 """ImaginedConfig fields used only for the hops that link a start or goal, not for the graph's nodes and edges."""
@@ -105,7 +113,12 @@ class ImaginedConfig:
 class HallucinatedGraph:
     """The nodes and accepted hops for one trained model; `plan` answers start/goal batches."""
 
-    def __init__(self, model, config: ImaginedConfig = ImaginedConfig()) -> None:
+    def __init__(self, model, config: ImaginedConfig = ImaginedConfig(),
+                 saved: dict[str, torch.Tensor] | None = None) -> None:
+        """`saved`: the extras of a graph saved with this model (`to_extras`). Used when they were made under
+        the same config (LINK_FIELDS aside) and their hop verdicts fit the candidate hops found again from their
+        nodes, which skips the critic's verdicts on every candidate hop (a minute or two on 2 CPU cores);
+        otherwise the graph is built afresh (and a mismatch logged)."""
         critic = getattr(model, "critic", None)
         if critic is None:
             from cigan.errors import CiganError
@@ -113,16 +126,17 @@ class HallucinatedGraph:
                              "(retrain with a critic, or use protocol 'data')")
         self.model, self.critic, self.config = model, critic, config
         self.radius = float(critic.hop) * config.radius
-        self.nodes = self._hallucinate()
+        verdicts = self._saved_verdicts(saved) if saved else None
+        self.nodes = self._hallucinate() if verdicts is None else verdicts[0]
         self.tree = cKDTree(self.nodes[:, :2])
-        pairs = self._near(self.nodes, exclude_self=True)
-        pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
-        ok = self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
-        more = self._second_look(self.nodes, pairs, ok)
-        more = more[more[:, 0] != more[:, 1]]
-        more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
-        more = more[~self._among(more, pairs)]  # a pair found from both ends is judged once
-        self.edges = np.concatenate([pairs[ok], more[self._accept(self.nodes[more[:, 0]], self.nodes[more[:, 1]])]])
+        hops = self._judged_hops(None if verdicts is None else verdicts[1:])
+        if hops is None:  # the saved verdicts are of other candidate hops (another scipy's neighbour search?)
+            log.warning("a saved hallucinated graph's hop verdicts do not fit the hops found again from its nodes: "
+                        "its hops are judged afresh")
+            hops = self._judged_hops(None)
+        pairs, ok, more, more_ok = hops
+        self._verdict_bits = (ok, more_ok)
+        self.edges = np.concatenate([pairs[ok], more[more_ok]])
         n = len(self.nodes)
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
@@ -140,6 +154,74 @@ class HallucinatedGraph:
         graph.config, graph._margin_state = config, np.zeros_like(self._margin_state)
         return graph
 
+    # ------------------------------------------------------------------ saved graphs
+    def _graph_config(self) -> str:
+        """The config fields the nodes and edges depend on (all but LINK_FIELDS), as JSON."""
+        return json.dumps({k: v for k, v in asdict(self.config).items() if k not in LINK_FIELDS}, sort_keys=True)
+
+    def to_extras(self) -> dict[str, torch.Tensor]:
+        """This graph as checkpoint extras: the config it was built under, its nodes and the critic's verdict on
+        each candidate hop (one bit each). Only trained networks made them, so a checkpoint holding them still
+        holds no training data (the imagined protocol)."""
+        ok, more_ok = self._verdict_bits
+        text = np.frombuffer(self._graph_config().encode(), dtype=np.uint8)
+        nodes = self.nodes.astype(np.float32)  # G's outputs are float32: half the bytes, nothing lost ...
+        if not np.array_equal(nodes, self.nodes):  # ... unless they are not
+            nodes = self.nodes
+        return {f"{SAVED_PREFIX}config": torch.from_numpy(text.copy()),
+                f"{SAVED_PREFIX}nodes": torch.from_numpy(nodes.copy()),
+                f"{SAVED_PREFIX}counts": torch.tensor([len(ok), len(more_ok)], dtype=torch.int64),
+                f"{SAVED_PREFIX}verdicts": torch.from_numpy(np.packbits(np.concatenate([ok, more_ok]))),
+                f"{SAVED_PREFIX}hops_sha256": torch.from_numpy(np.frombuffer(self._hops_digest, np.uint8).copy())}
+
+    def _saved_verdicts(self, saved: dict[str, torch.Tensor]):
+        """(nodes, verdicts of the first look's hops, of the second look's) from `to_extras`'s tensors, or None
+        when they were made under another config or are not a whole saved graph."""
+        keys = [f"{SAVED_PREFIX}{k}" for k in ("config", "nodes", "counts", "verdicts", "hops_sha256")]
+        if not all(k in saved for k in keys):
+            log.warning("a saved hallucinated graph lacks %s: the graph is built afresh",
+                        [k for k in keys if k not in saved])
+            return None
+        config, nodes, counts, bits, digest = (saved[k].numpy() for k in keys)
+        if config.tobytes().decode(errors="replace") != self._graph_config():
+            log.info("the saved hallucinated graph was built under another config: the graph is built afresh")
+            return None
+        n_first, n_more = (int(c) for c in counts)
+        verdicts = np.unpackbits(bits, count=n_first + n_more).astype(bool) if len(bits) * 8 >= n_first + n_more \
+            else None
+        if verdicts is None or nodes.ndim != 2 or nodes.shape[1] != len(self.critic.low):
+            log.warning("a saved hallucinated graph has nodes of shape %s or too few verdicts: the graph is built "
+                        "afresh", nodes.shape)
+            return None
+        return nodes.astype(np.float64), verdicts[:n_first], verdicts[n_first:], digest.tobytes()
+
+    def _judged_hops(self, saved: tuple[np.ndarray, np.ndarray, bytes] | None):
+        """(pairs, verdicts, more pairs, their verdicts): the candidate hops between nodes, first the near ones,
+        then the wider look from the nodes left with few (`_second_look`), and the critic's verdict on each —
+        `saved`'s (verdicts, verdicts, SHA-256 of the candidates; None when these are other candidates), else
+        judged now."""
+        def judged(pairs: np.ndarray, bits: np.ndarray | None) -> np.ndarray | None:
+            if bits is None:
+                return self._accept(self.nodes[pairs[:, 0]], self.nodes[pairs[:, 1]])
+            return bits if len(bits) == len(pairs) else None
+
+        pairs = self._near(self.nodes, exclude_self=True)
+        pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
+        ok = judged(pairs, None if saved is None else saved[0])
+        if ok is None:
+            return None
+        more = self._second_look(self.nodes, pairs, ok)
+        more = more[more[:, 0] != more[:, 1]]
+        more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
+        more = more[~self._among(more, pairs)]  # a pair found from both ends is judged once
+        more_ok = judged(more, None if saved is None else saved[1])
+        digest = hashlib.sha256(pairs.astype(np.int64).tobytes() + more.astype(np.int64).tobytes()).digest()
+        if more_ok is None or (saved is not None and digest != saved[2]):
+            return None
+        self._hops_digest = digest
+        return pairs, ok, more, more_ok
+
+    # ------------------------------------------------------------------ the nodes
     @torch.no_grad()
     def _hallucinate(self) -> np.ndarray:
         model, cfg = self.model, self.config
