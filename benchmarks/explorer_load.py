@@ -5,7 +5,7 @@ work and some disconnect mid-plan.
     .venv/bin/python benchmarks/explorer_load.py --clients 50 --seconds 600 --out load.json
 
 The explorer (`explorer.app.Explorer`) is launched in this process on the shipped default models of the domain
-(tunnels: the shipped Causal InfoGAN beside K-means, data protocol), bound to 127.0.0.1 on a free port; nothing
+(tunnels: the shipped Causal InfoGAN beside K-means, the default protocol), bound to 127.0.0.1 on a free port; nothing
 else is ever contacted. Each tab is a raw websocket client (`explorer.testing.FakeClient`, viser's own protocol)
 that sends scene clicks (`ScenePointerMessage`) as a browser does: a start, then a goal, at random free points of
 either map (once the default models and their planners are ready), waiting for each click's answer and then `--think` seconds (random, mean) before the next, until
@@ -18,9 +18,9 @@ message it receives is for its own client (viser's `owner`) or the shared scene,
 server's state of this tab holds exactly its own start and goal.
 
 With `--slow` (default) three more tabs do slow things meanwhile: one trains a Causal InfoGAN from the panel
-(stopped at the end), one switches to the imagined protocol (its hallucinated graph is built in the background),
-and one puts temporal K-means on its right map, whose routes planner is a refit of several seconds that its goal
-click waits for; that tab then clicks `--impatient` more times while it waits (more than viser's 32 callback
+(stopped at the end), one switches to the other planning protocol than the default (its planners are made in the
+background) and clicks there, and one switches to the data protocol and puts temporal K-means on its right map,
+whose routes planner is a refit of several seconds that its goal click waits for; that tab then clicks `--impatient` more times while it waits (more than viser's 32 callback
 threads). `slow_window` reports how many of the other tabs' clicks were answered while that goal was pending.
 `--drop` tabs each click a start and a goal and then drop their connection without a closing handshake (the
 first one while its goal waits for the same slow planner, so certainly mid-plan); then a fresh tab connects and
@@ -65,7 +65,7 @@ class Args:
     answer_timeout: float = 60.0
     """A click not answered within this many seconds counts as lost (the tab goes on)."""
     slow: bool = True
-    """Add the three slow tabs (training, imagined protocol, a planner refit with impatient clicks)."""
+    """Add the three slow tabs (training, the other protocol, a planner refit with impatient clicks)."""
     impatient: int = 40
     """Extra clicks the slow-planner tab sends while its goal waits."""
     drop: int = 3
@@ -226,12 +226,29 @@ def gui(tab: Tab, handle, value) -> None:
     tab.client.send(_messages.GuiUpdateMessage(handle._impl.uuid, {"value": value}))
 
 
+OTHER_PROTOCOL = "data" if DEFAULT_PROTOCOL == "imagined" else "imagined"
+"""The protocol the switching tab changes to."""
+
+
+def use_data_protocol(tab: Tab) -> bool:
+    """Switch the tab to the data protocol (where temporal K-means plans by routes, the slow refit); False and a
+    problem noted if it never gets there."""
+    if tab.view.state.protocol != "data":
+        gui(tab, tab.view.panel.protocol, "data")
+    if wait_until(lambda: tab.view.state.protocol == "data", 30):
+        return True
+    tab.problems.append(f"{tab.name}: never switched to the data protocol")
+    return False
+
+
 def slow_planner_tab(app: Explorer, args: Args, rng: np.random.Generator, out: dict, on_goal_sent) -> None:
     """Temporal K-means on the right map: its routes planner is a refit the goal click waits for; meanwhile the
     tab clicks `args.impatient` more times. The goal's answer is timed on the server (`plans_drawn`): the status
     line it sends is replaced by the next queued click's within viser's message window."""
     tab = out["tab"] = Tab(app, "slow-planner")
     view = tab.view
+    if not use_data_protocol(tab):
+        return
     gui(tab, view.panel.methods[1], "temporal-kmeans")
     if not wait_until(lambda: view.views[1] is not None and view.state.methods[1] == "temporal-kmeans", 60):
         tab.problems.append("slow-planner: temporal K-means never loaded")
@@ -264,7 +281,7 @@ def slow_planner_tab(app: Explorer, args: Args, rng: np.random.Generator, out: d
 def dropper(app: Explorer, args: Args, rng: np.random.Generator, slow: bool, out: list) -> None:
     """Click a start and a goal, then drop the connection without waiting for the plan."""
     tab = Tab(app, f"drop-{len(out)}")
-    if slow:  # the goal waits for the same slow planner: certainly mid-plan
+    if slow and use_data_protocol(tab):  # the goal waits for the same slow planner: certainly mid-plan
         gui(tab, tab.view.panel.methods[1], "temporal-kmeans")
         wait_until(lambda: tab.view.views[1] is not None, 60)
     domain = tab.view.domain
@@ -309,7 +326,7 @@ def _run(app: Explorer, args: Args, rng: np.random.Generator, ready_s: float, t0
     slow: dict = {}
     drops: list[dict] = []
     extra: list[threading.Thread] = []
-    trainer = imagined = None
+    trainer = switched = None
     goal_sent = threading.Event()
     if args.slow:
         time.sleep(min(2.0, args.seconds / 10))
@@ -319,9 +336,9 @@ def _run(app: Explorer, args: Args, rng: np.random.Generator, ready_s: float, t0
         trainer = Tab(app, "trainer")
         gui(trainer, trainer.view.panel.train_iterations, 100_000)
         gui(trainer, trainer.view.panel.train_start, True)
-        imagined = Tab(app, "imagined")
-        gui(imagined, imagined.view.panel.protocol, "imagined")
-        extra.append(threading.Thread(target=clicker, args=(imagined, args, np.random.default_rng([args.seed, 1000]),
+        switched = Tab(app, f"{OTHER_PROTOCOL}-protocol")
+        gui(switched, switched.view.panel.protocol, OTHER_PROTOCOL)
+        extra.append(threading.Thread(target=clicker, args=(switched, args, np.random.default_rng([args.seed, 1000]),
                                                             stop), daemon=True))
         extra[-1].start()
         if args.drop:
@@ -345,7 +362,7 @@ def _run(app: Explorer, args: Args, rng: np.random.Generator, ready_s: float, t0
         job.done.wait(120)  # then the tab loads the saved model: let it, torch must not be mid-call at exit
         wait_until(lambda: trainer.view.state.methods[0] == job.method and trainer.view.views[0] is not None, 60)
 
-    everyone = tabs + [t for t in (imagined, slow.get("tab"), fresh) if t is not None]
+    everyone = tabs + [t for t in (switched, slow.get("tab"), fresh) if t is not None]
     for t in everyone:
         t.check_isolation()
     clicks = [c for t in tabs for c in t.clicks]
@@ -373,8 +390,9 @@ def _run(app: Explorer, args: Args, rng: np.random.Generator, ready_s: float, t0
         "slow_busy_s": slow.get("busy_s"),
         "slow_last_click_answered": slow.get("last_click_answered"),
         "slow_final_state_is_last_click": None if st is None else _ends_on_last_click(st),
-        "imagined_clicks": None if imagined is None else {
-            "clicks": len(imagined.clicks), "answered": sum(c.answered is not None for c in imagined.clicks)},
+        "other_protocol_clicks": None if switched is None else {
+            "protocol": OTHER_PROTOCOL, "clicks": len(switched.clicks),
+            "answered": sum(c.answered is not None for c in switched.clicks)},
         "training": None if job is None else {"status": job.status, "iterations": job.iteration,
                                               "snapshots": job.n_snapshots, "error": job.error},
         "drops": [{k: v for k, v in d.items() if k != "view"} for d in drops],

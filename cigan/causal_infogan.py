@@ -165,7 +165,10 @@ class CausalInfoGAN(Abstraction):
     def _replan(self, params: dict) -> "CausalInfoGAN":
         new = type(self)(self.domain, **params)
         new.restart_dev_ = self.restart_dev_
-        return new._attach(self.model_, self.planning_tables_)
+        new._attach(self.model_, self.planning_tables_)
+        if hasattr(self, "saved_graph_"):  # the same networks: a graph saved with them still fits
+            new.saved_graph_ = self.saved_graph_
+        return new
 
     def is_fitted(self) -> bool:
         return hasattr(self, "model_")

@@ -62,10 +62,10 @@ class Explorer(TabHost):
         def warm_after() -> None:  # the oracle's caches only speed up the first goal click: after the maps
             futures_wait(prepared)
             self.registry.warm(domain).result()
-            for m in self.methods:  # then the planners of a new tab's protocol (the baselines' routes: ~2 s),
-                try:  # off the launch path: a tab asks for them at its first click and waits if need be
-                    self.registry.planner(domain, m, self.registry.get(domain, m), DEFAULT_PROTOCOL)
-                except Exception:  # noqa: BLE001 -- a model that failed to load says so on its map
+            for m in self.methods:  # then the planners of a new tab's protocol (a saved hallucinated graph:
+                try:  # a few seconds), off the launch path: a tab asks for them at its first click, waits if need be
+                    self.registry.planner(domain, m, self.registry.get(domain, m), DEFAULT_PROTOCOL).result()
+                except Exception:  # noqa: BLE001 -- a model that failed to load or plan says so on its map
                     pass
         self._ready_futures = prepared + [self._prep.submit(warm_after)]
         self.sessions = SessionStore()
@@ -76,7 +76,8 @@ class Explorer(TabHost):
         self._listen(cam.position, cam.look_at, cam.up)
 
     def wait_ready(self, timeout: float | None = None) -> float:
-        """Block until the default models are loaded and the oracle is warm; returns seconds since launch."""
+        """Block until the default models are loaded, the oracle is warm and the default planners are made; returns
+        seconds since launch."""
         deadline = None if timeout is None else time.perf_counter() + timeout
         for f in self._ready_futures:
             f.result(None if deadline is None else max(deadline - time.perf_counter(), 0.0))

@@ -25,7 +25,7 @@ def wire(view: "ClientView") -> None:
 
     def muted(fn):
         def run(_event) -> None:
-            if not view._muted:
+            if not view.is_muted:
                 fn()
         return run
 
@@ -34,13 +34,10 @@ def wire(view: "ClientView") -> None:
         with s.lock:
             s.domain_name = p.domain.value
             s.methods = list(view.registry.default_pair(s.domain_name))
-            view._muted = True
-            try:
+            with view.muted():
                 for dd, m in zip(p.methods, s.methods):
                     dd.options = view.registry.methods(s.domain_name)
                     dd.value = m
-            finally:
-                view._muted = False
             view.load_domain()
             view.set_camera(view.layout.default_camera())
 
@@ -60,28 +57,17 @@ def wire(view: "ClientView") -> None:
         view.set_protocol(protocol)
 
     @muted
-    def epsilon_changed() -> None:  # only the graphs and the plans depend on ε
+    def epsilon_changed() -> None:
         with s.lock:
             s.epsilon = float(p.epsilon.value)
-            if s.goal is not None:
-                view._plan()
-            with view.client.atomic():
-                for i in range(2):
-                    view._draw_graph(i)
-                    view._draw_plan(i)
-            view._update_panel()
+            view.refresh("epsilon")
 
     @muted
-    def decoding_changed() -> None:  # the plans (and their waypoints) change, the maps do not
+    def decoding_changed() -> None:
         with s.lock:
             s.decoder = None if p.decoder.value == OWN_DECODER else p.decoder.value
             s.best_of_k = int(p.best_of_k.value)
-            if s.goal is not None:
-                view._plan()
-            with view.client.atomic():
-                for i in range(2):
-                    view._draw_plan(i)
-            view._update_panel()
+            view.refresh("decoding")
 
     @muted
     def redraw() -> None:
@@ -90,14 +76,7 @@ def wire(view: "ClientView") -> None:
             s.show_cluster_map, s.show_graph = p.show_cluster_map.value, p.show_graph.value
             s.show_data, s.show_key_layer = p.show_data.value, p.show_key_layer.value
             s.click_layer = p.click_layer.value
-            for frames in view.layer_frames:
-                for li, f in enumerate(frames):
-                    f.visible = li == 0 or s.show_key_layer
-            if s.goal is not None:
-                view._plan()
-            for i in range(2):
-                view._draw_model(i)
-            view._update_panel()
+            view.refresh("display")
 
     def queued(fn):
         """`fn` on the tab's worker after the tab's earlier clicks and changes, at most once waiting (it reads its
@@ -114,9 +93,7 @@ def wire(view: "ClientView") -> None:
     def clear(_event) -> None:
         with s.lock:
             s.clear()
-            for i in range(2):
-                view._draw_plan(i)
-            view._update_panel()
+            view.refresh("cleared")
 
     p.domain.on_update(queued(domain_changed))
     for i, dd in enumerate(p.methods):

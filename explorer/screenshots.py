@@ -58,7 +58,7 @@ def click_obs(view, obs: np.ndarray, map_index: int = 0) -> None:
 def far_pair(domain, n: int = 60, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Two free points far apart along the ground-truth shortest path (a long walk through a maze)."""
     p = domain.sample_starts(n, np.random.default_rng(seed))
-    d = domain._world_without_key.distance_matrix(p, p)
+    d = domain.shortest_length(np.repeat(p, n, 0), np.tile(p, (n, 1))).reshape(n, n)
     d[~np.isfinite(d)] = -1
     i, j = np.unravel_index(np.argmax(d), d.shape)
     return p[i], p[j]

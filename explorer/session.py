@@ -81,9 +81,10 @@ def plan_all(domain: PlanarDomain, methods: list[tuple[str, str, Abstraction]], 
             for (m, label, _), p, path, v in zip(methods, plans, paths, verdicts)]
 
 
-DEFAULT_PROTOCOL = "data"
-"""A new tab's planning protocol (the explorer's behaviour before protocols; the imagined Causal InfoGAN becomes
-the default once it plans well, issue 10)."""
+DEFAULT_PROTOCOL = "imagined"
+"""A new tab's planning protocol: the model alone (Causal InfoGAN through its generator's observations, the
+baselines by their centroids), as the paper plans. Every shipped 2D model plans 97.5-100% of the test pairs so
+(benchmarks/results/shipped_models.md); "data" is one click away on the panel."""
 
 ClickKind = Literal["ignored", "refused", "start", "goal"]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -37,7 +38,10 @@ if TYPE_CHECKING:
 
 PLANNER_WAIT_S = 60.0
 """How long a goal click waits for a map's planner still being made (the baselines' routes decoder: ~2 s; a
-temporal K-means refit: ~10 s); the imagined protocol's hallucinated graph is never waited for (a note says so)."""
+temporal K-means refit: ~10 s)."""
+IMAGINED_WAIT_S = 15.0
+"""... and for an imagined planner: a checkpoint that holds its hallucinated graph (the shipped ones) is ready in
+a few seconds, one that does not takes a minute or two — the map then says so and plans when it is ready."""
 
 
 class ClientView:
@@ -85,6 +89,53 @@ class ClientView:
                                  protocol=s.protocol)
         controls.wire(self)
         self.load_domain()
+
+    # ------------------------------------------------------------------ the one redraw entry
+    REFRESH: dict[str, tuple[str, ...]] = {
+        "epsilon": ("plan", "graphs", "plans"),  # ε shapes the abstract graphs and so the plans
+        "decoding": ("plan", "plans"),  # the decoder and best-of-K change the waypoints, not the maps
+        "display": ("layers", "plan", "models"),  # colours, layers, toggles: every map redrawn
+        "cleared": ("plans",),  # start and goal gone
+    }
+    """What each change of the tab's state redraws, in this order: "layers" shows or hides the key layers,
+    "plan" re-plans both maps (when a goal is set), "graphs" / "plans" / "models" redraw that part of both maps;
+    the panel's text follows every change."""
+
+    def refresh(self, changed: str) -> None:
+        """Redraw what depends on `changed` (a key of REFRESH), under the tab's lock; the controls change the
+        state and call this."""
+        steps, s = self.REFRESH[changed], self.state
+        with s.lock:
+            if "layers" in steps:
+                for frames in self.layer_frames:
+                    for li, f in enumerate(frames):
+                        f.visible = li == 0 or s.show_key_layer
+            if "plan" in steps and s.goal is not None:
+                self._plan()
+            if "models" in steps:  # a whole map: not in one atomic batch (it may be large)
+                for i in range(2):
+                    self._draw_model(i)
+            else:
+                with self.client.atomic():
+                    for i in range(2):
+                        if "graphs" in steps:
+                            self._draw_graph(i)
+                        if "plans" in steps:
+                            self._draw_plan(i)
+            self._update_panel()
+
+    @contextmanager
+    def muted(self):
+        """The controls the server sets inside this block fire no callback (`is_muted`)."""
+        self._muted = True
+        try:
+            yield
+        finally:
+            self._muted = False
+
+    @property
+    def is_muted(self) -> bool:
+        return self._muted
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -447,11 +498,11 @@ class ClientView:
     def _plan(self) -> None:
         s = self.state
         self._start_deferred()
-        for i in range(2):  # a planner made in seconds (routes, a refit) is waited for; the imagined graph is not
+        for i in range(2):  # a planner made in seconds is waited for; a graph still being built is not
             fut = self._planner_futs[i]
-            if self.pending[i] and fut is not None and not self._imagines(i):
+            if self.pending[i] and fut is not None:
                 try:
-                    fut.exception(timeout=PLANNER_WAIT_S)
+                    fut.exception(timeout=IMAGINED_WAIT_S if self._imagines(i) else PLANNER_WAIT_S)
                 except TimeoutError:
                     continue
                 self._set_planner(i, fut)
@@ -607,14 +658,11 @@ class ClientView:
         """Method dropdowns: the registry's methods (+ extra); map i's set to values[i]; callbacks muted."""
         options = self.registry.methods(self.state.domain_name) + list(extra)
         values = values or {}
-        self._muted = True
-        try:
+        with self.muted():
             for i, dd in enumerate(self.panel.methods):
                 value = values.get(i, dd.value)
                 dd.options = options
                 dd.value = value if value in options else options[0]
-        finally:
-            self._muted = False
 
     def _trained(self, job: TrainJob) -> None:
         if self.closed or job is not self.train_job:

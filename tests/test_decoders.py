@@ -128,7 +128,7 @@ def test_imagined_plans_ask_the_graph_once_for_every_path_that_is_not_none():
 
 
 def test_causal_infogan_decodes_with_the_decoder_its_options_name():
-    shipped = CausalInfoGAN.load(TUNNELS, make_domain("tunnels"))
+    shipped = CausalInfoGAN.load(TUNNELS, make_domain("tunnels"), protocol="data")
     for decoder, cls in (("routes", RoutesWaypoints), ("edges", EdgePoints), ("generator", GeneratedWaypoints)):
         assert type(shipped.with_params(decoder=decoder).path_decoder()) is cls
     assert shipped.with_params(decoder="sequential").path_decoder().sequential

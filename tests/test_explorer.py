@@ -330,7 +330,8 @@ def test_server_plans_on_click_per_tab(tmp_path):
         while (va.state.epsilon != 0.3 or not door_key_drawn()) and time.time() < deadline:
             time.sleep(0.05)
         assert va.state.epsilon == 0.3 and vb.state.epsilon is None
-        assert all(va._model(i).graph_.epsilon == 0.3 for i in range(2)) and len(va.state.plans) == 2
+        graphs = [g for g in (getattr(va._model(i), "graph_", None) for i in range(2)) if g is not None]
+        assert graphs and all(g.epsilon == 0.3 for g in graphs) and len(va.state.plans) == 2  # imagined: K-means's
         assert vb.layout.domain.name == "door-key" and len(vb.layout.layers) == 2
         assert va.layout.domain.name == "tunnels" and door_key_drawn()
         a.close()
@@ -498,7 +499,7 @@ def test_best_of_k_keeps_the_sample_the_discriminator_prefers(tmp_path, tunnels)
     assert (one.decoder, one.n_samples, many.n_samples) == ("generator", 1, 64)
     assert reg.with_planning(model, "tunnels", method, decoder="generator", n_samples=64) is many  # cached
     assert reg.with_planning(model, "tunnels", method, decoder="routes", n_samples=7) is model  # K unused
-    assert model.decoder == "routes" and model.n_samples == 32  # the shared model is untouched
+    assert model.planning_decoder == "routes" and model.n_samples == 32  # the shared model is untouched
     rng = np.random.default_rng(3)
     starts, goals = tunnels.sample_starts(40, rng), tunnels.sample_starts(40, rng)
     scores = {1: [], 64: []}
@@ -527,6 +528,8 @@ def test_the_decoder_and_best_of_k_controls_replan_the_causal_infogan_map_only(t
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=30)
         p = view.panel
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))  # the decoders are data's
+        assert _wait_for(lambda: view.state.protocol == "data" and not p.decoder.disabled, 20)
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.6, 0.4, 3.0), (cx - 0.6, 0.4, 0.0)))
         fc.send(click_message((cx - 0.3, 0.8, 3.0), (cx - 0.3, 0.8, 0.0)))
@@ -689,7 +692,9 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=30)
         p, s = view.panel, view.state
-        assert p.protocol.value == "data" and p.protocol.options == ("imagined", "data")
+        assert p.protocol.value == s.protocol == "imagined" and p.protocol.options == ("imagined", "data")  # default
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
+        assert _wait_for(lambda: s.protocol == "data", 20)
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
         fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
@@ -749,18 +754,20 @@ def test_replay_graph_plans_in_the_data_protocol_and_no_critic_gives_a_note(imag
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
         fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
-        assert view.plans_drawn.wait(20)
-        replay = view.plan_for(1)
-        assert replay.headline == "feasible" and replay.source == "data (training observations)"
-        assert sc.get_handle_by_name("/map1/plan/path") is not None and view.plan_for(0) is not None
-
-        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "imagined"}))
-        assert _wait_for(lambda: view.state.protocol == "imagined" and "no critic" in p.results.content, 20)
-        assert "this checkpoint has no critic: retrain" in p.results.content
+        assert view.plans_drawn.wait(20)  # the default protocol, imagined: neither map can plan, each says why
+        assert view.state.protocol == "imagined" and "this checkpoint has no critic: retrain" in p.results.content
         assert "only in the data protocol" in p.results.content
         assert view.state.plans == [] and view.planners == [None, None]
         assert [t.text.endswith("cannot plan (imagined protocol)") for t in view.titles] == [True, True]
         assert all(x is not None for x in view.views)  # both maps stay drawn
+
+        fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
+        assert _wait_for(lambda: view.state.protocol == "data" and view.plan_for(1) is not None, 20)
+        replay = view.plan_for(1)
+        assert replay.headline == "feasible" and replay.source == "data (training observations)"
+        assert _wait_for(lambda: sc.get_handle_by_name("/map1/plan/path") is not None and view.plan_for(0) is not None,
+                         10)
+        assert _wait_for(lambda: "no critic" not in p.results.content, 10)  # the panel follows the plans
         fc.close()
     finally:
         app.stop()

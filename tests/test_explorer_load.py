@@ -1,6 +1,6 @@
 """The explorer under load (issue 11, item 5): 20 simultaneous tabs on 127.0.0.1 click starts and goals for 20 s or more (until the slow tab is done)
 (at most 200 clicks each) through viser's real websocket protocol, while a tab trains a Causal InfoGAN, a tab plans
-in the imagined protocol, a tab's goal waits for a slow planner refit and clicks 34 more times meanwhile (more than viser's 32 callback threads), and three
+in the other protocol than the default, a tab's goal waits for a slow planner refit and clicks 34 more times meanwhile (more than viser's 32 callback threads), and three
 tabs drop their connection mid-plan. Every click is answered, no tab sees another's state, the other tabs are
 answered while the slow tab waits, and a fresh tab is answered after the drops.
 
@@ -46,7 +46,7 @@ def test_twenty_tabs_clicking_with_slow_work_and_drops(caplog, capfd, one_torch_
     # every click of the clicking tabs is answered, each with its own status line (and a verdict for a goal)
     assert r["lost"] == [], summary
     assert r["answered"] == r["clicks"] >= 5 * CLIENTS, summary
-    assert r["imagined_clicks"]["answered"] == r["imagined_clicks"]["clicks"] > 0, summary
+    assert r["other_protocol_clicks"]["answered"] == r["other_protocol_clicks"]["clicks"] > 0, summary
     # per-tab state is isolated: status lines, scene messages and the server's start/goal are each tab's own
     assert r["problems"] == [], summary
     for kind in ("latency_all", "latency_start", "latency_goal"):
@@ -62,7 +62,7 @@ def test_twenty_tabs_clicking_with_slow_work_and_drops(caplog, capfd, one_torch_
     assert len(r["drops"]) == 3 and all(d["tab_dropped"] for d in r["drops"]), summary
     assert r["drops"][0]["mid_plan"], summary
     assert all(ms is not None for ms in r["fresh_after_drops_ms"]), summary
-    assert r["tabs_open_at_end"] == CLIENTS + 4, summary  # + trainer, imagined, slow planner, fresh
+    assert r["tabs_open_at_end"] == CLIENTS + 4, summary  # + trainer, other protocol, slow planner, fresh
     # nothing failed on the server
     assert not [rec for rec in caplog.records if rec.levelno >= logging.ERROR], caplog.text
     assert "Traceback" not in capfd.readouterr().err

@@ -75,6 +75,8 @@ def test_a_saved_graph_is_reused_only_when_it_fits(imagined_model, tunnels, tmp_
     assert sorted(loaded.saved_graph_) == [f"{SAVED_PREFIX}{k}" for k in
                                            ("config", "counts", "hops_sha256", "nodes", "verdicts")]
     assert loaded.planning_tables_ is not None  # the graph's extras are not taken for planning tables
+    variant = loaded.with_params(protocol="data").with_params(protocol="imagined")  # as the explorer makes them
+    assert variant.saved_graph_ is loaded.saved_graph_
 
     def never(*_a, **_k):
         raise AssertionError("the saved graph was not used")
@@ -237,3 +239,58 @@ def test_shipped_models_names_a_bad_domain_or_folder(tmp_path):
         shipped.main(shipped.Args(domains=["tunnels", "maze:nowhere"]))
     with pytest.raises(CiganError, match="--models: .*missing.* is not a folder"):
         shipped.main(shipped.Args(domains=["tunnels"], models=tmp_path / "missing"))
+
+
+def test_ship_models_chooses_on_dev_by_the_worse_protocol(tmp_path, monkeypatch):
+    """benchmarks/ship_models.py ships, of the saved seeds, the one whose worse dev feasibility of the two protocols
+    is highest (test numbers play no part); a seed without its benchmark result, or no saved seed, is an error
+    naming it, raised before anything is copied."""
+    from cigan.errors import CiganError
+
+    ship = _benchmark("ship_models")
+    monkeypatch.setattr(ship, "RESULTS", tmp_path / "results")
+    (tmp_path / "results").mkdir()
+    runs = {0: (1.0, 0.5, 0.0), 1: (0.9, 0.9, 0.1), 2: (0.95, 0.85, 1.0)}  # dev imagined, dev data, test (both)
+    for seed, (imagined, data, test) in runs.items():
+        (tmp_path / "ck" / f"tunnels-seed{seed}").mkdir(parents=True)
+        planners = {k: {"dev": {"feasibility": v}, "test": {"feasibility": test}}
+                    for k, v in (("imagined", imagined), ("data", data))}
+        (tmp_path / "results" / f"tunnels_seed{seed}.json").write_text(json.dumps({"planners": planners}))
+    choice = ship.choose("tunnels", tmp_path / "ck")
+    assert choice["seed"] == 1 and choice["seeds_saved"] == [0, 1, 2]
+    (tmp_path / "ck" / "door-key-seed3").mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(CiganError, match=r"door-key-seed3.*no benchmark result"):
+        ship.main(ship.Args(checkpoints=tmp_path / "ck", domains=["tunnels", "door-key"], out=out))
+    with pytest.raises(CiganError, match=r"holds no maze-spiral-seed\* folder"):
+        ship.main(ship.Args(checkpoints=tmp_path / "ck", domains=["maze:spiral"], out=out))
+    with pytest.raises(CiganError, match=r"no shipped model for \['maze:nowhere'\]"):
+        ship.main(ship.Args(checkpoints=tmp_path / "ck", domains=["maze:nowhere"], out=out))
+    assert list(out.iterdir()) == []  # nothing copied
+
+
+def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(imagined_model, tunnels, tmp_path,
+                                                                           capsys):
+    """`python -m cigan.planning.add_graph DIR`: a checkpoint saved without its graph gets it (a load then has it);
+    a folder that is not a checkpoint is a one-line error naming it, and nothing is written there."""
+    from cigan.planning import add_graph
+    from cigan.planning.imagined import SAVED_PREFIX
+
+    fresh = CausalInfoGAN.load(_saved(imagined_model, tmp_path / "ck"), tunnels)  # never planned: no graph
+    fresh.save(tmp_path / "ck")
+    assert not any(k.startswith(SAVED_PREFIX) for k in json.loads((tmp_path / "ck" / "config.json").read_text())["extras"])
+    add_graph.main(add_graph.Args(tmp_path / "ck"))
+    assert "stored the hallucinated graph" in capsys.readouterr().out
+    loaded = CausalInfoGAN.load(tmp_path / "ck", tunnels)
+    assert np.array_equal(np.asarray(loaded.saved_graph_[f"{SAVED_PREFIX}nodes"], dtype=np.float64),
+                          imagined_model.hallucinated().nodes)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SystemExit, match=r"error: .*empty.* is not a checkpoint folder \(no config.json\)"):
+        add_graph.main(add_graph.Args(tmp_path / "empty"))
+    assert list((tmp_path / "empty").iterdir()) == []
+
+
+def _saved(model, directory):
+    model.save(directory)
+    return directory

@@ -1,7 +1,8 @@
 """The shipped Causal InfoGAN checkpoints plan exactly as they did when `tests/data/shipped_plans.npz` was written
-(decoders "routes" and "edges", the first 100 dev pairs of each domain): refactoring the planner must not change
-a single waypoint. The file was written by `python tests/test_shipped_plans.py` at commit 7c8fc1f, before the
-routes decoder moved to `cigan.planning.routes`; rerun it only when a change of plans is intended."""
+(the data protocol's decoders "routes" and "edges", and the imagined protocol, on the first 100 dev pairs of each
+domain): refactoring the planner must not change a single waypoint. The file was written by
+`python tests/test_shipped_plans.py` when the shipped models were replaced by the imagined benchmark's
+(`benchmarks/ship_models.py`, 2026-12-19); rerun it only when a change of plans is intended."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ import pytest
 REFERENCE = Path(__file__).parent / "data" / "shipped_plans.npz"
 MODELS = Path(__file__).resolve().parents[1] / "assets" / "models"
 CASES = [("tunnels", "tunnels-cigan"), ("door-key", "door-key-cigan"), ("maze:serpentine", "maze-serpentine-cigan")]
-DECODERS = ("routes", "edges")
+DECODERS = ("routes", "edges", "imagined")
+"""The data protocol's two decoders, and the imagined protocol (its own graph and decoder)."""
 N_PAIRS = 100
 
 
@@ -26,7 +28,8 @@ def shipped_plans(domain_name: str, folder: str | Path, decoder: str) -> list[np
 
     domain = make_domain(domain_name)
     dev = evaluation_set(domain, "dev")
-    model = CausalInfoGAN.load(MODELS / folder, domain, decoder=decoder)
+    options = {"protocol": "imagined"} if decoder == "imagined" else {"protocol": "data", "decoder": decoder}
+    model = CausalInfoGAN.load(MODELS / folder, domain, **options)
     return model.plan_observations(dev.starts[:N_PAIRS], dev.goals[:N_PAIRS])
 
 
@@ -55,19 +58,24 @@ def test_shipped_checkpoints_plan_as_before(domain_name, folder, decoder):
     np.testing.assert_array_equal(got_points, points)
 
 
-def test_a_shipped_checkpoint_resaved_in_the_current_layout_plans_the_same(tmp_path):
-    """The shipped checkpoints hold the first layout of the planning tables; saved again they hold the current one
-    (`PlanningTables.to_arrays`), and the reloaded model plans exactly as the reference."""
+def test_the_first_layout_of_the_planning_tables_still_loads():
+    """Checkpoints saved before `PlanningTables.to_arrays` hold the first layout (walks flattened as
+    "route_points", labels as floats, the walk length as "route_length"); it reads back as the same tables."""
     from cigan.causal_infogan import CausalInfoGAN
     from cigan.domains import make_domain
+    from cigan.planning.tables import PlanningTables
 
     domain_name, folder = CASES[0]
-    CausalInfoGAN.load(MODELS / folder, make_domain(domain_name)).save(tmp_path)
-    assert "routes.walks" in json.loads((tmp_path / "config.json").read_text())["extras"]
-    points, sizes = reference(domain_name, "routes")
-    got_points, got_sizes = pack(shipped_plans(domain_name, tmp_path, "routes"))
-    np.testing.assert_array_equal(got_sizes, sizes)
-    np.testing.assert_array_equal(got_points, points)
+    tables = CausalInfoGAN.load(MODELS / folder, make_domain(domain_name)).planning_tables_
+    r = tables.routes
+    legacy = {"pair_counts": tables.pair_counts.astype(np.float32), "route_points": r.walks.reshape(-1, r.walks.shape[2]),
+              "route_labels": r.labels.reshape(-1).astype(np.float32), "route_length": np.array([r.walks.shape[1]]),
+              "state_counts": tables.pair_counts.sum(1),
+              **{k: getattr(r, k) for k in ("state_means", "exits", "entries", "crossings", "crossing_entries")}}
+    again = PlanningTables.from_arrays(legacy)
+    np.testing.assert_array_equal(again.pair_counts, tables.pair_counts)
+    for k, v in tables.routes.to_arrays().items():
+        np.testing.assert_array_equal(again.routes.to_arrays()[k], v)
 
 
 if __name__ == "__main__":

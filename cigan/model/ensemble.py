@@ -39,7 +39,7 @@ from cigan.errors import CiganError, TrainingDiverged
 from cigan.model import step
 from cigan.model.config import TrainConfig
 from cigan.model.model import CausalInfoGANModel
-from cigan.model.train import _non_finite, attach_imagination, prepare
+from cigan.model.train import attach_imagination, non_finite, prepare
 
 __all__ = ["train_ensemble", "check_ensemble_configs"]
 
@@ -213,7 +213,7 @@ def _fit_batched(models: list[CausalInfoGANModel], samples: list, n_pairs: list[
         if (it + 1) % config.log_every == 0 or it + 1 == config.iterations:
             _unstack(models, params)
             for e, (m, h) in enumerate(zip(models, histories)):
-                if (bad := _non_finite(m, acc[e], names)) is not None:
+                if (bad := non_finite(m, acc[e], names)) is not None:
                     raise TrainingDiverged(f"training diverged at iteration {it + 1} (ensemble member with seed "
                                            f"{configs[e].seed}): {bad}; lower the learning rates", it + 1)
                 h["iteration"].append(it + 1)

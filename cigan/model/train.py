@@ -161,7 +161,7 @@ def fit_pairs(model: CausalInfoGANModel, sample: Callable[[Tensor, torch.Generat
         torch.set_num_threads(old_threads)
 
 
-def _non_finite(model: nn.Module, acc: Tensor, names: tuple[str, ...]) -> str | None:
+def non_finite(model: nn.Module, acc: Tensor, names: tuple[str, ...]) -> str | None:
     """What is NaN or inf, if anything: a loss summed since the last log point, or a weight."""
     for name, v in zip(names, acc.tolist()):
         if not np.isfinite(v):
@@ -228,7 +228,7 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         n_acc += 1
         at_log = (it + 1) % config.log_every == 0 or it + 1 == config.iterations
         at_save = state is not None and ((it + 1) % state.every == 0 or it + 1 == config.iterations)
-        if (at_log or at_save) and (bad := _non_finite(model, acc, names)) is not None:
+        if (at_log or at_save) and (bad := non_finite(model, acc, names)) is not None:
             diverged = (it + 1, bad)  # stop before logging or saving anything non-finite
             break
         if at_log:

@@ -233,7 +233,7 @@ class PairSampler:
         for rid, s0 in self._run_start.items():
             self._pos_in_run[order[s0:s0 + self._run_len[rid]]] = np.arange(self._run_len[rid])
 
-    def _different_runs(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def different_runs(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         i = rng.choice(self.idx, n)
         j = rng.choice(self.idx, n)
         same = self.run[i] == self.run[j]
@@ -272,13 +272,13 @@ class PairSampler:
             if c == 0:
                 continue
             if kind == "runs":
-                i, j = self._different_runs(c, rng)
+                i, j = self.different_runs(c, rng)
                 a, b = self.frames[i], self.frames[j]
             elif kind == "far":
                 i, j = self.same_run(c, self.far_min, rng)
                 a, b = self.frames[i], self.frames[j]
             elif kind == "crossfade":
-                i, j = self._different_runs(c, rng) if rng.random() < 0.5 else self.same_run(c, 2, rng)
+                i, j = self.different_runs(c, rng) if rng.random() < 0.5 else self.same_run(c, 2, rng)
                 fa, fb = self.frames[i], self.frames[j]
                 alpha = torch.as_tensor(rng.uniform(0, 0.9, c), dtype=torch.float32)[:, None, None]
                 step = torch.as_tensor(rng.uniform(0.05, 0.35, c), dtype=torch.float32)[:, None, None]
@@ -406,7 +406,7 @@ def score_vs_distance(model: CausalClassifier, sampler: PairSampler, *, ks: tupl
             swap = sampler.step[i] > sampler.step[j]
             i, j = np.where(swap, j, i), np.where(swap, i, j)
         out[str(k)] = float(model.pair_scores(sampler.frames[i], sampler.frames[j]).mean())
-    i, j = sampler._different_runs(n, rng)
+    i, j = sampler.different_runs(n, rng)
     out["different_runs"] = float(model.pair_scores(sampler.frames[i], sampler.frames[j]).mean())
     return out
 
