@@ -202,7 +202,7 @@ class Plan:
             from cigan.causal_infogan import CausalInfoGAN
             from cigan.domains import ASSETS
 
-            shipped = ASSETS / "models" / f"{domain.name.replace('maze:', '')}-cigan"
+            shipped = ASSETS / "models" / f"{domain.name.replace(':', '-')}-cigan"  # maze:spiral → maze-spiral-cigan
             ckpt = self.checkpoint or (shipped if domain.has_oracle and (shipped / "config.json").exists() else None)
             model = CausalInfoGAN.load(ckpt, domain, **options) if ckpt else \
                 CausalInfoGAN(domain, seed=self.seed, **options).fit(data)

@@ -191,6 +191,14 @@ def test_train_writes_a_checkpoint_that_plan_loads(capsys, tmp_path):
     assert set(result) >= {"plan", "feasible", "reason"}
 
 
+@pytest.mark.parametrize("domain,folder", [("tunnels", "tunnels-cigan"), ("maze:serpentine", "maze-serpentine-cigan")])
+def test_plan_without_a_checkpoint_uses_the_shipped_one(capsys, domain, folder):
+    """No --checkpoint: the shipped assets/models/DOMAIN-cigan (a maze's named maze-NAME-cigan), not a training."""
+    result = run_plan_json(capsys, ["plan", "--domain", domain, "--method", "cigan", "--protocol", "imagined",
+                                    "--start", "-0.9,0.9", "--goal", "-0.9,0.8"])
+    assert result["params"]["checkpoint"].endswith(f"assets/models/{folder}") and result["protocol"] == "imagined"
+
+
 def test_train_into_a_missing_folder_is_a_user_error(capsys, tmp_path):
     assert_user_error(capsys, ["train", "--domain", "tunnels", "--out", str(tmp_path / "no" / "such"),
                                "--iterations", "10"], "does not exist")
