@@ -13,8 +13,12 @@ from cigan.baselines import KMeansAbstraction, ReplayGraph, SpectralAbstraction,
 from cigan.data import Dataset
 from cigan.domains import make_domain
 from cigan.errors import CiganError
+from cigan.evaluation.methods import BASELINES, method_spec
 
-CLUSTERS = {KMeansAbstraction: {}, TemporalKMeansAbstraction: {}, SpectralAbstraction: {"n_fit": 600}}
+FAST = {SpectralAbstraction: {"n_fit": 600}}
+"""Options that keep a baseline's fit short here."""
+CLUSTERS = {method_spec(m).make: FAST.get(method_spec(m).make, {}) for m in BASELINES}
+"""Every clustering baseline the registry has (`cigan.names.METHODS`): a new one is checked without a line here."""
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,14 @@
-"""The paper's 2D domains and user mazes, behind one interface (`PlanarDomain`)."""
+"""The paper's 2D domains and user mazes, behind one interface (`PlanarDomain`).
+
+A domain is named by an entry of `DOMAINS` (a fixed domain: name → function making it) or of `FAMILIES` (a
+family of domains: "PREFIX:ARGUMENT" → function of the argument). Adding one is an entry here and its own module
+(docs/extending.md).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from cigan.domains.base import KeyRegion, PlanarDomain, Verdict, Wall
 from cigan.domains.doorkey import door_key
@@ -11,8 +17,30 @@ from cigan.domains.tunnels import tunnels
 from cigan.errors import CiganError
 from cigan.names import ASSETS_DIR
 
-PAPER_DOMAINS = ("tunnels", "door-key", "rescaled-door-key")
 ASSETS = Path(__file__).resolve().parents[2] / ASSETS_DIR
+
+
+def _maze(argument: str) -> PlanarDomain:
+    """maze:PATH, or a shipped maze by its bare name (assets/mazes/NAME.txt)."""
+    path, shipped = Path(argument), ASSETS / "mazes" / f"{argument}.txt"
+    return load_maze(shipped if not path.exists() and shipped.exists() else path, f"maze:{argument}")
+
+
+def _pointmaze(argument: str) -> PlanarDomain:
+    from cigan.domains.pointmaze import pointmaze  # MuJoCo's data: imported only when asked for
+
+    return pointmaze(argument)
+
+
+DOMAINS: dict[str, Callable[[], PlanarDomain]] = {
+    "tunnels": tunnels,
+    "door-key": lambda: door_key(1.0),
+    "rescaled-door-key": lambda: door_key(0.1),
+}
+"""The fixed domains (the paper's three), by name."""
+FAMILIES: dict[str, Callable[[str], PlanarDomain]] = {"maze": _maze, "pointmaze": _pointmaze}
+"""Families named "PREFIX:ARGUMENT": user and shipped mazes, D4RL's point mazes (umaze, medium, large)."""
+PAPER_DOMAINS = tuple(DOMAINS)
 
 
 def make_domain(name: str) -> PlanarDomain:
@@ -23,22 +51,13 @@ def make_domain(name: str) -> PlanarDomain:
 
     if is_data_name(name):
         return make_data_domain(name)
-    if name == "tunnels":
-        return tunnels()
-    if name == "door-key":
-        return door_key(1.0)
-    if name == "rescaled-door-key":
-        return door_key(0.1)
-    if name.startswith("pointmaze:"):
-        from cigan.domains.pointmaze import pointmaze
-
-        return pointmaze(name[len("pointmaze:"):])
-    if name.startswith("maze:"):
-        path = Path(name[5:])
-        shipped = ASSETS / "mazes" / f"{name[5:]}.txt"
-        return load_maze(shipped if not path.exists() and shipped.exists() else path, name)
-    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(PAPER_DOMAINS)}, maze:PATH, "
+    if name in DOMAINS:
+        return DOMAINS[name]()
+    prefix, sep, argument = name.partition(":")
+    if sep and prefix in FAMILIES:
+        return FAMILIES[prefix](argument)
+    raise CiganError(f"unknown domain {name!r}, expected one of {', '.join(DOMAINS)}, maze:PATH, "
                      "pointmaze:umaze|medium|large, PATH.npz or minari:DATASET_ID")
 
 
-__all__ = ["PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]
+__all__ = ["DOMAINS", "FAMILIES", "PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]
