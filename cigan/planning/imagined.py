@@ -328,7 +328,7 @@ class HallucinatedGraph:
         n = len(self.nodes)
         return np.isin(pairs[:, 0] * n + pairs[:, 1], of[:, 0] * n + of[:, 1])
 
-    def _links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
         def accepted(pairs: np.ndarray) -> np.ndarray:
             a, b = (points[pairs[:, 0]], self.nodes[pairs[:, 1]]) if outgoing else \
@@ -356,8 +356,8 @@ class HallucinatedGraph:
         if self.config.margin > 0 and direct.any():
             direct[direct] = self._accept_margin(*self._trust(starts[direct], goals[direct], True, True), link=True)
         # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
-        sp, sn, sl = self._links(starts, outgoing=True)
-        gp, gn, gl = self._links(goals, outgoing=False)
+        sp, sn, sl = self.links(starts, outgoing=True)
+        gp, gn, gl = self.links(goals, outgoing=False)
         rows = np.concatenate([self.edges[:, 0], n + sp, gn])
         cols = np.concatenate([self.edges[:, 1], sn, n + q + gp])
         w = np.concatenate([self._length, sl, gl])
