@@ -294,3 +294,18 @@ def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(imagi
 def _saved(model, directory):
     model.save(directory)
     return directory
+
+
+def test_data_budget_takes_the_full_data_cell_from_the_imagined_benchmark(tmp_path, monkeypatch, tunnels):
+    """On all of a seed's walks, the data budget's Causal InfoGAN is the imagined benchmark's model of that seed:
+    its stored test scores are used (both protocols); any smaller budget, or no stored result, trains (None)."""
+    budget = _benchmark("data_budget")
+    monkeypatch.setattr(budget, "IMAGINED", tmp_path)
+    monkeypatch.setattr(budget, "RESULTS", tmp_path / "results" / "data_budget")
+    full = Dataset.generate(tunnels, 0)
+    planners = {"imagined": {"test": {"feasibility": 0.9}}, "data": {"test": {"feasibility": 0.8}}}
+    assert budget.from_imagined_benchmark("tunnels", full, full, 0) is None  # nothing stored yet
+    (tmp_path / "tunnels_seed0.json").write_text(json.dumps({"fit_time_s": 12.0, "planners": planners}))
+    cells = budget.from_imagined_benchmark("tunnels", full, full, 0)
+    assert {k: v["test"] for k, v in cells.items()} == {"cigan-imagined": 0.9, "cigan-data": 0.8}
+    assert budget.from_imagined_benchmark("tunnels", budget.subset(full, tunnels, 100, 0), full, 0) is None
