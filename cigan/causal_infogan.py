@@ -379,10 +379,12 @@ class CausalInfoGAN(Abstraction):
                                                              seed=self.seed + 2)}
         return decoders[name]()
 
-    def hallucinated(self) -> HallucinatedGraph:
-        """The graph of the imagined protocol for this model (built once, then cached)."""
+    def hallucinated(self, **options) -> HallucinatedGraph:
+        """The graph of the imagined protocol for this model (built once, then cached): from the checkpoint's
+        saved graph when it was built under the same config; `options`: other ImaginedConfig fields."""
         if self.hallucinated_ is None:
-            self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(seed=self.seed),
+            self.hallucinated_ = HallucinatedGraph(self._check_fitted(), ImaginedConfig(**{"seed": self.seed,
+                                                                                          **options}),
                                                    saved=getattr(self, "saved_graph_", None))
         return self.hallucinated_
 

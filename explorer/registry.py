@@ -314,13 +314,7 @@ class ModelRegistry:
     def _imagined(self, model: Abstraction) -> Abstraction:
         """Causal InfoGAN in the imagined protocol, its hallucinated graph built (G's samples, critic-scored hops)."""
         variant = model.with_params(protocol="imagined")
-        if self.imagined_options:
-            from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
-
-            variant.hallucinated_ = HallucinatedGraph(variant.model_, ImaginedConfig(
-                **{"seed": variant.seed, **self.imagined_options}), saved=getattr(variant, "saved_graph_", None))
-        else:
-            variant.hallucinated()
+        variant.hallucinated(**self.imagined_options)
         return variant
 
     def _with_decoder(self, domain_name: str, method: str, model: Abstraction, decoder: str) -> Abstraction:

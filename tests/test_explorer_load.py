@@ -10,13 +10,11 @@ The driver is benchmarks/explorer_load.py (run it by hand for longer or bigger l
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 import math
-import sys
-from pathlib import Path
 
 import pytest
+from benchmark_modules import load_benchmark
 
 # the dropped tabs' plans finish drawing into closed connections (harmless; as in test_explorer)
 pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
@@ -24,17 +22,8 @@ pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connecti
 CLIENTS = 20
 
 
-def _benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "explorer_load.py"
-    spec = importlib.util.spec_from_file_location("_bench_explorer_load", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_twenty_tabs_clicking_with_slow_work_and_drops(caplog, capfd, one_torch_thread):
-    bench = _benchmark()
+    bench = load_benchmark("explorer_load")
     caplog.set_level(logging.WARNING, logger="explorer")
     r = bench.run(bench.Args(clients=CLIENTS, seconds=20.0, max_clicks=200, think=0.5, answer_timeout=30.0,
                              impatient=34, drop=3, imagined_nodes=600))

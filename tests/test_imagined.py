@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from benchmark_modules import load_benchmark
 from safetensors.torch import load_file, save_file
 
 from cigan.causal_infogan import CausalInfoGAN
@@ -151,25 +152,11 @@ def test_critic_learns_where_the_key_is_picked_up():
     assert touching.mean() > 0.3 and missing.mean() < 0.5 * touching.mean()
 
 
-def _benchmark(name: str):
-    """The module benchmarks/NAME.py, imported from its file."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_bench_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_sweep_names_a_bad_variant():
     """benchmarks/imagined_sweep.py: an unknown field or a value that is not a literal is an error naming it."""
     from cigan.errors import CiganError
 
-    sweep = _benchmark("imagined_sweep")
+    sweep = load_benchmark("imagined_sweep")
     assert sweep.parse_variant("") == {}
     assert sweep.parse_variant("threshold=0.4, link_threshold=0.3") == {"threshold": 0.4, "link_threshold": 0.3}
     with pytest.raises(CiganError, match="'thresh=0.4'.*FIELD one of"):
@@ -234,7 +221,7 @@ def test_shipped_models_names_a_bad_domain_or_folder(tmp_path):
     an error naming it, raised before any model is loaded or any result written."""
     from cigan.errors import CiganError
 
-    shipped = _benchmark("shipped_models")
+    shipped = load_benchmark("shipped_models")
     with pytest.raises(CiganError, match=r"no shipped model for \['maze:nowhere'\]"):
         shipped.main(shipped.Args(domains=["tunnels", "maze:nowhere"]))
     with pytest.raises(CiganError, match="--models: .*missing.* is not a folder"):
@@ -247,7 +234,7 @@ def test_ship_models_chooses_on_dev_by_the_worse_protocol(tmp_path, monkeypatch)
     naming it, raised before anything is copied."""
     from cigan.errors import CiganError
 
-    ship = _benchmark("ship_models")
+    ship = load_benchmark("ship_models")
     monkeypatch.setattr(ship, "RESULTS", tmp_path / "results")
     (tmp_path / "results").mkdir()
     runs = {0: (1.0, 0.5, 0.0), 1: (0.9, 0.9, 0.1), 2: (0.95, 0.85, 1.0)}  # dev imagined, dev data, test (both)
@@ -299,7 +286,7 @@ def _saved(model, directory):
 def test_data_budget_takes_the_full_data_cell_from_the_imagined_benchmark(tmp_path, monkeypatch, tunnels):
     """On all of a seed's walks, the data budget's Causal InfoGAN is the imagined benchmark's model of that seed:
     its stored test scores are used (both protocols); any smaller budget, or no stored result, trains (None)."""
-    budget = _benchmark("data_budget")
+    budget = load_benchmark("data_budget")
     monkeypatch.setattr(budget, "IMAGINED", tmp_path)
     monkeypatch.setattr(budget, "RESULTS", tmp_path / "results" / "data_budget")
     full = Dataset.generate(tunnels, 0)

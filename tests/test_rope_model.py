@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from benchmark_modules import load_benchmark
 
 from cigan.errors import CiganError
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
@@ -303,23 +304,9 @@ def test_train_rope_on_simulated_data():
         train_rope(data, rope_config(network="mlp"))
 
 
-def _script(name: str):
-    """A benchmarks/ script as a module (benchmarks/ is not a package)."""
-    import importlib.util
-    import sys
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_bench_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_benchmark_scripts_end_to_end(tmp_path):
     """rope_train.py (GAN + encoder + classifier) then rope_plans.py on its checkpoint, tiny budgets."""
-    rt, rp = _script("rope_train"), _script("rope_plans")
+    rt, rp = load_benchmark("rope_train"), load_benchmark("rope_plans")
     summary = rt.main(rt.Args(iterations=4, width=4, n_runs=8, log_every=2, grid_every=2, encoder_iterations=4,
                               classifier=True, classifier_iterations=4, classifier_width=4, eval_images=2,
                               out=tmp_path, progress=False))
@@ -343,7 +330,7 @@ def test_gate_lower_bound_never_exceeds_the_true_residual():
     """The benchmark fails a plan without fitting only when no rope could pass the gate."""
     from cigan.rope import check, dataset
 
-    rp = _script("rope_plans")
+    rp = load_benchmark("rope_plans")
     data = dataset.generate(2, pokes_per_run=10, seed=1)
     area = rp.rope_area(data)
     lb = rp.gate_lower_bound(data.frames, area)

@@ -137,10 +137,8 @@ class HallucinatedGraph:
         pairs, ok, more, more_ok = hops
         self._verdict_bits = (ok, more_ok)
         self.edges = np.concatenate([pairs[ok], more[more_ok]])
-        n = len(self.nodes)
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
-        self._graph = coo_matrix((self._length, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
         self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
         """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
         the graph searched is always "every hop that passes both checks", whatever was asked before)."""
@@ -175,8 +173,8 @@ class HallucinatedGraph:
                 f"{SAVED_PREFIX}hops_sha256": torch.from_numpy(np.frombuffer(self._hops_digest, np.uint8).copy())}
 
     def _saved_verdicts(self, saved: dict[str, torch.Tensor]):
-        """(nodes, verdicts of the first look's hops, of the second look's) from `to_extras`'s tensors, or None
-        when they were made under another config or are not a whole saved graph."""
+        """(nodes, verdicts of the first look's hops, of the second look's, SHA-256 of those hops) from
+        `to_extras`'s tensors, or None when they were made under another config or are not a whole saved graph."""
         keys = [f"{SAVED_PREFIX}{k}" for k in ("config", "nodes", "counts", "verdicts", "hops_sha256")]
         if not all(k in saved for k in keys):
             log.warning("a saved hallucinated graph lacks %s: the graph is built afresh",
