@@ -9,7 +9,7 @@ fitted, oracle warm, cluster maps and latent views computed). With --cold the fi
 launch on a fresh machine); otherwise it is warmed by one launch first, as for a user's second launch.
 A programmatic websocket client (explorer.testing.FakeClient) then sends real click messages for start/goal
 pairs drawn from the domain's dev set; each goal click's server time — pick, plan with both methods, judge both
-plans with the oracle, draw both walkthroughs and flush — is `ClientView.last_goal_ms`.
+plans with the oracle, draw both walkthroughs and flush — is `last_goal_ms` (`explorer.observer.TabRecorder`).
 """
 
 from __future__ import annotations
@@ -65,12 +65,12 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
         dev = evaluation_set(app.registry.domain(domain), "dev")
         times, headlines = [], []
         for s, g in zip(dev.starts[:args.clicks], dev.goals[:args.clicks]):
-            view.plans_drawn.clear()
+            view.observer.plans_drawn.clear()
             fc.send(ray_to(app, view, s))
             fc.send(ray_to(app, view, g))
-            if not view.plans_drawn.wait(10):
+            if not view.observer.plans_drawn.wait(10):
                 raise RuntimeError(f"{domain}: a goal click did not plan ({view.state.message})")
-            times.append(view.last_goal_ms)
+            times.append(view.observer.last_goal_ms)
             headlines += [p.headline for p in view.state.plans]
         fc.close()
     finally:

@@ -106,7 +106,7 @@ class Tab:
     def __init__(self, app: Explorer, name: str) -> None:
         self.app, self.name = app, name
         self.client, self.view = open_tab(app, timeout=60.0)
-        if not wait_until(lambda: all(v is not None for v in self.view.views), 60):  # a user clicks a drawn map
+        if not wait_until(lambda: self.view.loaded, 60):  # a user clicks a drawn map
             raise TimeoutError(f"{name}: its maps were not drawn within 60 s")
         self.client_id = self.view.client.client_id
         self.status_uuid = self.view.panel.status._impl.uuid
@@ -250,18 +250,18 @@ def slow_planner_tab(app: Explorer, args: Args, rng: np.random.Generator, out: d
     if not use_data_protocol(tab):
         return
     gui(tab, view.panel.methods[1], "temporal-kmeans")
-    if not wait_until(lambda: view.views[1] is not None and view.state.methods[1] == "temporal-kmeans", 60):
+    if not wait_until(lambda: view.panes[1].views is not None and view.state.methods[1] == "temporal-kmeans", 60):
         tab.problems.append("slow-planner: temporal K-means never loaded")
         return
     domain = view.domain
     tab.click(domain.sample_starts(1, rng)[0], 0, args.answer_timeout)
-    view.plans_drawn.clear()
+    view.observer.plans_drawn.clear()
     goal, _, _ = tab.send(domain.sample_starts(1, rng)[0], 1)
     out["goal_sent"] = goal.sent
     drawn: list[float] = []
 
     def watch() -> None:
-        if view.plans_drawn.wait(args.answer_timeout + 120):
+        if view.observer.plans_drawn.wait(args.answer_timeout + 120):
             drawn.append(time.perf_counter())
     watcher = threading.Thread(target=watch, daemon=True)
     watcher.start()
@@ -283,12 +283,12 @@ def dropper(app: Explorer, args: Args, rng: np.random.Generator, slow: bool, out
     tab = Tab(app, f"drop-{len(out)}")
     if slow and use_data_protocol(tab):  # the goal waits for the same slow planner: certainly mid-plan
         gui(tab, tab.view.panel.methods[1], "temporal-kmeans")
-        wait_until(lambda: tab.view.views[1] is not None, 60)
+        wait_until(lambda: tab.view.panes[1].views is not None, 60)
     domain = tab.view.domain
     tab.click(domain.sample_starts(1, rng)[0], 0, args.answer_timeout)
     tab.send(domain.sample_starts(1, rng)[0], 1)
     time.sleep(0.005 if not slow else 0.3)
-    mid_plan = not tab.view.plans_drawn.is_set()
+    mid_plan = not tab.view.observer.plans_drawn.is_set()
     tab.client.abort()
     gone = wait_until(lambda: tab.client_id not in app.tabs, 30)
     out.append({"slow": slow, "mid_plan": mid_plan, "tab_dropped": gone, "view": tab.view})
@@ -356,11 +356,11 @@ def _run(app: Explorer, args: Args, rng: np.random.Generator, ready_s: float, t0
     for th in threads + extra:
         th.join(args.answer_timeout + 90)
     clicking_s = time.perf_counter() - t_start
-    job = None if trainer is None else trainer.view.train_job
+    job = None if trainer is None else trainer.view.training.job
     if job is not None:
         gui(trainer, trainer.view.panel.train_stop, True)
         job.done.wait(120)  # then the tab loads the saved model: let it, torch must not be mid-call at exit
-        wait_until(lambda: trainer.view.state.methods[0] == job.method and trainer.view.views[0] is not None, 60)
+        wait_until(lambda: trainer.view.state.methods[0] == job.method and trainer.view.panes[0].views is not None, 60)
 
     everyone = tabs + [t for t in (switched, slow.get("tab"), fresh) if t is not None]
     for t in everyone:

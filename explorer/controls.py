@@ -1,7 +1,8 @@
 """The panel's callbacks for one tab: domain and method pickers, planning protocol, ε, view toggles, cameras,
 clear, export, train.
 
-Kept apart from `explorer.view` (drawing and click handling) so each file has one job; every callback that takes
+Each callback changes the tab's state and calls `ClientView.refresh` (or starts an action: camera, export,
+training); kept apart from `explorer.view` so each file has one job. Every callback that takes
 the tab's lock runs on the tab's own worker (`explorer.tabs.TabWorker`), not on viser's shared thread pool, so a
 tab busy with a slow plan queues its own panel changes instead of holding threads every tab needs.
 """
@@ -30,21 +31,18 @@ def wire(view: "ClientView") -> None:
         return run
 
     @muted
-    def domain_changed() -> None:
+    def domain_changed() -> None:  # the domain's default pair of methods, its layout and default camera
         with s.lock:
             s.domain_name = p.domain.value
             s.methods = list(view.registry.default_pair(s.domain_name))
-            with view.muted():
-                for dd, m in zip(p.methods, s.methods):
-                    dd.options = view.registry.methods(s.domain_name)
-                    dd.value = m
-            view.load_domain()
-            view.set_camera(view.layout.default_camera())
+            view.refresh("domain")
 
     def method_changed(i: int):
         @muted
         def run() -> None:
-            view.set_method(i, p.methods[i].value)
+            with s.lock:
+                s.methods[i] = p.methods[i].value
+                view.refresh("method", (i,))
         return run
 
     @muted
@@ -54,7 +52,9 @@ def wire(view: "ClientView") -> None:
         except CiganError as e:
             view.show_rejected(str(e))
             return
-        view.set_protocol(protocol)
+        with s.lock:
+            s.protocol = protocol
+            view.refresh("protocol")
 
     @muted
     def epsilon_changed() -> None:
@@ -111,5 +111,5 @@ def wire(view: "ClientView") -> None:
     p.export_json.on_click(lambda _e: view.client.send_file_download("cigan-plan.json", export.plan_json(s),
                                                                      save_immediately=True))
     p.export_png.on_click(lambda _e: view.export_png())
-    p.train_start.on_click(lambda _e: view.start_training())
-    p.train_stop.on_click(lambda _e: view.stop_training())
+    p.train_start.on_click(lambda _e: view.training.start())
+    p.train_stop.on_click(lambda _e: view.training.stop())

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from explorer.pointer import Ray
+from explorer.testing import record
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-background-networking",
@@ -34,16 +35,19 @@ def scene_has(name: str) -> str:
 
 
 def open_tab(browser, app, timeout: float = 30.0):
-    """A page connected to the explorer, and the server's view of that tab once both models are drawn."""
+    """A page connected to the explorer, and the server's view of that tab once both models are drawn (its events
+    recorded: `explorer.testing.record`)."""
     page = browser.new_page(viewport={"width": W, "height": H}, accept_downloads=True)
     page.goto(app.url())
     page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=timeout * 1000)
     deadline = time.time() + timeout
-    while not app.tabs or any(v is None for v in next(iter(app.tabs.values())).views):
+    while not app.tabs or not next(iter(app.tabs.values())).loaded:
         if time.time() > deadline:
             raise TimeoutError("the tab did not connect and draw both models (is WebGL working?)")
         time.sleep(0.05)
-    return page, next(iter(app.tabs.values()))
+    view = next(iter(app.tabs.values()))
+    record(view)
+    return page, view
 
 
 def click_obs(view, obs: np.ndarray, map_index: int = 0) -> None:

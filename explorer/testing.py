@@ -124,10 +124,20 @@ class FakeClient:
         self._thread.join(5)
 
 
+def record(view):
+    """The `explorer.observer.TabRecorder` of a tab (installed at the first call): what tests and benchmarks
+    wait on (`plans_drawn`, `last_goal_ms`, `last_png`, `live_draws`). Events before the first call are not kept."""
+    from explorer.observer import TabRecorder
+
+    if not isinstance(view.observer, TabRecorder):
+        view.observer = TabRecorder()
+    return view.observer
+
+
 def open_tab(app, origin: str | None = None, timeout: float = 30.0):
     """Connect a FakeClient to a running explorer and wait until the tab it opened exists (panel and all).
 
-    Returns (client, view). The tab is found by the client id that viser puts on the client's own scene messages
+    Returns (client, view), the view's events recorded (`record`). The tab is found by the client id that viser puts on the client's own scene messages
     (`owner`), so several threads may open tabs at once."""
     client = FakeClient(app.port, origin=origin)
     client.send(camera_message())
@@ -141,20 +151,24 @@ def open_tab(app, origin: str | None = None, timeout: float = 30.0):
             client.close()
             raise TimeoutError(f"no explorer tab opened within {timeout:g} s")
         time.sleep(0.02)
-    return client, app.tabs[cid()]
+    view = app.tabs[cid()]
+    record(view)
+    return client, view
 
 
 def connect_tab(app, timeout: float = 30.0):
     """Connect a FakeClient to a running Explorer and wait until its tab has drawn both maps.
 
-    Returns (client, view). Raises TimeoutError if the tab is not ready in time.
+    Returns (client, view), the view's events recorded (`record`). Raises TimeoutError if the tab is not ready
+    in time.
     """
     client = FakeClient(app.port)
     client.send(camera_message())
     deadline = time.time() + timeout
     while time.time() < deadline:
         views = list(app.tabs.values())
-        if views and all(v is not None for v in views[0].views):
+        if views and views[0].loaded:
+            record(views[0])
             return client, views[0]
         time.sleep(0.02)
     client.close()

@@ -49,6 +49,7 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
     from playwright.sync_api import sync_playwright
 
     from explorer.app import Explorer
+    from explorer.testing import record
 
     # k = 16 keeps the first fit on a fresh machine to ~2 s; the fit cache goes to a temporary folder.
     app = Explorer("tunnels", port=0, n_clusters=16, cache_dir=tmp_path)
@@ -63,7 +64,8 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=20000)
                 _wait(lambda: len(app.tabs) == 1, 20, "the tab to connect (needs WebGL)")
                 view = next(iter(app.tabs.values()))
-                _wait(lambda: all(v is not None for v in view.views), 20, "both models to be drawn")
+                record(view)
+                _wait(lambda: view.loaded, 20, "both models to be drawn")
                 page.wait_for_function(scene_has("/map1/layer0/clusters"), timeout=20000)
                 cam = view.client.camera
                 cx = view.layout.centres_x[0]
@@ -75,7 +77,7 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 _wait(lambda: view.state.start is not None, 10, "the start click to reach the server")
                 np.testing.assert_allclose(view.state.start, [-0.6, 0.4], atol=0.02)
                 click(-0.3, 0.8)  # goal, same room
-                assert view.plans_drawn.wait(10), "the goal click did not plan"
+                assert view.observer.plans_drawn.wait(10), "the goal click did not plan"
 
                 # server side: both walkthroughs exist in this tab's scene
                 for i in range(2):
@@ -85,7 +87,7 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 page.wait_for_function(scene_has("/map0/plan/path"), timeout=20000)
                 page.wait_for_function(scene_has("/map1/plan/path"), timeout=20000)
                 for i in range(2):
-                    plan = view.plan_for(i)
+                    plan = view.panes[i].plan
                     assert plan is not None and plan.headline in ("feasible", "infeasible", "no plan")
                     page.get_by_text(f"{plan.headline} — {plan.text()[:25]}", exact=False).first.wait_for(
                         timeout=10000)
@@ -105,7 +107,7 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 with page.expect_download(timeout=20000) as dl:
                     page.get_by_role("button", name="Export view (PNG)").click()
                 assert dl.value.suggested_filename == "cigan-view.png"
-                assert view.last_png is not None and view.last_png.shape[:2] == (cam.image_height, cam.image_width)
+                assert view.observer.last_png is not None and view.observer.last_png.shape[:2] == (cam.image_height, cam.image_width)
             finally:
                 browser.close()
     finally:
@@ -131,13 +133,13 @@ def test_live_training_in_a_real_browser(tmp_path):
             browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
             try:
                 page, view = open_tab(browser, app)
-                view.train_options = {"log_every": 25, "snapshot_every": 100}
+                view.training.options = {"log_every": 25, "snapshot_every": 100}
                 view.panel.train_iterations.value = 100_000
                 page.get_by_text("Train Causal InfoGAN").first.click()
                 page.get_by_role("button", name="Start training").click()
-                _wait(lambda: view.train_job is not None, 20, "the Start click to reach the server")
-                job = view.train_job
-                _wait(lambda: view.live_draws >= 2, 120, "two snapshots of the in-progress model")
+                _wait(lambda: view.training.job is not None, 20, "the Start click to reach the server")
+                job = view.training.job
+                _wait(lambda: view.observer.live_draws >= 2, 120, "two snapshots of the in-progress model")
                 page.wait_for_function("() => document.querySelectorAll('.uplot').length > 0", timeout=20000)
                 page.get_by_text("Training (binary latent on tunnels): iteration", exact=False).first.wait_for(
                     timeout=10000)
@@ -153,15 +155,15 @@ def test_live_training_in_a_real_browser(tmp_path):
                 time.sleep(2.0)  # the loss plot is redrawn on every update: shoot it once updates have stopped
                 page.screenshot(path=str(SHOTS / "training.png"))
                 assert job.status == "stopped" and job.method in app.registry.methods("tunnels")
-                _wait(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60,
+                _wait(lambda: view.state.methods[0] == job.method and view.panes[0].views is not None, 60,
                       "the saved model to take the left map")
                 page.get_by_text("Stopped at iteration", exact=False).first.wait_for(timeout=10000)
             finally:
                 browser.close()
     finally:
-        if view is not None and view.train_job is not None:  # a failed assertion must not leave the training thread running
-            view.train_job.stop()
-            view.train_job.done.wait(60)
+        if view is not None and view.training.job is not None:  # a failed assertion must not leave the training thread running
+            view.training.job.stop()
+            view.training.job.done.wait(60)
         app.stop()
 
 

@@ -283,7 +283,7 @@ def tunnels_free(domain, obs) -> bool:
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")  # a draw in flight as the tab closes
 def test_server_plans_on_click_per_tab(tmp_path):
     from explorer.app import Explorer
-    from explorer.testing import FakeClient, camera_message, click_message
+    from explorer.testing import FakeClient, camera_message, click_message, record
 
     app = Explorer("tunnels", port=0, n_clusters=K, cache_dir=tmp_path)
     try:
@@ -295,10 +295,11 @@ def test_server_plans_on_click_per_tab(tmp_path):
         while len(app.tabs) < 2 and time.time() < deadline:
             time.sleep(0.05)
         (ida, va), (idb, vb) = sorted(app.tabs.items())
+        record(va)
         cx = va.layout.centres_x[0]
         a.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))  # start
         a.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))  # goal
-        assert va.plans_drawn.wait(10)
+        assert va.observer.plans_drawn.wait(10)
         b.send(click_message((cx + 0.3, -0.1, 3.0), (cx + 0.3, -0.1, 0.0)))  # in the meridian
         deadline = time.time() + 10
         while "meridian" not in vb.state.message and time.time() < deadline:
@@ -325,12 +326,12 @@ def test_server_plans_on_click_per_tab(tmp_path):
         deadline = time.time() + 30
 
         def door_key_drawn() -> bool:
-            return all(v is not None and v.latent.obs.shape[1] == 3 for v in vb.views)
+            return all(v is not None and v.latent.obs.shape[1] == 3 for v in (p.views for p in vb.panes))
 
         while (va.state.epsilon != 0.3 or not door_key_drawn()) and time.time() < deadline:
             time.sleep(0.05)
         assert va.state.epsilon == 0.3 and vb.state.epsilon is None
-        graphs = [g for g in (getattr(va._model(i), "graph_", None) for i in range(2)) if g is not None]
+        graphs = [g for g in (getattr(p.planning_model(), "graph_", None) for p in va.panes) if g is not None]
         assert graphs and all(g.epsilon == 0.3 for g in graphs) and len(va.state.plans) == 2  # imagined: K-means's
         assert vb.layout.domain.name == "door-key" and len(vb.layout.layers) == 2
         assert va.layout.domain.name == "tunnels" and door_key_drawn()
@@ -368,19 +369,19 @@ def test_training_from_the_panel_adds_a_method_and_shows_it(tmp_path):
         deadline = time.time() + 20
         fc.send(_messages.GuiUpdateMessage(view.panel.train_iterations._impl.uuid, {"value": 30}))
         fc.send(_messages.GuiUpdateMessage(view.panel.train_start._impl.uuid, {"value": True}))
-        while view.train_job is None and time.time() < deadline:
+        while view.training.job is None and time.time() < deadline:
             time.sleep(0.05)
-        assert view.train_job is not None and view.train_job.iterations == 30
-        assert view.train_job.done.wait(60), view.train_job.describe()
-        assert view.train_job.status == "done", view.train_job.describe()
-        method = view.train_job.method
+        assert view.training.job is not None and view.training.job.iterations == 30
+        assert view.training.job.done.wait(60), view.training.job.describe()
+        assert view.training.job.status == "done", view.training.job.describe()
+        method = view.training.job.method
         assert method in app.registry.methods("tunnels") and method.startswith("cigan:")
         deadline = time.time() + 30
-        while (view.views[0] is None or view.state.methods[0] != method) and time.time() < deadline:
+        while (view.panes[0].views is None or view.state.methods[0] != method) and time.time() < deadline:
             time.sleep(0.05)
-        assert view.state.methods[0] == method and view.views[0] is not None
-        assert (view.train_job.out_dir / "config.json").is_file()
-        assert view.train_job.critic_iterations == 30  # min(the library's 1500, iterations), after the GAN
+        assert view.state.methods[0] == method and view.panes[0].views is not None
+        assert (view.training.job.out_dir / "config.json").is_file()
+        assert view.training.job.critic_iterations == 30  # min(the library's 1500, iterations), after the GAN
         assert app.registry.get("tunnels", method).model_.critic is not None  # it can plan imagined
         fc.close()
     finally:
@@ -413,23 +414,23 @@ def test_live_training_shows_progress_losses_snapshots_and_ends_registered(tmp_p
     try:
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=20)
-        view.train_options = {"log_every": 50, "snapshot_every": 100}
+        view.training.options = {"log_every": 50, "snapshot_every": 100}
         p = view.panel
         fc.send(_messages.GuiUpdateMessage(p.train_iterations._impl.uuid, {"value": 300}))
         fc.send(_messages.GuiUpdateMessage(p.train_start._impl.uuid, {"value": True}))
-        assert _wait_for(lambda: view.train_job is not None, 20)
-        job = view.train_job
+        assert _wait_for(lambda: view.training.job is not None, 20)
+        job = view.training.job
         assert job.iterations == 300 and job.log_every == 50
         # a snapshot of the in-progress model takes the left map; the server still answers clicks meanwhile
-        assert _wait_for(lambda: view.live_draws >= 1 or job.done.is_set(), 120), job.describe()
-        assert view.live_draws >= 1, "training ended before a snapshot was drawn"
-        assert view.state.methods[0] == job.live_method and view.views[0] is job.snapshot.views
+        assert _wait_for(lambda: view.observer.live_draws >= 1 or job.done.is_set(), 120), job.describe()
+        assert view.observer.live_draws >= 1, "training ended before a snapshot was drawn"
+        assert view.state.methods[0] == job.live_method and view.panes[0].views is job.snapshot.views
         assert view.label(job.live_method).startswith("Causal InfoGAN (training, iteration ")
-        assert view.views[0].cluster_images[0].shape[2] == 3 and len(view.views[0].latent.points) > 0
+        assert view.panes[0].views.cluster_images[0].shape[2] == 3 and len(view.panes[0].views.latent.points) > 0
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
         fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
-        assert view.plans_drawn.wait(20)
+        assert view.observer.plans_drawn.wait(20)
         assert {q.method for q in view.state.plans} >= {"kmeans"}
         assert job.done.wait(180), job.describe()
         assert job.status == "done", job.describe()
@@ -438,7 +439,7 @@ def test_live_training_shows_progress_losses_snapshots_and_ends_registered(tmp_p
         assert job.n_snapshots == 2 and job.snapshot.iteration == 200
         # the final model is registered, in the pickers, and drawn on the left map
         assert job.method in app.registry.methods("tunnels")
-        assert _wait_for(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60)
+        assert _wait_for(lambda: view.state.methods[0] == job.method and view.panes[0].views is not None, 60)
         assert job.method in p.methods[0].options and job.live_method not in p.methods[0].options
         assert p.train_progress.value == 100.0 and not p.train_start.disabled
         time.sleep(0.3)
@@ -463,16 +464,16 @@ def test_stop_ends_training_early_and_keeps_the_model(tmp_path):
     try:
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=20)
-        view.train_options = {"log_every": 20, "snapshot_every": 10_000}
+        view.training.options = {"log_every": 20, "snapshot_every": 10_000}
         fc.send(_messages.GuiUpdateMessage(view.panel.train_iterations._impl.uuid, {"value": 20_000}))
         fc.send(_messages.GuiUpdateMessage(view.panel.train_start._impl.uuid, {"value": True}))
-        assert _wait_for(lambda: view.train_job is not None and view.train_job.iteration >= 20, 60)
+        assert _wait_for(lambda: view.training.job is not None and view.training.job.iteration >= 20, 60)
         fc.send(_messages.GuiUpdateMessage(view.panel.train_stop._impl.uuid, {"value": True}))
-        job = view.train_job
+        job = view.training.job
         assert job.done.wait(60), job.describe()
         assert job.status == "stopped" and job.iteration < 20_000 and "Stopped at iteration" in job.describe()
         assert job.method in app.registry.methods("tunnels") and (job.out_dir / "model.safetensors").is_file()
-        assert _wait_for(lambda: view.state.methods[0] == job.method and view.views[0] is not None, 60)
+        assert _wait_for(lambda: view.state.methods[0] == job.method and view.panes[0].views is not None, 60)
         assert app.registry.get("tunnels", job.method).model_.critic is None  # stopped before the critic trained
         fc.close()
     finally:
@@ -533,15 +534,15 @@ def test_the_decoder_and_best_of_k_controls_replan_the_causal_infogan_map_only(t
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.6, 0.4, 3.0), (cx - 0.6, 0.4, 0.0)))
         fc.send(click_message((cx - 0.3, 0.8, 3.0), (cx - 0.3, 0.8, 0.0)))
-        assert view.plans_drawn.wait(20)
+        assert view.observer.plans_drawn.wait(20)
         fc.send(_messages.GuiUpdateMessage(p.decoder._impl.uuid, {"value": "generator"}))
         fc.send(_messages.GuiUpdateMessage(p.best_of_k._impl.uuid, {"value": 8}))
         assert _wait_for(lambda: view.state.best_of_k == 8 and view.state.decoder == "generator", 10)
         assert _wait_for(lambda: "best of 8" in p.results.content, 10), p.results.content
-        m0, m1 = view._model(0), view._model(1)
+        m0, m1 = view.panes[0].planning_model(), view.panes[1].planning_model()
         assert (m0.decoder, m0.n_samples) == ("generator", 8)
-        assert m1 is view.planners[1] and m1.decoder == "routes"  # K-means untouched (its data-protocol planner)
-        plan = view.plan_for(0)
+        assert m1 is view.panes[1].planner.base and m1.decoder == "routes"  # K-means: its data-protocol planner
+        plan = view.panes[0].plan
         assert plan is not None and plan.headline in ("feasible", "infeasible", "no plan")
         if plan.waypoints is not None and plan.states is not None and len(plan.states) > 1:
             assert len(plan.waypoints) == 2 + 2 * (len(plan.states) - 1)
@@ -567,7 +568,7 @@ def test_domains_without_a_causal_infogan_fall_back_with_a_note(tmp_path, domain
             assert "No pretrained Causal InfoGAN" in view.panel.notice.content
         lay = view.layout
         for i in range(2):  # every view drawn: cluster maps on each layer, graph, latent cloud and nodes
-            v = view.views[i]
+            v = view.panes[i].views
             assert len(v.cluster_images) == len(lay.layers) and len(v.latent.points) > 0 and len(v.latent.nodes)
             assert view.client.scene.get_handle_by_name(f"/latent{i}/nodes") is not None
             assert view.client.scene.get_handle_by_name(f"/map{i}/layer0/clusters") is not None
@@ -580,7 +581,7 @@ def test_domains_without_a_causal_infogan_fall_back_with_a_note(tmp_path, domain
             w = lay.to_world(0, q)[0]
             below = lay.layer_of(q)[0] != top
             fc.send(click_message(w + np.array([0, 0, -3.0 if below else 3.0]), w))
-        assert view.plans_drawn.wait(20), view.state.message
+        assert view.observer.plans_drawn.wait(20), view.state.message
         assert len(view.state.plans) == 2
         assert all(q.headline in ("feasible", "infeasible", "no plan") for q in view.state.plans)
         fc.close()
@@ -698,20 +699,21 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
         fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
-        assert view.plans_drawn.wait(20)
-        assert view._model(0).protocol == "data" and view._model(1).decoder == "routes"
-        assert view.plan_for(1).source.startswith("data") and "imagined (" not in p.results.content
+        assert view.observer.plans_drawn.wait(20)
+        assert view.panes[0].planning_model().protocol == "data" and view.panes[1].planning_model().decoder == "routes"
+        assert view.panes[1].plan.source.startswith("data") and "imagined (" not in p.results.content
 
         fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "imagined"}))
         text = "imagined (generated waypoints): **"
-        assert _wait_for(lambda: view.plan_for(0) is not None and text in p.results.content, 120), p.results.content
-        plan, model = view.plan_for(0), view._model(0)
+        assert _wait_for(lambda: view.panes[0].plan is not None and text in p.results.content, 120), p.results.content
+        plan, model = view.panes[0].plan, view.panes[0].planning_model()
         assert s.protocol == "imagined" and model.planning_graph == "hallucinated"
         assert plan.source.startswith("imagined")
         nodes = model.hallucinated_.nodes
         if plan.waypoints is not None:  # every waypoint between the real start and goal is a generated one
             assert all((np.abs(nodes - w).max(axis=1) < 1e-9).any() for w in plan.waypoints[1:-1])
-        assert view._model(1).decoder == "centroids" and view.plan_for(1).source == "imagined (cluster centroids)"
+        right = view.panes[1]
+        assert right.planning_model().decoder == "centroids" and right.plan.source == "imagined (cluster centroids)"
         assert view.client.scene.get_handle_by_name("/map0/imagined") is not None
         assert view.client.scene.get_handle_by_name("/map1/imagined") is None
         assert p.decoder.disabled and p.best_of_k.disabled
@@ -725,7 +727,7 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
 
         fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
         assert _wait_for(lambda: s.protocol == "data" and "imagined (generated" not in p.results.content, 20)
-        assert view.plan_for(0).source.startswith("data") and view._model(1).decoder == "routes"
+        assert view.panes[0].plan.source.startswith("data") and view.panes[1].planning_model().decoder == "routes"
         assert view.client.scene.get_handle_by_name("/map0/imagined") is None and not p.decoder.disabled
         fc.close()
     finally:
@@ -745,7 +747,7 @@ def test_replay_graph_plans_in_the_data_protocol_and_no_critic_gives_a_note(imag
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=30)
         p, sc = view.panel, view.client.scene
-        v = view.views[1]  # the replay graph: no cluster map, no transition graph, no latent nodes
+        v = view.panes[1].views  # the replay graph: no cluster map, no transition graph, no latent nodes
         assert not v.abstract and v.cluster_images == [] and len(v.latent.nodes) == 0
         assert sc.get_handle_by_name("/map1/layer0/clusters") is None and sc.get_handle_by_name("/map1/graph") is None
         assert sc.get_handle_by_name("/latent1/nodes") is None and sc.get_handle_by_name("/latent1/points") is not None
@@ -754,19 +756,19 @@ def test_replay_graph_plans_in_the_data_protocol_and_no_critic_gives_a_note(imag
         cx = view.layout.centres_x[0]
         fc.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))
         fc.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))
-        assert view.plans_drawn.wait(20)  # the default protocol, imagined: neither map can plan, each says why
+        assert view.observer.plans_drawn.wait(20)  # the default protocol, imagined: neither map can plan, each says why
         assert view.state.protocol == "imagined" and "this checkpoint has no critic: retrain" in p.results.content
         assert "only in the data protocol" in p.results.content
-        assert view.state.plans == [] and view.planners == [None, None]
-        assert [t.text.endswith("cannot plan (imagined protocol)") for t in view.titles] == [True, True]
-        assert all(x is not None for x in view.views)  # both maps stay drawn
+        assert view.state.plans == [] and [p.planner.base for p in view.panes] == [None, None]
+        assert [p.title.text.endswith("cannot plan (imagined protocol)") for p in view.panes] == [True, True]
+        assert view.loaded  # both maps stay drawn
 
         fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
-        assert _wait_for(lambda: view.state.protocol == "data" and view.plan_for(1) is not None, 20)
-        replay = view.plan_for(1)
+        assert _wait_for(lambda: view.state.protocol == "data" and view.panes[1].plan is not None, 20)
+        replay = view.panes[1].plan
         assert replay.headline == "feasible" and replay.source == "data (training observations)"
-        assert _wait_for(lambda: sc.get_handle_by_name("/map1/plan/path") is not None and view.plan_for(0) is not None,
-                         10)
+        left = view.panes[0]
+        assert _wait_for(lambda: sc.get_handle_by_name("/map1/plan/path") is not None and left.plan is not None, 10)
         assert _wait_for(lambda: "no critic" not in p.results.content, 10)  # the panel follows the plans
         fc.close()
     finally:

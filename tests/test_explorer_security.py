@@ -205,7 +205,7 @@ def test_out_of_range_numbers_and_bad_clicks_are_rejected(app):
     _send_value(fc, p.train_progress, {"value": 50.0})  # display only
     assert _wait_for(lambda: len(guard.rejected) >= 13), guard.rejected
     assert "outside [1, 100000]" in guard.rejected[0]
-    assert p.train_iterations.value == 3000 and view.train_job is None
+    assert p.train_iterations.value == 3000 and view.training.job is None
     assert p.epsilon.value == 0.05 and view.state.epsilon is None and p.best_of_k.value == 32
     # the tab was sent the server's value back
     def sent_back() -> list:

@@ -209,7 +209,7 @@ def test_the_explorer_opens_on_recorded_data_and_plans_between_clicks(walks_npz,
 
 def test_the_explorer_server_opens_on_recorded_data(walks_npz, tmp_path):
     from explorer.app import Explorer
-    from explorer.testing import FakeClient, camera_message, click_message
+    from explorer.testing import FakeClient, camera_message, click_message, record
 
     app = Explorer(str(walks_npz[0]), port=0, n_clusters=4, cache_dir=tmp_path)
     try:
@@ -220,10 +220,11 @@ def test_the_explorer_server_opens_on_recorded_data(walks_npz, tmp_path):
         while not app.tabs and time.time() < deadline:
             time.sleep(0.05)
         (_, view), = app.tabs.items()
+        record(view)
         cx = view.layout.centres_x[0]
         client.send(click_message((cx - 0.2, 0.1, 3.0), (cx - 0.2, 0.1, 0.0)))  # start
         client.send(click_message((cx + 0.3, -0.2, 3.0), (cx + 0.3, -0.2, 0.0)))  # goal
-        assert view.plans_drawn.wait(20)
+        assert view.observer.plans_drawn.wait(20)
         assert len(view.state.plans) == 2 and "not measured" in view.panel.results.content
         client.close()
     finally:
