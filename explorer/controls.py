@@ -110,6 +110,6 @@ def wire(view: "ClientView") -> None:
     p.clear.on_click(clear)
     p.export_json.on_click(lambda _e: view.client.send_file_download("cigan-plan.json", export.plan_json(s),
                                                                      save_immediately=True))
-    p.export_png.on_click(lambda _e: view.export_png())
+    p.export_png.on_click(lambda _e: export.send_png(view.client, view.observer))
     p.train_start.on_click(lambda _e: view.training.start())
     p.train_stop.on_click(lambda _e: view.training.stop())

@@ -1,4 +1,4 @@
-"""Export of the current plan: a JSON document a script can read back, and PNG encoding of a rendered view."""
+"""Export of the current plan: a JSON document a script can read back, and a rendered view as a PNG download."""
 
 from __future__ import annotations
 
@@ -39,6 +39,22 @@ def plan_document(state: TabState) -> dict:
 
 def plan_json(state: TabState) -> bytes:
     return (json.dumps(plan_document(state), indent=1, allow_nan=False) + "\n").encode()
+
+
+def send_png(client, observer) -> None:
+    """Render a tab's view in its browser (`client`, a viser ClientHandle) and download it as a PNG; `observer` (an
+    `explorer.observer.TabObserver`) is told. From a sync callback: get_render must not run async."""
+    cam = client.camera
+    try:
+        h, w = (int(v) for v in (cam.image_height, cam.image_width))  # the client's numbers: check them
+        if not (1 <= h <= 8192 and 1 <= w <= 8192):
+            raise RuntimeError(f"the tab's canvas size {w}×{h} is not one that can be rendered")
+        img = client.get_render(height=h, width=w, transport_format="png", timeout=10.0)
+    except (TimeoutError, RuntimeError, TypeError, ValueError, OverflowError) as e:
+        client.add_notification("PNG export failed", str(e), color="red", auto_close_seconds=5.0)
+        return
+    observer.png_exported(img)
+    client.send_file_download("cigan-view.png", png_bytes(img), save_immediately=True)
 
 
 def png_bytes(image: np.ndarray) -> bytes:

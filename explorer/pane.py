@@ -12,14 +12,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cigan.errors import CiganError
-from cigan.names import CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, SAMPLING_DECODERS
+from cigan.names import DATA_REFERENCES
 from explorer import pointer, scene
 from explorer.colouring import colour_points, palette
 from explorer.derived import ModelViews
 from explorer.graph import extract_edges, transition_graph
 from explorer.layout import LATENT_HALF
 from explorer.map_planner import MapPlanner
-from explorer.panel import method_block
+from explorer.panel import DATA_REFERENCE_DECODING, decoding_line, method_block, waypoint_source
 from explorer.training import LIVE_PREFIX
 
 if TYPE_CHECKING:
@@ -239,41 +239,14 @@ class MapPane:
 
     def decoding(self) -> str:
         """How the map plans under the tab's protocol, in one line."""
-        s, v = self.tab.state, self.views
-        if v is None:
+        if self.views is None:
             return ""
         if self.method in DATA_REFERENCES:
-            return (f"data protocol: the no-learning reference — Dijkstra over every training observation (the "
-                    f"walks' one-step moves and short links), start and goal snapped to the nearest; the bar a "
-                    f"data-assisted method must clear. No abstraction: no cluster map, transition graph or latent "
-                    f"nodes")
-        m = self.planning_model()
-        if self.imagines and m is None and not self.planner.pending:
-            return "imagined protocol"  # the note says why it does not plan
-        if self.imagines:
-            h = None if m is None else getattr(m, "hallucinated_", None)
-            n = "" if h is None else f" ({len(h.nodes)}, drawn faintly)"
-            return (f"imagined protocol: planned through observations G hallucinated{n}, hops accepted by the "
-                    f"reachability critic; every waypoint generated")
-        if m is None and self.generative:
-            return f"{s.protocol} protocol"
-        if self.generative:
-            decoder = m.planning_decoder
-            k = f", best of {m.n_samples} noise samples by D's score" if decoder in SAMPLING_DECODERS else ""
-            return f"data protocol: Q-label data graph, decoder: {decoder}{k}"
-        how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
-        decoder = (m.planning_decoder or "") if m is not None else CLUSTER_DECODER_BY_PROTOCOL.get(s.protocol, "")
-        return f"{s.protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
+            return DATA_REFERENCE_DECODING
+        return decoding_line(self.tab.state.protocol, self.planning_model(), generative=self.generative,
+                             imagines=self.imagines, pending=self.planner.pending)
 
     def source(self) -> str:
         """Where the map's waypoints come from (the verdict line's label)."""
-        if self.imagines:
-            return "imagined (generated waypoints)"
-        m = self.planning_model()
-        decoder = None if m is None else m.planning_decoder
-        if self.method in DATA_REFERENCES:
-            return "data (training observations)"
-        if decoder in SAMPLING_DECODERS:
-            return "data graph, generated waypoints"
-        return {"routes": "data (routes through training observations)", "edges": "data (training pair means)",
-                "centroids": "imagined (cluster centroids)"}.get(decoder, "")
+        imagines = self.imagines
+        return waypoint_source(self.method, None if imagines else self.planning_model(), imagines=imagines)

@@ -1,6 +1,7 @@
 """One tab's control panel (`client.gui`): typed handles, built in one place. `explorer.view` wires callbacks.
 
-Markdown builders for the status and the verdicts live here too (plain strings, testable).
+Markdown builders for the status and the verdicts, and the lines saying how a map plans, live here too (plain
+strings, testable).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 import viser
 from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
-from cigan.names import DECODERS, LATENTS, PROTOCOLS
+from cigan.names import CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, DECODERS, LATENTS, PROTOCOLS, SAMPLING_DECODERS
 from explorer.colouring import COLOUR_BY
 from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
@@ -141,6 +142,48 @@ def method_block(label: str, score: Score | None, state: str, plan: MethodPlan |
     if plan is not None:
         lines.append((f"{plan.source}: " if plan.source else "") + f"**{plan.headline}** — {plan.text()}")
     return "  \n".join(lines)
+
+
+DATA_REFERENCE_DECODING = (
+    "data protocol: the no-learning reference — Dijkstra over every training observation (the walks' one-step moves "
+    "and short links), start and goal snapped to the nearest; the bar a data-assisted method must clear. No "
+    "abstraction: no cluster map, transition graph or latent nodes")
+
+
+def decoding_line(protocol: str, model, *, generative: bool, imagines: bool, pending: bool) -> str:
+    """How a map plans under `protocol`, in one line. `model`: its planning model (None while there is none);
+    `generative`: a Causal InfoGAN; `imagines`: one under the imagined protocol; `pending`: its planner is being
+    made."""
+    m = model
+    if imagines and m is None and not pending:
+        return "imagined protocol"  # the note says why it does not plan
+    if imagines:
+        h = None if m is None else getattr(m, "hallucinated_", None)
+        n = "" if h is None else f" ({len(h.nodes)}, drawn faintly)"
+        return (f"imagined protocol: planned through observations G hallucinated{n}, hops accepted by the "
+                f"reachability critic; every waypoint generated")
+    if m is None and generative:
+        return f"{protocol} protocol"
+    if generative:
+        decoder = m.planning_decoder
+        k = f", best of {m.n_samples} noise samples by D's score" if decoder in SAMPLING_DECODERS else ""
+        return f"data protocol: Q-label data graph, decoder: {decoder}{k}"
+    how = {"centroids": "cluster centroids", "routes": "routes through the training observations"}
+    decoder = (m.planning_decoder or "") if m is not None else CLUSTER_DECODER_BY_PROTOCOL.get(protocol, "")
+    return f"{protocol} protocol, decoder: {decoder} ({how.get(decoder, decoder)})" if decoder else ""
+
+
+def waypoint_source(method: str, model, *, imagines: bool) -> str:
+    """Where a map's waypoints come from (the verdict line's label); `model` as for `decoding_line`."""
+    if imagines:
+        return "imagined (generated waypoints)"
+    decoder = None if model is None else model.planning_decoder
+    if method in DATA_REFERENCES:
+        return "data (training observations)"
+    if decoder in SAMPLING_DECODERS:
+        return "data graph, generated waypoints"
+    return {"routes": "data (routes through training observations)", "edges": "data (training pair means)",
+            "centroids": "imagined (cluster centroids)"}.get(decoder, "")
 
 
 def results_markdown(blocks: list[str]) -> str:

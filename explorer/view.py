@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import viser
 
-from explorer import controls, export, pointer, scene
+from explorer import controls, pointer, scene
 from explorer.colouring import legend
 from explorer.layout import CameraPreset, MapLayout, pickable_layers
 from explorer.live import LiveTraining
@@ -288,17 +288,3 @@ class ClientView:
             obs = self.panes[i].node_observation(click)
             if obs is not None:
                 self._after_click(self.state.select(self.domain, obs, i))
-
-    def export_png(self) -> None:
-        """Render this tab's view in its browser and download it (sync callback: get_render must not run async)."""
-        cam = self.client.camera
-        try:
-            h, w = (int(v) for v in (cam.image_height, cam.image_width))  # the client's numbers: check them
-            if not (1 <= h <= 8192 and 1 <= w <= 8192):
-                raise RuntimeError(f"the tab's canvas size {w}×{h} is not one that can be rendered")
-            img = self.client.get_render(height=h, width=w, transport_format="png", timeout=10.0)
-        except (TimeoutError, RuntimeError, TypeError, ValueError, OverflowError) as e:
-            self.client.add_notification("PNG export failed", str(e), color="red", auto_close_seconds=5.0)
-            return
-        self.observer.png_exported(img)
-        self.client.send_file_download("cigan-view.png", export.png_bytes(img), save_immediately=True)
