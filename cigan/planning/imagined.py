@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
@@ -139,6 +139,8 @@ class HallucinatedGraph:
         self.edges = np.concatenate([pairs[ok], more[more_ok]])
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
+        self._csr: csr_matrix | None = None  # `_base_graph`
+        self._edge_keys: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # `_edge_order`
         self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
         """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
         the graph searched is always "every hop that passes both checks", whatever was asked before)."""
@@ -149,7 +151,7 @@ class HallucinatedGraph:
         if replace(config, **{f: getattr(self.config, f) for f in LINK_FIELDS}) != self.config:
             raise ValueError(f"relinked: only {', '.join(LINK_FIELDS)} may differ from the graph's config")
         graph = copy.copy(self)
-        graph.config, graph._margin_state = config, np.zeros_like(self._margin_state)
+        graph.config, graph._margin_state, graph._csr = config, np.zeros_like(self._margin_state), None
         return graph
 
     # ------------------------------------------------------------------ saved graphs
@@ -204,13 +206,13 @@ class HallucinatedGraph:
             return bits if len(bits) == len(pairs) else None
 
         pairs = self._near(self.nodes, exclude_self=True)
-        pairs = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0)
+        pairs = self._both_ways(pairs)
         ok = judged(pairs, None if saved is None else saved[0])
         if ok is None:
             return None
         more = self._second_look(self.nodes, pairs, ok)
         more = more[more[:, 0] != more[:, 1]]
-        more = np.unique(np.concatenate([more, more[:, ::-1]]), axis=0)
+        more = self._both_ways(more)
         more = more[~self._among(more, pairs)]  # a pair found from both ends is judged once
         more_ok = judged(more, None if saved is None else saved[1])
         digest = hashlib.sha256(pairs.astype(np.int64).tobytes() + more.astype(np.int64).tobytes()).digest()
@@ -218,6 +220,13 @@ class HallucinatedGraph:
             return None
         self._hops_digest = digest
         return pairs, ok, more, more_ok
+
+    def _both_ways(self, pairs: np.ndarray) -> np.ndarray:
+        """The (i, j) node pairs and their reverses, each once, sorted (as np.unique(axis=0) gives them, through
+        one int64 key per pair: several times faster on 10⁶ pairs)."""
+        n = np.int64(len(self.nodes))
+        keys = np.unique(np.concatenate([pairs[:, 0] * n + pairs[:, 1], pairs[:, 1] * n + pairs[:, 0]]))
+        return np.stack([keys // n, keys % n], 1).astype(pairs.dtype)
 
     # ------------------------------------------------------------------ the nodes
     @torch.no_grad()
@@ -344,27 +353,66 @@ class HallucinatedGraph:
         return self.critic.probability(a, b, spacing=self.config.spacing, margin=self.config.margin,
                                        change_margin=self.config.change_margin) > self._bar(a, b, link)
 
+    def _base_graph(self) -> csr_matrix:
+        """The (n, n) CSR matrix of the hops between nodes, made once; a hop that fails the margin check costs
+        infinity there from then on (`_fail`), so that a click searches it as it is instead of rebuilding
+        10⁵-10⁶ edges."""
+        if self._csr is None:
+            order, n = self._edge_order(), len(self.nodes)
+            rows = self.edges[order, 0]
+            indptr = np.searchsorted(rows, np.arange(n + 1))
+            data = np.where(self._margin_state[order] < 0, np.inf, self._length[order])
+            self._csr = csr_matrix((data, self.edges[order, 1], indptr), shape=(n, n))
+        return self._csr
+
+    def _fail(self, hops: np.ndarray) -> None:
+        """Mark node hops (indices in `edges`) as failed the margin check: never searched again."""
+        self._margin_state[hops] = -1
+        if self._csr is not None:
+            self._csr.data[self._edge_position()[hops]] = np.inf
+
+    def _edge_order(self) -> np.ndarray:
+        """The hops between nodes sorted by (from, to), as the CSR matrix holds them (made once)."""
+        if self._edge_keys is None:
+            keys = self.edges[:, 0].astype(np.int64) * len(self.nodes) + self.edges[:, 1]
+            order = np.argsort(keys, kind="stable")
+            position = np.empty_like(order)
+            position[order] = np.arange(len(order))
+            self._edge_keys = (keys[order], order, position)
+        return self._edge_keys[1]
+
+    def _edge_position(self) -> np.ndarray:
+        self._edge_order()
+        return self._edge_keys[2]
+
+    def _edge_index(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The index in `edges` of each hop u → v between nodes."""
+        order = self._edge_order()
+        return order[np.searchsorted(self._edge_keys[0], u.astype(np.int64) * len(self.nodes) + v)]
+
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
-        n, q = len(self.nodes), len(starts)
+        n, q, e = len(self.nodes), len(starts), len(self.edges)
         direct = ((np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius)
                   & self._accept(*self._trust(starts, goals, True, True), link=True))
         if self.config.margin > 0 and direct.any():
             direct[direct] = self._accept_margin(*self._trust(starts[direct], goals[direct], True, True), link=True)
-        # one graph with every start (n + i) and goal (n + q + i) added as nodes, one Dijkstra call from all starts
+        # Every start i is added to the node graph as node n + i with its links as a row; Dijkstra runs from the
+        # starts over it, and goal i's distance is the best of (distance to a node it links + that link), so the
+        # cached node graph is searched as it is. Hop h of the search: h < e a node hop (`edges[h]`), then the
+        # start links, then the goal links.
         sp, sn, sl = self.links(starts, outgoing=True)
         gp, gn, gl = self.links(goals, outgoing=False)
-        rows = np.concatenate([self.edges[:, 0], n + sp, gn])
-        cols = np.concatenate([self.edges[:, 1], sn, n + q + gp])
-        w = np.concatenate([self._length, sl, gl])
-        # every hop's state under the margin check (the start and goal links are checked anew for each call)
-        state = np.concatenate([self._margin_state, np.zeros(len(sp) + len(gp), dtype=np.int8)])
-        keys = rows * (n + 2 * q) + cols  # sorted lookup of a hop (u, v) → its index in rows/cols
-        order = np.argsort(keys, kind="stable")
-        sorted_keys = keys[order]
+        order = np.lexsort((sn, sp))  # the start links row by row, as CSR holds them; the goal links by goal
+        sp, sn, sl = sp[order], sn[order], sl[order]
+        order = np.lexsort((gn, gp))
+        gp, gn, gl = gp[order], gn[order], gl[order]
+        link_state = np.zeros(len(sp) + len(gp), dtype=np.int8)
         points = np.concatenate([self.nodes, starts, goals])
+        hop_from = np.concatenate([sp + n, gn])  # each link's ends in `points`
+        hop_to = np.concatenate([sn, gp + n + q])
         plans: list[np.ndarray | None] = [None] * q
         for i in np.flatnonzero(direct):
             plans[i] = np.stack([starts[i], goals[i]])
@@ -373,27 +421,50 @@ class HallucinatedGraph:
         for _ in range(rounds):
             if len(todo) == 0:
                 break
-            keep = state >= 0
-            graph = coo_matrix((w[keep], (rows[keep], cols[keep])), shape=(n + 2 * q, n + 2 * q)).tocsr()
+            base, ok = self._base_graph(), link_state >= 0
+            s_ok, g_ok = ok[:len(sp)], ok[len(sp):]
+            rows = np.bincount(sp[s_ok], minlength=q)
+            graph = csr_matrix((np.concatenate([base.data, sl[s_ok]]), np.concatenate([base.indices, sn[s_ok]]),
+                                np.concatenate([base.indptr, base.indptr[-1] + np.cumsum(rows)])), shape=(n + q, n + q))
             dist, pred = dijkstra(graph, directed=True, indices=n + todo, return_predecessors=True)
-            paths = {}
+            goal_links = np.flatnonzero(g_ok)
+            by_goal = np.split(goal_links, np.searchsorted(gp[goal_links], np.arange(1, q)))  # gp is sorted
+            paths, hops = {}, {}
             for row, i in enumerate(todo):
-                target = n + q + i
-                if not np.isfinite(dist[row, target]):
+                links = by_goal[i]
+                if len(links) == 0:
                     continue
-                path, k = [target], int(pred[row, target])
+                through = dist[row, gn[links]] + gl[links]
+                best = int(np.argmin(through))
+                if not np.isfinite(through[best]):
+                    continue
+                last = links[best]
+                path, k = [n + q + i, int(gn[last])], int(pred[row, gn[last]])
                 while k != -9999:
                     path.append(k)
                     if k == n + i:
                         break
                     k = int(pred[row, k])
-                paths[i] = np.array(path[::-1])
-            hops = {i: order[np.searchsorted(sorted_keys, p[:-1] * (n + 2 * q) + p[1:])] for i, p in paths.items()}
-            new = np.unique(np.concatenate([h[state[h] == 0] for h in hops.values()])) if hops else []
+                path = np.array(path[::-1])
+                first = np.flatnonzero((sp == i) & (sn == path[1]))[0]
+                hops[i] = np.concatenate([[e + first], self._edge_index(path[1:-2], path[2:-1]),
+                                          [e + len(sp) + last]])
+                paths[i] = path
+            state = np.concatenate([self._margin_state, link_state])
+            new = (np.unique(np.concatenate([h[state[h] == 0] for h in hops.values()])) if hops
+                   else np.zeros(0, dtype=np.int64))
             if len(new):
-                a, b = self._trust(points[rows[new]], points[cols[new]], rows[new] >= n, cols[new] >= n)
-                state[new] = (np.where(self._accept_margin(a, b, link=(rows[new] >= n) | (cols[new] >= n)), 1, -1)
+                node_hop = new < e
+                u, v = np.empty_like(new), np.empty_like(new)
+                u[node_hop], v[node_hop] = self.edges[new[node_hop]].T
+                u[~node_hop], v[~node_hop] = hop_from[new[~node_hop] - e], hop_to[new[~node_hop] - e]
+                a, b = self._trust(points[u], points[v], u >= n, v >= n)
+                state[new] = (np.where(self._accept_margin(a, b, link=(u >= n) | (v >= n)), 1, -1)
                               if self.config.margin > 0 else 1)
+                node_hops = new[node_hop]
+                self._margin_state[node_hops] = state[node_hops]
+                self._fail(node_hops[state[node_hops] < 0])
+            link_state = state[e:]
             failed = []
             for i, path in paths.items():
                 if (state[hops[i]] < 0).any():
@@ -401,5 +472,4 @@ class HallucinatedGraph:
                 else:
                     plans[i] = points[path]
             todo = np.array(failed, dtype=np.int64)
-        self._margin_state = state[:len(self.edges)]
         return plans
