@@ -169,7 +169,7 @@ def _bare_graph(config, critic=None):
     """A HallucinatedGraph with no nodes, for its per-hop helpers (they read only the config and the critic)."""
     from cigan.planning.imagined import HallucinatedGraph
     graph = HallucinatedGraph.__new__(HallucinatedGraph)
-    graph.config, graph.critic = config, critic
+    graph.config, graph.critic, graph._saved_margins = config, critic, None
     return graph
 
 
@@ -276,6 +276,27 @@ def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(imagi
     with pytest.raises(SystemExit, match=r"error: .*empty.* is not a checkpoint folder \(no config.json\)"):
         add_graph.main(add_graph.Args(tmp_path / "empty"))
     assert list((tmp_path / "empty").iterdir()) == []
+
+
+def test_saved_margin_checks_plan_as_lazy_checking_does(imagined_model, tunnels, tmp_path):
+    """add_graph also stores every edge's margin check (`check_margins`): the load starts with all of them made,
+    keeps them in `relinked` copies, and plans what lazy checking plans."""
+    from cigan.planning import add_graph
+    from cigan.planning.imagined import SAVED_PREFIX, ImaginedConfig
+
+    dev = evaluation_set(tunnels, "dev")
+    add_graph.add_graph(_saved(imagined_model, tmp_path / "ck"))
+    loaded = CausalInfoGAN.load(tmp_path / "ck", tunnels)
+    assert f"{SAVED_PREFIX}margins" in loaded.saved_graph_
+    graph = loaded.hallucinated()
+    assert (graph._margin_state != 0).all() and (graph._margin_state < 0).any()
+    assert np.array_equal(graph.relinked(ImaginedConfig(seed=loaded.seed, link_trust=0.0))._margin_state,
+                          graph._margin_state)
+    lazy = CausalInfoGAN.load(_saved(imagined_model, tmp_path / "lazy"), tunnels)
+    lazy.saved_graph_ = {k: v for k, v in lazy.saved_graph_.items() if k != f"{SAVED_PREFIX}margins"}
+    assert (lazy.hallucinated()._margin_state == 0).all()
+    assert _same(lazy.plan_observations(dev.starts[:60], dev.goals[:60]),
+                 loaded.plan_observations(dev.starts[:60], dev.goals[:60]))
 
 
 def _saved(model, directory):

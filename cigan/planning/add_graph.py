@@ -1,5 +1,7 @@
 """Build the imagined protocol's hallucinated graph of a saved 2D checkpoint and store it in the checkpoint, so
-that a load plans at once instead of rebuilding it (a minute or two on 2 CPU cores; `HallucinatedGraph`).
+that a load plans at once instead of rebuilding it (a minute or two on 2 CPU cores; `HallucinatedGraph`), with
+the margin check of every edge made (`HallucinatedGraph.check_margins`, another 2-3 minutes), so that a click
+searches the graph once instead of checking each candidate path's hops.
 
     python -m cigan.planning.add_graph CHECKPOINT_DIR
 
@@ -34,7 +36,7 @@ def add_graph(checkpoint: Path) -> float:
         raise CiganError(f"{str(checkpoint)!r} is not a checkpoint folder (no {config.name})")
     model = CausalInfoGAN.load(checkpoint, make_domain(json.loads(config.read_text())["domain"]))
     t0 = time.perf_counter()
-    model.hallucinated()
+    model.hallucinated().check_margins()  # every edge's margin check too: a click then searches once
     seconds = time.perf_counter() - t0
     model.save(checkpoint)
     return seconds

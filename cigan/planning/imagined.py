@@ -129,11 +129,11 @@ class HallucinatedGraph:
         verdicts = self._saved_verdicts(saved) if saved else None
         self.nodes = self._hallucinate() if verdicts is None else verdicts[0]
         self.tree = cKDTree(self.nodes[:, :2])
-        hops = self._judged_hops(None if verdicts is None else verdicts[1:])
+        hops = self._judged_hops(None if verdicts is None else verdicts[1:4])
         if hops is None:  # the saved verdicts are of other candidate hops (another scipy's neighbour search?)
             log.warning("a saved hallucinated graph's hop verdicts do not fit the hops found again from its nodes: "
                         "its hops are judged afresh")
-            hops = self._judged_hops(None)
+            hops, verdicts = self._judged_hops(None), None
         pairs, ok, more, more_ok = hops
         self._verdict_bits = (ok, more_ok)
         self.edges = np.concatenate([pairs[ok], more[more_ok]])
@@ -141,7 +141,12 @@ class HallucinatedGraph:
         self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
         self._csr: csr_matrix | None = None  # `_base_graph`
         self._edge_keys: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # `_edge_order`
-        self._margin_state = np.zeros(len(self.edges), dtype=np.int8)
+        margins = None if verdicts is None else verdicts[4]
+        fits = margins is not None and len(self.edges) <= len(margins) < len(self.edges) + 8  # whole bytes
+        self._saved_margins = np.where(margins[:len(self.edges)], 1, -1).astype(np.int8) if fits else None
+        """The margin check of every edge as saved with the graph (`check_margins`), or None."""
+        self._margin_state = (np.zeros(len(self.edges), dtype=np.int8) if self._saved_margins is None
+                              else self._saved_margins.copy())
         """Each edge under the margin check: 0 not checked yet, 1 passed, -1 failed (kept across `plan` calls, so
         the graph searched is always "every hop that passes both checks", whatever was asked before)."""
 
@@ -151,8 +156,24 @@ class HallucinatedGraph:
         if replace(config, **{f: getattr(self.config, f) for f in LINK_FIELDS}) != self.config:
             raise ValueError(f"relinked: only {', '.join(LINK_FIELDS)} may differ from the graph's config")
         graph = copy.copy(self)
-        graph.config, graph._margin_state, graph._csr = config, np.zeros_like(self._margin_state), None
+        fresh = np.zeros_like(self._margin_state) if self._saved_margins is None else self._saved_margins.copy()
+        graph.config, graph._margin_state, graph._csr = config, fresh, None
         return graph
+
+    def check_margins(self, chunk: int = 65536) -> None:
+        """Run the margin check (`ImaginedConfig.margin`) of every edge not checked yet, so that `to_extras`
+        saves them all and a plan call searches once instead of checking the hops of each candidate path (on the
+        shipped models, 2-5 searches and 20-40 ms of critic calls per click). The result is what lazy checking
+        converges to: the shortest path among the hops that pass both checks (only a pair that exhausted
+        `repair_rounds` differs: it gets its plan instead of "no plan")."""
+        if self.config.margin <= 0:
+            return
+        todo = np.flatnonzero(self._margin_state == 0)
+        for s in range(0, len(todo), chunk):
+            h = todo[s:s + chunk]
+            passed = self._accept_margin(self.nodes[self.edges[h, 0]], self.nodes[self.edges[h, 1]])
+            self._margin_state[h] = np.where(passed, 1, -1)
+            self._fail(h[~passed])
 
     # ------------------------------------------------------------------ saved graphs
     def _graph_config(self) -> str:
@@ -164,6 +185,9 @@ class HallucinatedGraph:
         each candidate hop (one bit each). Only trained networks made them, so a checkpoint holding them still
         holds no training data (the imagined protocol)."""
         ok, more_ok = self._verdict_bits
+        margins = {}  # every edge's margin check, once all are made (`check_margins`)
+        if self.config.margin > 0 and len(self.edges) and not (self._margin_state == 0).any():
+            margins[f"{SAVED_PREFIX}margins"] = torch.from_numpy(np.packbits(self._margin_state > 0))
         text = np.frombuffer(self._graph_config().encode(), dtype=np.uint8)
         nodes = self.nodes.astype(np.float32)  # G's outputs are float32: half the bytes, nothing lost ...
         if not np.array_equal(nodes, self.nodes):  # ... unless they are not
@@ -172,11 +196,12 @@ class HallucinatedGraph:
                 f"{SAVED_PREFIX}nodes": torch.from_numpy(nodes.copy()),
                 f"{SAVED_PREFIX}counts": torch.tensor([len(ok), len(more_ok)], dtype=torch.int64),
                 f"{SAVED_PREFIX}verdicts": torch.from_numpy(np.packbits(np.concatenate([ok, more_ok]))),
-                f"{SAVED_PREFIX}hops_sha256": torch.from_numpy(np.frombuffer(self._hops_digest, np.uint8).copy())}
+                f"{SAVED_PREFIX}hops_sha256": torch.from_numpy(np.frombuffer(self._hops_digest, np.uint8).copy()),
+                **margins}
 
     def _saved_verdicts(self, saved: dict[str, torch.Tensor]):
-        """(nodes, verdicts of the first look's hops, of the second look's, SHA-256 of those hops) from
-        `to_extras`'s tensors, or None when they were made under another config or are not a whole saved graph."""
+        """(nodes, verdicts of the first look's hops, of the second look's, SHA-256 of those hops, each edge's
+        margin check or None) from `to_extras`'s tensors, or None when they were made under another config or are not a whole saved graph."""
         keys = [f"{SAVED_PREFIX}{k}" for k in ("config", "nodes", "counts", "verdicts", "hops_sha256")]
         if not all(k in saved for k in keys):
             log.warning("a saved hallucinated graph lacks %s: the graph is built afresh",
@@ -193,7 +218,9 @@ class HallucinatedGraph:
             log.warning("a saved hallucinated graph has nodes of shape %s or too few verdicts: the graph is built "
                         "afresh", nodes.shape)
             return None
-        return nodes.astype(np.float64), verdicts[:n_first], verdicts[n_first:], digest.tobytes()
+        margins = saved.get(f"{SAVED_PREFIX}margins")  # absent in graphs saved before 2026-12-20
+        margins = None if margins is None else np.unpackbits(margins.numpy()).astype(bool)
+        return nodes.astype(np.float64), verdicts[:n_first], verdicts[n_first:], digest.tobytes(), margins
 
     def _judged_hops(self, saved: tuple[np.ndarray, np.ndarray, bytes] | None):
         """(pairs, verdicts, more pairs, their verdicts): the candidate hops between nodes, first the near ones,
