@@ -153,18 +153,28 @@ def draw_imagined(scene, layout: MapLayout, i: int, nodes: np.ndarray | None):
                                  colors=IMAGINED, point_size=0.008, point_shape="circle", precision="float32")
 
 
-def draw_marker(scene, name: str, position: np.ndarray, color, radius: float = 0.035):
-    return scene.add_icosphere(name, radius=radius, color=color, subdivisions=2, position=tuple(map(float, position)))
+def draw_marker(scene, name: str, position: np.ndarray | None, color, radius: float = 0.035):
+    """A sphere marker at `position` (None: removed). A marker already drawn under `name` is moved: each name has
+    one colour and radius, and a new scene node costs about ten times a moved one (viser builds its handle)."""
+    if position is None:
+        scene.remove_by_name(name)
+        return None
+    position = tuple(map(float, position))
+    handle = scene.get_handle_by_name(name)
+    if handle is not None:
+        handle.position = position
+        return handle
+    return scene.add_icosphere(name, radius=radius, color=color, subdivisions=2, position=position)
 
 
 def draw_plan(scene, layout: MapLayout, i: int, start, goal, waypoints: np.ndarray | None, feasible: bool) -> None:
     """Start and goal markers, and the walkthrough (polyline + decoded waypoint markers) on map copy i."""
     base = names.plan(i)
-    scene.remove_by_name(base)
-    if start is not None:
-        draw_marker(scene, f"{base}/start", layout.to_world(i, start, lift=0.04)[0], START)
-    if goal is not None:
-        draw_marker(scene, f"{base}/goal", layout.to_world(i, goal, lift=0.04)[0], GOAL)
+    for name, point, colour in (("start", start, START), ("goal", goal, GOAL)):
+        draw_marker(scene, f"{base}/{name}", None if point is None else layout.to_world(i, point, lift=0.04)[0],
+                    colour)
+    scene.remove_by_name(f"{base}/path")
+    scene.remove_by_name(f"{base}/waypoints")
     if waypoints is None:
         return
     w = layout.to_world(i, waypoints, lift=0.05)
@@ -209,12 +219,12 @@ def draw_latent_path(scene, layout: MapLayout, i: int, nodes: np.ndarray, states
                      ends: np.ndarray | None) -> None:
     """Highlight the abstract path through the latent nodes, and the start / goal projections."""
     base = f"{names.latent(i)}/path"
-    scene.remove_by_name(base)
+    scene.remove_by_name(f"{base}/line")
     o, h = layout.latent_origin(i), LATENT_HALF
-    if ends is not None:
-        for name, p, c in (("start", ends[0], START), ("goal", ends[1], GOAL)):
-            if np.isfinite(p).all():  # no goal yet: NaN
-                draw_marker(scene, f"{base}/{name}", o + h * p, c, radius=0.03)
+    for k, (name, c) in enumerate((("start", START), ("goal", GOAL))):
+        p = None if ends is None else ends[k]
+        shown = p is not None and np.isfinite(p).all()  # no goal yet: NaN
+        draw_marker(scene, f"{base}/{name}", o + h * p if shown else None, c, radius=0.03)
     if states is None or len(nodes) == 0:
         return
     idx = [int(s) for s in states if isinstance(s, (int, np.integer)) or np.ndim(s) == 0]

@@ -15,7 +15,8 @@ ray = pytest.importorskip("ray")
 if not os.environ.get("CIGAN_RAY_TESTS"):
     # Run on demand (CIGAN_RAY_TESTS=1) until a hang is understood: on the shared 2-core machine the main
     # process's serial K-means fit blocked inside numpy's BLAS matrix product (`ClusterAbstraction.encode`) for
-    # over 13 minutes after the local Ray instance started, and a hung test would take CI's whole time.
+    # over 13 minutes after the local Ray instance started, and a hung test would take CI's whole time. The serial
+    # runs now finish before Ray starts (`serial_results`), which removes that case.
     pytest.skip("Ray sweep test off by default (set CIGAN_RAY_TESTS=1); see the comment above", allow_module_level=True)
 BOOKKEEPING = ("fit_time_s", "plan_time_s", "fitted_together")
 """What may differ: times, and how many seeds shared an ensemble (serially both seeds, on two workers one each)."""
@@ -29,7 +30,15 @@ def without_times(result: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def local_ray():
+def serial_results():
+    """The serial runs, made before any Ray instance exists."""
+    domain = make_domain("tunnels")
+    return {method: evaluate(domain, method, 2, protocol=protocol, grid=grid, progress=False)
+            for method, protocol, grid in CASES}
+
+
+@pytest.fixture(scope="module")
+def local_ray(serial_results):
     from cigan.evaluation.sweep import start_local_ray
 
     start_local_ray(2)
@@ -37,11 +46,11 @@ def local_ray():
     ray.shutdown()
 
 
-def test_a_sweep_on_two_ray_workers_equals_the_serial_run(local_ray):
+def test_a_sweep_on_two_ray_workers_equals_the_serial_run(serial_results, local_ray):
     domain = make_domain("tunnels")
     for method, protocol, grid in CASES:
-        serial = evaluate(domain, method, 2, protocol=protocol, grid=grid, progress=False)
+        serial = serial_results[method]
         on_ray = evaluate(domain, method, 2, protocol=protocol, grid=grid, progress=False, workers=2)
         assert without_times(on_ray) == without_times(serial), method
         assert len(on_ray["dev_sweep"]) == len(grid)
-    assert serial["seeds"][0]["fitted_together"] == 2 and "fitted_together" not in on_ray["seeds"][0]
+    assert serial_results["cigan"]["seeds"][0]["fitted_together"] == 2 and "fitted_together" not in on_ray["seeds"][0]
