@@ -1,9 +1,9 @@
 """Causal InfoGAN as an `Abstraction` (paper §3–§4): train, encode with Q, plan over abstract states, decode.
 
-Protocols (`protocol`, `cigan.protocols`; defaults in `protocol_options`): "imagined" plans with the trained
-networks only; "data" may also read the training data (the data graph, the routes and edges decoders). A protocol
-sets the default graph and decoder; any option given explicitly overrides it, and the imagined protocol refuses
-options that read data.
+Protocols (`protocol`, `cigan.protocols`): "imagined" plans with the trained networks only; "data" may also read
+the training data (the data graph, the routes and edges decoders). A protocol sets the default graph and decoder;
+any option given explicitly overrides it, and the imagined protocol refuses options that read data
+(`cigan.planning.options`, which also builds the graph and decoder the options name).
 
 Planning graph (discrete latents):
   * graph="hallucinated" (the imagined protocol's default): no abstract graph search — a graph over observations
@@ -18,45 +18,35 @@ of `n_samples` z by D) and "sequential" (the paper's chain of G1 then G2, best o
 plan is a linear interpolation between the Q means of start and goal (`n_interp` steps), decoded by the
 generator. Plans always begin at the real start and end at the real goal. The model is `CausalInfoGANModel`
 (`cigan.model.model`); the training data enters planning only through `PlanningTables` (`cigan.planning.tables`).
+The class composes these parts; restarts are chosen by `cigan.evaluation.selection.Restarts`, checkpoints written
+and read by `cigan.planning.saved`.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-import torch
 
 from cigan.abstraction import Abstraction
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
-from cigan.model import checkpoint
 from cigan.model.config import TrainConfig
 from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import train
-from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, Decoder, Graph, Protocol
-from cigan.planning import TransitionGraph
-from cigan.planning.decoders import EdgePoints, GeneratedWaypoints, ImaginedPlans, PathDecoder, RoutesWaypoints
-from cigan.planning.imagined import SAVED_PREFIX, HallucinatedGraph, ImaginedConfig
+from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, PROTOCOLS, Decoder, Graph, Protocol
+from cigan.planning import TransitionGraph, saved
+from cigan.planning.decoders import GeneratedWaypoints, ImaginedPlans, PathDecoder
+from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+from cigan.planning.options import (SAVED_KINDS, abstract_graph, changed_protocol, check_options, check_variant,
+                                    graph_decoder, protocol_options)
 from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
 from cigan.planning.tables import PlanningTables
-from cigan.protocols import PROTOCOLS, check_protocol
 
-RESTART_SEED_STEP = 1000
-"""Restart k trains with seed + k · RESTART_SEED_STEP (far from the next seeds of a 5-seed benchmark)."""
-
-__all__ = ["CausalInfoGAN", "PlanningTables", "protocol_options", "straddling_share", "GRAPHS", "DECODERS",
-           "PROTOCOLS"]
-
-
-def protocol_options(protocol: str) -> dict[str, str]:
-    """The planning options a protocol plans with unless given: "data" → the Q-label data graph and the routes
-    decoder; "imagined" → the hallucinated graph (its waypoints are G's samples; `decoder` is not used)."""
-    return {"data": {"graph": "data", "decoder": "routes"},
-            "imagined": {"graph": "hallucinated", "decoder": "generator"}}[check_protocol(protocol)]
+__all__ = ["CausalInfoGAN", "straddling_share", "protocol_options", "GRAPHS", "DECODERS", "PROTOCOLS"]
+# the names are cigan.names' own objects, re-exported for readers of this module
 
 
 def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:
@@ -103,7 +93,7 @@ class CausalInfoGAN(Abstraction):
         **config: any TrainConfig field (latent, iterations, lr_g, ...).
     """
 
-    PLAN_PARAMS = ("protocol", "graph", "decoder", "epsilon", "count_self", "n_samples", "n_interp", "route_radius")
+    PLAN_PARAMS = tuple(SAVED_KINDS)  # the options a checkpoint stores: one list (cigan.planning.options)
     FAMILY = "generative"
 
     def __init__(self, domain: PlanarDomain, *, seed: int = 0, protocol: Protocol = "data", graph: Graph | None = None,
@@ -158,9 +148,7 @@ class CausalInfoGAN(Abstraction):
     def with_params(self, **changes) -> "CausalInfoGAN":
         """The same trained model with other planning options (`PLAN_PARAMS`), without retraining; a new protocol
         brings its own graph and decoder unless they are given too."""
-        if "protocol" in changes and changes["protocol"] != self.protocol:
-            changes = {"graph": None, "decoder": None, **changes}
-        return super().with_params(**changes)
+        return super().with_params(**changed_protocol(self.protocol, changes))
 
     def _replan(self, params: dict) -> "CausalInfoGAN":
         new = type(self)(self.domain, **params)
@@ -175,23 +163,13 @@ class CausalInfoGAN(Abstraction):
 
     def _check_params(self) -> None:
         """CiganError for parameters that cannot go together, naming them (run by fit and by every loader)."""
-        graph, decoder = self.planning_graph, self.planning_decoder  # checks the protocol
-        if graph not in GRAPHS:
-            raise CiganError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
-        if decoder not in DECODERS:
-            raise CiganError(f"decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
-        if self.protocol == "imagined" and (graph in DATA_GRAPHS or decoder in DATA_DECODERS):
-            raise CiganError(f"protocol 'imagined' plans with the networks only; graph={graph!r} / "
-                             f"decoder={decoder!r} read the training data (use protocol='data')")
+        graph, _ = check_options(self.protocol, self.graph, self.decoder)
         if self.restarts < 1:
             raise CiganError(f"restarts must be ≥ 1, got {self.restarts}")
         if self.restarts > 1 and not self.domain.has_oracle:
             raise CiganError(f"restarts keep the best model on the dev pairs' feasibility, which "
                              f"{self.domain.name!r} cannot measure (recorded data has no oracle): use 1 restart")
-        variant = self.train_config.variant  # checks every TrainConfig field
-        if graph == "model" and variant != "causal":
-            hint = "use graph='hallucinated'" if self.protocol == "imagined" else "use graph='data'"
-            raise CiganError(f"graph='model' needs a transition model; variant {variant!r} has none ({hint})")
+        check_variant(self.protocol, graph, self.train_config.variant)  # train_config checks every field
 
     @property
     def planning_options(self) -> dict:
@@ -231,15 +209,15 @@ class CausalInfoGAN(Abstraction):
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
         continues where one was killed."""
         self._check_params()
-        restarts = _Restarts(self)
+        restarts = self._restarts()
         for k in range(self.restarts):
             log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
             state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
             model = train(self.domain, data, restarts.config(k), log_dir=log_dir, progress=self.progress,
                           callback=callback, state_path=state, checkpoint_every=checkpoint_every)
-            if restarts.keep(model, data):
+            if self._offer(restarts, model, data):
                 break
-        return restarts.finish()
+        return self._keep_best(restarts)
 
     @classmethod
     def fit_together(cls, abstractions: list["CausalInfoGAN"], datas: list[Dataset]) -> list["CausalInfoGAN"]:
@@ -252,7 +230,7 @@ class CausalInfoGAN(Abstraction):
             raise CiganError("fit_together: every model must be of the same domain")
         for a in abstractions:
             a._check_params()
-        restarts = [_Restarts(a) for a in abstractions]
+        restarts = [a._restarts() for a in abstractions]
         todo = list(range(len(abstractions)))
         for k in range(max(a.restarts for a in abstractions)):
             todo = [i for i in todo if k < abstractions[i].restarts]
@@ -260,8 +238,26 @@ class CausalInfoGAN(Abstraction):
                 break
             models = train_ensemble(abstractions[0].domain, [datas[i] for i in todo],
                                     [restarts[i].config(k) for i in todo])
-            todo = [i for i, m in zip(todo, models) if not restarts[i].keep(m, datas[i])]
-        return [r.finish() for r in restarts]
+            todo = [i for i, m in zip(todo, models) if not abstractions[i]._offer(restarts[i], m, datas[i])]
+        return [a._keep_best(r) for a, r in zip(abstractions, restarts)]
+
+    def _restarts(self):
+        from cigan.evaluation.selection import Restarts  # cigan.evaluation loads the baselines
+
+        return Restarts(self.train_config, self.restarts, self.restart_target)
+
+    def _offer(self, restarts, model: CausalInfoGANModel, data: Dataset) -> bool:
+        """Attach a trained restart and offer it with its dev score (taken only with several restarts); True when
+        no further restart is needed."""
+        self._attach(model, self._tables(model, data))
+        return restarts.offer((model, self.planning_tables_), self.dev_feasibility)
+
+    def _keep_best(self, restarts) -> "CausalInfoGAN":
+        """Self with the best restart attached; `restart_dev_`: each restart's dev feasibility, in training order
+        (empty with one restart)."""
+        self.restart_dev_ = restarts.scores
+        model, tables = restarts.best
+        return self if model is self.model_ else self._attach(model, tables)
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
@@ -291,7 +287,7 @@ class CausalInfoGAN(Abstraction):
         self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
                                                                  missing=imagine.observation_of)
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
-        self.graph_ = _abstract_graph(self.planning_graph, model, tables, self.epsilon, self.count_self)
+        self.graph_ = abstract_graph(self.planning_graph, model, tables, self.epsilon, self.count_self)
         return self
 
     def _check_fitted(self) -> CausalInfoGANModel:
@@ -301,38 +297,28 @@ class CausalInfoGAN(Abstraction):
 
     # ------------------------------------------------------------------ save / load
     def save(self, directory: str | Path) -> Path:
-        """Checkpoint the model and its planning tables (see cigan.model.checkpoint)."""
-        model = self._check_fitted()
-        tables = self.planning_tables_
-        extras = {} if tables is None else tables.to_extras()
-        graph = self.hallucinated_  # the imagined protocol's graph, if built: a load then skips its build
-        if graph is not None:
-            extras.update(graph.to_extras())
-        return checkpoint.save(model, directory, extras=extras, meta={
-            "planning": self.planning_options, "restart_dev_feasibility": self.restart_dev_,
-            **self.domain.checkpoint_meta()})
+        """Checkpoint the model, its planning tables, the hallucinated graph if built (a load then skips its
+        build) and `planning_options` (`cigan.planning.saved`)."""
+        return saved.write(directory, self.domain, self._check_fitted(), self.planning_tables_, self.hallucinated_,
+                           self.planning_options, self.restart_dev_)
 
     @classmethod
     def load(cls, directory: str | Path, domain: PlanarDomain, *, latent: str | None = None, **options
              ) -> "CausalInfoGAN":
         """Load a checkpoint saved by `save`; planning options default to the saved ones, `options` override (a
         new protocol brings its own graph and decoder unless they are given too)."""
-        loaded = checkpoint.load(directory, domain, latent=latent)
-        model = loaded.model
-        domain.check_checkpoint_meta(loaded.meta, repr(str(directory)))
-        planning = _override({"protocol": "data", **loaded.meta.get("planning", {})}, options)
-        self = cls(domain, seed=model.config.seed, progress=False, **planning, **_config_kwargs(model.config))
+        stored = saved.read(directory, domain, latent=latent)
+        planning = {"protocol": "data", **stored.planning}
+        planning.update(changed_protocol(planning["protocol"], options))
+        self = cls(domain, seed=stored.model.config.seed, progress=False, **planning,
+                   **_config_kwargs(stored.model.config))
         self._check_params()
-        saved_graph = {k: v for k, v in loaded.extras.items() if k.startswith(SAVED_PREFIX)}
-        table_extras = {k: v for k, v in loaded.extras.items() if not k.startswith(SAVED_PREFIX)}
-        tables = None
-        if model.latent.discrete and table_extras:
-            tables = PlanningTables.from_extras(table_extras, f"checkpoint {str(directory)!r}")
-        if model.latent.discrete and tables is None and (self.planning_graph in DATA_GRAPHS
-                                                      or self.planning_decoder in DATA_DECODERS):
+        if stored.model.latent.discrete and stored.tables is None and (self.planning_graph in DATA_GRAPHS
+                                                                       or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
-        self._attach(model, tables)
-        self.saved_graph_ = saved_graph  # a saved HallucinatedGraph (`hallucinated` uses it if its config fits)
+        self.restart_dev_ = stored.restart_dev
+        self._attach(stored.model, stored.tables)
+        self.saved_graph_ = stored.graph  # a saved HallucinatedGraph (`hallucinated` uses it if its config fits)
         return self
 
     # ------------------------------------------------------------------ encode / plan / decode
@@ -362,22 +348,11 @@ class CausalInfoGAN(Abstraction):
 
     def path_decoder(self) -> PathDecoder:
         """The decoder of this model's plans (`cigan.planning.decoders`): the imagined planner for the hallucinated
-        graph, else the one `planning_decoder` names; the continuous latent always generates its waypoints (as
-        a chain with "sequential", else as pairs)."""
+        graph, else the one `planning_decoder` names (`cigan.planning.options.graph_decoder`)."""
         model = self._check_fitted()
         if self.planning_graph == "hallucinated":
             return ImaginedPlans(self.hallucinated())
-        name = self.planning_decoder
-        if name in DATA_DECODERS and not model.latent.discrete:
-            name = "generator"
-        elif name in DATA_DECODERS and self.routes_ is None:
-            raise CiganError(f"decoder={name!r} needs the planning tables (fit, from_model, or a checkpoint saved "
-                             "with them)")
-        decoders = {"routes": lambda: RoutesWaypoints(self.routes_), "edges": lambda: EdgePoints(self.routes_),
-                    "generator": lambda: GeneratedWaypoints(model, self.n_samples, seed=self.seed + 2),
-                    "sequential": lambda: GeneratedWaypoints(model, self.n_samples, sequential=True,
-                                                             seed=self.seed + 2)}
-        return decoders[name]()
+        return graph_decoder(self.planning_decoder, model, self.routes_, n_samples=self.n_samples, seed=self.seed + 2)
 
     def hallucinated(self, **options) -> HallucinatedGraph:
         """The graph of the imagined protocol for this model (built once, then cached): from the checkpoint's
@@ -392,73 +367,6 @@ class CausalInfoGAN(Abstraction):
     def straddling(self, obs: np.ndarray, regions: np.ndarray) -> float:
         """`straddling_share` of the Q labels of `obs` against their region ids (discrete latents)."""
         return straddling_share(self.encode(obs), regions)
-
-
-class _Restarts:
-    """One fit's restarts of a `CausalInfoGAN` (its `restarts`): each trained model is attached and, with more
-    than one restart, scored on the dev pairs; `finish` attaches the best (`BestOnDev`: a tie keeps the earlier)."""
-
-    def __init__(self, owner: CausalInfoGAN) -> None:
-        from cigan.evaluation.selection import BestOnDev  # cigan.evaluation loads the baselines
-
-        self.owner = owner
-        self.chooser: BestOnDev[tuple[CausalInfoGANModel, PlanningTables | None]] = BestOnDev(owner.restart_target)
-
-    def config(self, k: int) -> TrainConfig:
-        """The training config of restart k: seed + k · RESTART_SEED_STEP."""
-        return replace(self.owner.train_config, seed=self.owner.seed + RESTART_SEED_STEP * k)
-
-    def keep(self, model: CausalInfoGANModel, data: Dataset) -> bool:
-        """Attach a trained restart, score it on dev and keep it if it is the best so far; True when no further
-        restart is needed (one restart only, or this one reached `restart_target`)."""
-        owner = self.owner
-        owner._attach(model, owner._tables(model, data))
-        if owner.restarts == 1:  # nothing to choose: no dev score is spent
-            self.chooser.best = (model, owner.planning_tables_)
-            return True
-        return self.chooser.offer((model, owner.planning_tables_), owner.dev_feasibility())
-
-    def finish(self) -> CausalInfoGAN:
-        """The owner with the best restart attached (unless it is the one attached last); `restart_dev_` is the dev
-        feasibility of each restart, in training order (empty with restarts=1)."""
-        owner = self.owner
-        owner.restart_dev_ = self.chooser.scores
-        model, tables = self.chooser.best
-        return owner if model is owner.model_ else owner._attach(model, tables)
-
-
-def _abstract_graph(graph: str, model: CausalInfoGANModel, tables: PlanningTables | None, epsilon: float,
-                    count_self: bool) -> TransitionGraph | None:
-    """The graph `plan` searches: the data graph from the tables' pair counts or T's (graph="model"); None for the
-    hallucinated graph (which needs the critic) and the continuous latent. CiganError for a model that lacks what
-    the graph needs."""
-    if graph == "hallucinated":
-        if model.critic is None:
-            raise CiganError("graph='hallucinated' needs the reachability critic; this model was trained "
-                             "without one (critic_iterations=0): retrain, or use protocol='data'")
-        return None
-    if not model.latent.discrete:
-        return None
-    if graph == "data":
-        if tables is None:
-            raise CiganError("graph='data' needs the planning tables (fit, from_model, or a checkpoint saved with "
-                             "them)")
-        return TransitionGraph.from_counts(tables.pair_counts, epsilon, count_self=count_self)
-    if model.config.variant != "causal":
-        raise CiganError(f"graph='model' needs a transition model; variant {model.config.variant!r} has none (use "
-                         "graph='data')")
-    with torch.no_grad():
-        return TransitionGraph(model.latent.transition_matrix().double().numpy(), epsilon)
-
-
-def _override(planning: dict, changes: dict) -> dict:
-    """`planning` updated by `changes`; a change of protocol drops the old graph and decoder unless given."""
-    planning = dict(planning)
-    if "protocol" in changes and changes["protocol"] != planning.get("protocol"):
-        for k in ("graph", "decoder"):
-            planning.pop(k, None)
-    planning.update(changes)
-    return planning
 
 
 def _config_kwargs(config: TrainConfig) -> dict:

@@ -13,6 +13,7 @@ import sys
 import time
 import typing
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Union
 
@@ -215,14 +216,11 @@ class Plan:
             candidates = [{"n_clusters": self.n_clusters}] if "n_clusters" in spec.grid[0] else spec.grid
         if not domain.has_oracle and len(candidates) > 1:  # nothing to choose on without an oracle
             candidates = [{"n_clusters": self.n_clusters or DEFAULT_DATA_CLUSTERS}]
-        models = [spec.make(domain, seed=self.seed, **p, **options).fit(data) for p in candidates]
-        if len(models) > 1:
-            chooser = BestOnDev()
-            for m, p in zip(models, candidates):
-                chooser.offer((m, p), dev_feasibility(domain, m))
-            model, params = chooser.best
-        else:
-            model, params = models[0], candidates[0]
+        chooser = BestOnDev(count=len(candidates))  # one candidate: kept without a dev score
+        for p in candidates:
+            m = spec.make(domain, seed=self.seed, **p, **options).fit(data)
+            chooser.offer((m, p), partial(dev_feasibility, domain, m))
+        model, params = chooser.best
         self._report(domain, model, start, goal, params)
 
     def _report(self, domain, model, start: np.ndarray, goal: np.ndarray, params: dict) -> None:

@@ -1,6 +1,6 @@
 """Save and load a trained Causal InfoGAN: `model.safetensors` (weights, plus optional extra tensors such as the
-planning tables of `cigan.causal_infogan`) and `config.json` (domain, latent type, obs_dim, training config,
-format version, and the SHA-256 of the weights). Every problem on load is a `CiganError` naming it.
+planning tables, `cigan.planning.saved`) and `config.json` (domain, latent type, obs_dim, training config, format
+version, the SHA-256 of the weights, and the caller's meta, which its caller checks). Every problem on load is a `CiganError` naming it.
 
 The two files are one unit. `save` writes the new weights beside the old ones as `model.safetensors.next`, then
 `config.json` (naming the new weights' hash: the commit point, one atomic rename), then renames the `.next` file over
@@ -14,7 +14,6 @@ config field is type-checked and bounded before any tensor is built.
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 import os
@@ -297,40 +296,8 @@ def _check_info(info: dict, cfg_path: Path) -> dict:
     want = _field(info, "weights_sha256", cfg_path, "str", required=False)
     if want is not None and (len(want) != 64 or any(c not in "0123456789abcdef" for c in want)):
         raise CiganError(f"{str(cfg_path)!r}: field 'weights_sha256' must be 64 hex digits, got {want!r}")
-    meta = out["meta"] = _field(info, "meta", cfg_path, "dict", required=False, default={})
-    planning = meta.get("planning", {})
-    if not isinstance(planning, dict):
-        raise CiganError(f"{str(cfg_path)!r}: field 'meta.planning' must be a JSON object, got {planning!r} "
-                         f"({type(planning).__name__})")
-    _check_planning(planning, cfg_path)
+    out["meta"] = _field(info, "meta", cfg_path, "dict", required=False, default={})
     return out
-
-
-PLANNING_TYPES = {"protocol": "str", "graph": "str", "decoder": "str", "epsilon": "probability",
-                  "count_self": "bool", "n_samples": "count", "n_interp": "count", "route_radius": "positive"}
-"""The saved planning options (CausalInfoGAN.planning_options) by kind; the choices are checked by CausalInfoGAN."""
-
-
-def _check_planning(planning: dict, cfg_path: Path) -> None:
-    from cigan.causal_infogan import CausalInfoGAN  # a cycle at import time: causal_infogan imports this module
-
-    accepted = set(inspect.signature(CausalInfoGAN.__init__).parameters) - {"self", "domain", "seed", "config"}
-    for key, v in planning.items():
-        where = f"{str(cfg_path)!r}: field 'meta.planning.{key}'"
-        if key not in accepted:
-            raise CiganError(f"{where} is not a planning option, expected one of {', '.join(sorted(PLANNING_TYPES))}")
-        kind = PLANNING_TYPES.get(key)
-        number = isinstance(v, (int, float)) and not isinstance(v, bool)
-        if kind == "str" and not isinstance(v, str):
-            raise CiganError(f"{where} must be a string, got {v!r} ({type(v).__name__})")
-        if kind == "bool" and not isinstance(v, bool):
-            raise CiganError(f"{where} must be true or false, got {v!r} ({type(v).__name__})")
-        if kind == "probability" and not (number and 0 < v <= 1):
-            raise CiganError(f"{where} must be a number in (0, 1], got {v!r} ({type(v).__name__})")
-        if kind == "positive" and not (number and math.isfinite(v) and v > 0):
-            raise CiganError(f"{where} must be a finite number > 0, got {v!r} ({type(v).__name__})")
-        if kind == "count" and not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096):
-            raise CiganError(f"{where} must be an integer from 1 to 4096, got {v!r} ({type(v).__name__})")
 
 
 def _check_tables(extras: dict[str, torch.Tensor], n_states: int, d: int, w_path: Path) -> None:
