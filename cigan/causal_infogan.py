@@ -38,11 +38,11 @@ from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import train
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, PROTOCOLS, Decoder, Graph, Protocol
 from cigan.planning import TransitionGraph, saved
-from cigan.planning.decoders import GeneratedWaypoints, ImaginedPlans, PathDecoder
+from cigan.planning.decoders import ImaginedPlans, PathDecoder
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
-from cigan.planning.options import (SAVED_KINDS, abstract_graph, changed_protocol, check_options, check_variant,
-                                    graph_decoder, protocol_options)
-from cigan.planning.routes import ROUTE_RADIUS, RoutesDecoder
+from cigan.planning.options import (SAVED_KINDS, abstract_graph, abstract_plans, changed_protocol, check_options,
+                                    check_variant, graph_decoder, protocol_options, routes_decoder)
+from cigan.planning.routes import ROUTE_RADIUS
 from cigan.planning.tables import PlanningTables
 
 __all__ = ["CausalInfoGAN", "straddling_share", "protocol_options", "GRAPHS", "DECODERS", "PROTOCOLS"]
@@ -180,12 +180,8 @@ class CausalInfoGAN(Abstraction):
 
     @property
     def tables_(self) -> dict[str, np.ndarray]:
-        """The planning tables' arrays by field name ("pair_counts", "state_means", ...), for readers that take a
-        mapping; the typed tables are `planning_tables_`."""
-        t = self.planning_tables_
-        if t is None:
-            return {}
-        return {"pair_counts": t.pair_counts, **{k: getattr(t.routes, k) for k in t.routes.__dataclass_fields__}}
+        """The planning tables' arrays by field name (`PlanningTables.by_field`; {} without tables)."""
+        return {} if self.planning_tables_ is None else self.planning_tables_.by_field()
 
     # ------------------------------------------------------------------ capabilities
     def transition_graph(self) -> TransitionGraph | None:
@@ -282,10 +278,8 @@ class CausalInfoGAN(Abstraction):
         if not hasattr(self, "restart_dev_"):
             self.restart_dev_: list[float] = []
         self.planning_tables_ = tables
-        imagine = GeneratedWaypoints(model, self.n_samples, sequential=self.planning_decoder == "sequential",
-                                     seed=self.seed + 3)  # an observation for a state the training data lacks
-        self.routes_ = None if tables is None else RoutesDecoder(tables.routes, self.route_radius,
-                                                                 missing=imagine.observation_of)
+        self.routes_ = routes_decoder(model, tables, self.route_radius, n_samples=self.n_samples,
+                                      sequential=self.planning_decoder == "sequential", seed=self.seed + 3)
         self.hallucinated_ = None  # built on first use (HallucinatedGraph: a few seconds)
         self.graph_ = abstract_graph(self.planning_graph, model, tables, self.epsilon, self.count_self)
         return self
@@ -334,13 +328,7 @@ class CausalInfoGAN(Abstraction):
         """Abstract plans. With graph="hallucinated" there is no abstract search: each plan is just [start, goal]
         and `decode` finds the route among G's samples (its waypoints are the plan)."""
         model = self._check_fitted()
-        if self.planning_graph == "hallucinated":
-            return [[a, b] for a, b in zip(np.asarray(s_start).tolist(), np.asarray(s_goal).tolist())]
-        if model.latent.discrete:
-            return self.graph_.shortest_paths(s_start, s_goal)
-        s_start, s_goal = np.atleast_2d(s_start), np.atleast_2d(s_goal)
-        w = np.linspace(0.0, 1.0, self.n_interp + 1)[:, None]
-        return [(1 - w) * a[None] + w * b[None] for a, b in zip(s_start, s_goal)]
+        return abstract_plans(self.planning_graph, model, self.graph_, s_start, s_goal, n_interp=self.n_interp)
 
     def decode(self, paths, starts, goals) -> list[np.ndarray | None]:
         """Waypoints of the abstract plans from each start to its goal, by `path_decoder`."""

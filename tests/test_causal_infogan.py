@@ -169,12 +169,14 @@ def test_the_training_callback_sees_progress_and_can_stop(domain, data):
     assert "loss_real_mi" in seen[0][1] and model.history["iteration"] == [50, 100]
 
 
-def test_restarts_keep_the_best_on_dev(domain, data):
+def test_restarts_keep_the_best_on_dev(domain, data, tmp_path):
     model = CausalInfoGAN(domain, seed=0, iterations=20, log_every=10, progress=False, restarts=2,
                           restart_target=1.01, decoder="edges").fit(data)  # target > 100%: both are trained
     assert len(model.restart_dev_) == 2
     assert model.dev_feasibility() == pytest.approx(max(model.restart_dev_))
     assert model.model_.config.seed in (0, 1000)
+    loaded = CausalInfoGAN.load(model.save(tmp_path / "ckpt"), domain)  # the dev scores travel with the checkpoint
+    assert loaded.restart_dev_ == model.restart_dev_
     with pytest.raises(CiganError, match="restarts"):
         CausalInfoGAN(domain, restarts=0).fit(data)
 

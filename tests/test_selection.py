@@ -37,3 +37,20 @@ def test_dev_feasibility_is_the_harness_score():
     model = KMeansAbstraction(domain, n_clusters=12).fit(Dataset.generate(domain, 0))
     assert dev_feasibility(domain, model) == score(domain, dev, model.plan_observations(dev.starts,
                                                                                         dev.goals))[0]["feasibility"]
+
+
+def test_a_lone_candidate_is_kept_unscored_and_restarts_step_the_seed():
+    from cigan.evaluation.selection import RESTART_SEED_STEP, Restarts
+    from cigan.model.config import TrainConfig
+
+    def never():
+        raise AssertionError("a lone candidate is not scored")
+
+    lone = BestOnDev(target=0.9, count=1)
+    assert lone.offer("a", never) and lone.best == "a" and lone.scores == []
+    lazy = BestOnDev(count=2)
+    assert not lazy.offer("a", lambda: 0.5) and not lazy.offer("b", 0.75) and (lazy.best, lazy.scores) == ("b",
+                                                                                                         [0.5, 0.75])
+    restarts = Restarts(TrainConfig(seed=3, iterations=10), 3, 0.99)
+    assert [restarts.config(k).seed for k in range(3)] == [3 + k * RESTART_SEED_STEP for k in range(3)]
+    assert restarts.config(2).iterations == 10 and restarts.target == 0.99

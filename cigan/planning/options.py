@@ -10,23 +10,24 @@ and the imagined protocol refuses the options that read data (`DATA_GRAPHS`, `DA
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
+import numpy as np
 import torch
 
 from cigan.errors import CiganError
 from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS
 from cigan.planning.decoders import EdgePoints, GeneratedWaypoints, PathDecoder, RoutesWaypoints
 from cigan.planning.graph import TransitionGraph
+from cigan.planning.routes import RoutesDecoder
 from cigan.protocols import check_protocol
 
 if TYPE_CHECKING:
     from cigan.model.model import CausalInfoGANModel
-    from cigan.planning.routes import RoutesDecoder
     from cigan.planning.tables import PlanningTables
 
 __all__ = ["SAVED_KINDS", "protocol_options", "changed_protocol", "check_options", "check_variant", "check_saved",
-           "abstract_graph", "graph_decoder"]
+           "abstract_graph", "abstract_plans", "routes_decoder", "graph_decoder"]
 
 SAVED_KINDS: dict[str, str] = {"protocol": "str", "graph": "str", "decoder": "str", "epsilon": "probability",
                                "count_self": "bool", "n_samples": "count", "n_interp": "count",
@@ -116,6 +117,30 @@ def abstract_graph(graph: str, model: CausalInfoGANModel, tables: PlanningTables
                          "graph='data')")
     with torch.no_grad():
         return TransitionGraph(model.latent.transition_matrix().double().numpy(), epsilon)
+
+
+def abstract_plans(graph: str, model: CausalInfoGANModel, transitions: TransitionGraph | None, s_start: np.ndarray,
+                   s_goal: np.ndarray, *, n_interp: int) -> list[Sequence | None]:
+    """`CausalInfoGAN.plan`: the shortest paths of `transitions` (discrete latents); for the continuous latent a
+    linear interpolation of `n_interp` steps from each start code to its goal code; with graph="hallucinated" no
+    abstract search, each plan just [start, goal] (the decoder finds the route among G's samples)."""
+    if graph == "hallucinated":
+        return [[a, b] for a, b in zip(np.asarray(s_start).tolist(), np.asarray(s_goal).tolist())]
+    if model.latent.discrete:
+        return transitions.shortest_paths(s_start, s_goal)
+    s_start, s_goal = np.atleast_2d(s_start), np.atleast_2d(s_goal)
+    w = np.linspace(0.0, 1.0, n_interp + 1)[:, None]
+    return [(1 - w) * a[None] + w * b[None] for a, b in zip(s_start, s_goal)]
+
+
+def routes_decoder(model: CausalInfoGANModel, tables: PlanningTables | None, route_radius: float, *, n_samples: int,
+                   sequential: bool, seed: int) -> RoutesDecoder | None:
+    """The routes and edges decoders' search over the tables (None without tables); a state no training
+    observation has gets a generated observation (`GeneratedWaypoints.observation_of`, z seeded by `seed`)."""
+    if tables is None:
+        return None
+    imagine = GeneratedWaypoints(model, n_samples, sequential=sequential, seed=seed)
+    return RoutesDecoder(tables.routes, route_radius, missing=imagine.observation_of)
 
 
 def graph_decoder(decoder: str, model: CausalInfoGANModel, routes: RoutesDecoder | None, *, n_samples: int,

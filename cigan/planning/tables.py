@@ -38,6 +38,11 @@ class PlanningTables:
         routes = RouteTables.build(labels, data.trajectories, n_states, pairs=(data.o, data.o_next, lab, lab_next))
         return cls(counts, routes)
 
+    def by_field(self) -> dict[str, np.ndarray]:
+        """The arrays by field name: "pair_counts" and each `RouteTables` field ("state_means", "walks", ...)."""
+        routes = self.routes
+        return {"pair_counts": self.pair_counts, **{k: getattr(routes, k) for k in routes.__dataclass_fields__}}
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Named arrays for the checkpoint: "pair_counts" and "routes.FIELD" (float32, labels int32)."""
         return {"pair_counts": self.pair_counts.astype(np.float32),
