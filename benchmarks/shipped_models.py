@@ -19,7 +19,7 @@ from pathlib import Path
 import tyro
 
 from cigan.causal_infogan import CausalInfoGAN
-from cigan.domains import ASSETS, make_domain
+from cigan.domains import ASSETS, make_domain, shipped_model
 from cigan.errors import CiganError
 from cigan.io import write_atomic, write_json
 
@@ -28,9 +28,9 @@ from imagined import score_splits  # noqa: E402
 
 
 RESULTS = Path(__file__).parent / "results" / "shipped_models.json"
-MODELS = {"tunnels": "tunnels-cigan", "door-key": "door-key-cigan", "rescaled-door-key": "rescaled-door-key-cigan",
-          "maze:serpentine": "maze-serpentine-cigan", "maze:four-rooms": "maze-four-rooms-cigan",
-          "maze:spiral": "maze-spiral-cigan"}
+MODELS = {d: shipped_model(d).name for d in ("tunnels", "door-key", "rescaled-door-key", "maze:serpentine",
+                                            "maze:four-rooms", "maze:spiral")}
+"""The shipped checkpoints' folder names (under `Args.models`), by domain."""
 
 
 @dataclass

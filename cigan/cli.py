@@ -201,9 +201,9 @@ class Plan:
         data = Dataset.generate(domain, self.seed)
         if self.method == "cigan":
             from cigan.causal_infogan import CausalInfoGAN
-            from cigan.domains import ASSETS
+            from cigan.domains import shipped_model
 
-            shipped = ASSETS / "models" / f"{domain.name.replace(':', '-')}-cigan"  # maze:spiral → maze-spiral-cigan
+            shipped = shipped_model(domain.name)
             ckpt = self.checkpoint or (shipped if domain.has_oracle and (shipped / "config.json").exists() else None)
             model = CausalInfoGAN.load(ckpt, domain, **options) if ckpt else \
                 CausalInfoGAN(domain, seed=self.seed, **options).fit(data)

@@ -20,6 +20,12 @@ from cigan.names import ASSETS_DIR
 ASSETS = Path(__file__).resolve().parents[2] / ASSETS_DIR
 
 
+def shipped_model(domain_name: str) -> Path:
+    """Where a domain's shipped Causal InfoGAN checkpoint lies, shipped or not: assets/models/NAME-cigan with
+    the family's ':' as '-' (maze:spiral → maze-spiral-cigan)."""
+    return ASSETS / "models" / f"{domain_name.replace(':', '-')}-cigan"
+
+
 def _maze(argument: str) -> PlanarDomain:
     """maze:PATH, or a shipped maze by its bare name (assets/mazes/NAME.txt)."""
     path, shipped = Path(argument), ASSETS / "mazes" / f"{argument}.txt"
@@ -60,4 +66,5 @@ def make_domain(name: str) -> PlanarDomain:
                      "pointmaze:umaze|medium|large, PATH.npz or minari:DATASET_ID")
 
 
-__all__ = ["DOMAINS", "FAMILIES", "PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain"]
+__all__ = ["DOMAINS", "FAMILIES", "PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain",
+           "shipped_model"]

@@ -30,9 +30,6 @@ LIMITS: dict[str, tuple[int, int]] = {
 (2^12 binary states: a 4096 × 4096 joint in the IIC term; hidden 2048: ~4M weights per layer) and are far above
 anything the experiments used (n_bits 4, hidden 100, batch 128, 15000 iterations)."""
 
-CHOICE_ORDER = ("latent", "network", "image_generator", "obs_scaling", "variant")
-"""The `Literal` fields, in the order their choices are checked."""
-
 __all__ = ["TrainConfig", "ConfigError", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS",
            "LIMITS", "MAX_SEED", "field_kind"]
 
@@ -221,10 +218,11 @@ class TrainConfig:
                 lo, hi = LIMITS[f.name]
                 if not lo <= value <= hi:
                     return f"{name(f.name)} must be from {lo:,} to {hi:,}, got {value!r}"
-        for field_name in CHOICE_ORDER:  # after the types: a wrong type is named as such first
-            choices = field_kind(field_name)[1]
-            if getattr(self, field_name) not in choices:
-                return f"{name(field_name)} must be one of {', '.join(choices)}, got {getattr(self, field_name)!r}"
+        for f in fields(self):  # the `Literal` fields, after the types: a wrong type is named as such first
+            _, choices, optional = field_kind(f.name)
+            value = getattr(self, f.name)
+            if choices is not None and value not in choices and not (value is None and optional):
+                return f"{name(f.name)} must be one of {', '.join(choices)}, got {value!r}"
         if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
             return f"{name('min_log_var')} {self.min_log_var} > {name('max_log_var')} {self.max_log_var}"
         if self.latent == "onehot" and self.n_states < 2:
