@@ -16,7 +16,8 @@ if not os.environ.get("CIGAN_RAY_TESTS"):
     # Run on demand (CIGAN_RAY_TESTS=1) until a hang is understood: on the shared 2-core machine the main
     # process's serial K-means fit blocked inside numpy's BLAS matrix product (`ClusterAbstraction.encode`) for
     # over 13 minutes after the local Ray instance started, and a hung test would take CI's whole time. The serial
-    # runs now finish before Ray starts (`serial_results`), which removes that case.
+    # runs now finish before Ray starts (`serial_results`), which removes that case, and every fit runs on one
+    # thread (`fit_task`); since then it passed here (2026-12-20), but not yet often enough to risk CI on it.
     pytest.skip("Ray sweep test off by default (set CIGAN_RAY_TESTS=1); see the comment above", allow_module_level=True)
 BOOKKEEPING = ("fit_time_s", "plan_time_s", "fitted_together")
 """What may differ: times, and how many seeds shared an ensemble (serially both seeds, on two workers one each)."""

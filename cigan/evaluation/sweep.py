@@ -60,6 +60,22 @@ def _data(domain: str, seed: int):
 
 
 def fit_task(task: FitTask) -> list[FitResult]:
+    """The task's fits and dev scores on one thread — torch's and the BLAS / OpenMP pools numpy and scikit-learn
+    use — wherever it runs: a Ray worker has one CPU, and a matrix product split over two threads rounds
+    differently (K-means' scores differed in the 15th digit between the serial run and Ray before)."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(limits=1):
+            return _fit_task(task)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit_task(task: FitTask) -> list[FitResult]:
     from cigan.domains import make_domain
     from cigan.evaluation.methods import method_spec
     from cigan.evaluation.selection import dev_feasibility
