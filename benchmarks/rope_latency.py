@@ -1,0 +1,68 @@
+"""Rope explorer latency: from a start/goal pair of data frames to the generated plan, and to its verdict.
+
+    .venv/bin/python benchmarks/rope_latency.py                     # the shipped rope model, 12 random pairs
+    .venv/bin/python benchmarks/rope_latency.py --pairs 30 --out benchmarks/results/rope_latency.json
+
+What a goal click in the rope explorer runs, on the shared `RopeWorld` (explorer.rope_state): "plan" is encode the
+two frames, interpolate the codes and decode the best of K by the classifier (`RopeWorld.plan`: the tab draws the
+strip then); "judge" is the exact check of the plan's frames (`RopeWorld.judge`, shown when it finishes). The exact
+check's calibration runs once before the pairs and is not counted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from cigan.io import write_atomic
+from explorer.registry import ASSETS
+from explorer.rope_view import load_world
+
+
+@dataclass
+class Args:
+    checkpoint: Path = ASSETS / "models" / "rope-cigan" / "checkpoint"
+    pairs: int = 12
+    """Random start/goal pairs of data frames."""
+    seed: int = 0
+    out: Path | None = None
+    """Write the results as JSON here."""
+
+
+def main(args: Args) -> None:
+    t0 = time.perf_counter()
+    world = load_world(args.checkpoint)
+    load_s = time.perf_counter() - t0
+    if world.calibration is not None:
+        world.calibration.result(1800)
+    rng = np.random.default_rng(args.seed)
+    plan_ms, judge_ms = [], []
+    for _ in range(args.pairs):
+        i, j = (int(k) for k in rng.integers(0, len(world.data.frames), 2))
+        t1 = time.perf_counter()
+        plan = world.plan(i, j)
+        t2 = time.perf_counter()
+        world.judge(plan, timeout=600)
+        plan_ms.append(1000 * (t2 - t1))
+        judge_ms.append(1000 * (time.perf_counter() - t2))
+    world.close()
+    p, q = np.array(plan_ms), np.array(judge_ms)
+    result = {"checkpoint": str(args.checkpoint), "pairs": args.pairs, "load_s": load_s,
+              "plan_ms_median": float(np.median(p)), "plan_ms_p95": float(np.percentile(p, 95)),
+              "judge_ms_median": float(np.median(q)), "judge_ms_p95": float(np.percentile(q, 95)),
+              "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
+    print(f"rope: loaded in {load_s:.1f} s; plan median {result['plan_ms_median']:.0f} ms, p95 "
+          f"{result['plan_ms_p95']:.0f} ms; exact check median {result['judge_ms_median']:.0f} ms, p95 "
+          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs")
+    if args.out is not None:
+        write_atomic(args.out, (json.dumps(result, indent=1) + "\n").encode())
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
