@@ -127,13 +127,17 @@ class ReachabilityCritic(nn.Module):
             idx = torch.nonzero(changed).squeeze(1)
             if len(idx):
                 ai, bi = an[idx], bn[idx]
-                h = self._soft_max_change(ai, bi, n_points)
-                if change_margin > 0:  # the change must also pass with the segment moved by ±margin in x and y
-                    for d in range(2):
-                        for sign in (1.0, -1.0):
-                            shift = torch.zeros(an.shape[1], dtype=an.dtype, device=an.device)
-                            shift[d] = sign * change_margin / self.scale[d]
-                            h = torch.minimum(h, self._soft_max_change(ai + shift, bi + shift, n_points))
+                # the change must also pass with the segment moved by ±change_margin in x and in y: the five
+                # segments in one batch (one call of the head instead of five; each row's value is the same)
+                if change_margin > 0:
+                    shifts = torch.zeros(5, an.shape[1], dtype=an.dtype, device=an.device)
+                    for k, (d, sign) in enumerate(((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)), start=1):
+                        shifts[k, d] = sign * change_margin / self.scale[d]
+                    hs = self._soft_max_change((ai[None] + shifts[:, None]).flatten(0, 1),
+                                               (bi[None] + shifts[:, None]).flatten(0, 1), n_points).view(5, -1)
+                    h = hs.min(0).values
+                else:  # training
+                    h = self._soft_max_change(ai, bi, n_points)
                 both = torch.stack([logit[idx], h], 1)
                 logit = logit.index_copy(0, idx, -torch.logsumexp(-SOFTMIN_SHARPNESS * both, 1) / SOFTMIN_SHARPNESS)
             # ... and a change against the data's direction (dropping the key) never happens
