@@ -19,6 +19,7 @@ import hashlib
 import json
 import logging
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -140,7 +141,6 @@ class HallucinatedGraph:
         length = np.linalg.norm(self.nodes[self.edges[:, 0], :2] - self.nodes[self.edges[:, 1], :2], axis=1)
         self._length = length + 1e-9 + self._change_cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
         self._csr: csr_matrix | None = None  # `_base_graph`
-        self._edge_keys: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # `_edge_order`
         margins = None if verdicts is None else verdicts[4]
         fits = margins is not None and len(self.edges) <= len(margins) < len(self.edges) + 8  # whole bytes
         self._saved_margins = np.where(margins[:len(self.edges)], 1, -1).astype(np.int8) if fits else None
@@ -172,7 +172,7 @@ class HallucinatedGraph:
         for s in range(0, len(todo), chunk):
             h = todo[s:s + chunk]
             passed = self._accept_margin(self.nodes[self.edges[h, 0]], self.nodes[self.edges[h, 1]])
-            self._margin_state[h] = np.where(passed, 1, -1)
+            self._margin_state[h[passed]] = 1
             self._fail(h[~passed])
 
     # ------------------------------------------------------------------ saved graphs
@@ -201,7 +201,8 @@ class HallucinatedGraph:
 
     def _saved_verdicts(self, saved: dict[str, torch.Tensor]):
         """(nodes, verdicts of the first look's hops, of the second look's, SHA-256 of those hops, each edge's
-        margin check or None) from `to_extras`'s tensors, or None when they were made under another config or are not a whole saved graph."""
+        margin check or None) from `to_extras`'s tensors, or None when they were made under another config or are
+        not a whole saved graph."""
         keys = [f"{SAVED_PREFIX}{k}" for k in ("config", "nodes", "counts", "verdicts", "hops_sha256")]
         if not all(k in saved for k in keys):
             log.warning("a saved hallucinated graph lacks %s: the graph is built afresh",
@@ -251,9 +252,13 @@ class HallucinatedGraph:
     def _both_ways(self, pairs: np.ndarray) -> np.ndarray:
         """The (i, j) node pairs and their reverses, each once, sorted (as np.unique(axis=0) gives them, through
         one int64 key per pair: several times faster on 10⁶ pairs)."""
-        n = np.int64(len(self.nodes))
-        keys = np.unique(np.concatenate([pairs[:, 0] * n + pairs[:, 1], pairs[:, 1] * n + pairs[:, 0]]))
+        n = len(self.nodes)
+        keys = np.unique(np.concatenate([self._key(pairs[:, 0], pairs[:, 1]), self._key(pairs[:, 1], pairs[:, 0])]))
         return np.stack([keys // n, keys % n], 1).astype(pairs.dtype)
+
+    def _key(self, i, j) -> np.ndarray:
+        """One int64 per pair (i, j), j a node index: sorted keys are the pairs sorted by (i, j)."""
+        return np.asarray(i, dtype=np.int64) * len(self.nodes) + j
 
     # ------------------------------------------------------------------ the nodes
     @torch.no_grad()
@@ -359,8 +364,7 @@ class HallucinatedGraph:
 
     def _among(self, pairs: np.ndarray, of: np.ndarray) -> np.ndarray:
         """Whether each (i, j) of `pairs` is one of `of`."""
-        n = len(self.nodes)
-        return np.isin(pairs[:, 0] * n + pairs[:, 1], of[:, 0] * n + of[:, 1])
+        return np.isin(self._key(pairs[:, 0], pairs[:, 1]), self._key(of[:, 0], of[:, 1]))
 
     def links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, node index, length) of the accepted hops between each point and the nodes near it."""
@@ -385,37 +389,33 @@ class HallucinatedGraph:
         infinity there from then on (`_fail`), so that a click searches it as it is instead of rebuilding
         10⁵-10⁶ edges."""
         if self._csr is None:
-            order, n = self._edge_order(), len(self.nodes)
+            _, order, _ = self._edge_sort
             rows = self.edges[order, 0]
-            indptr = np.searchsorted(rows, np.arange(n + 1))
+            indptr = np.searchsorted(rows, np.arange(len(self.nodes) + 1))
             data = np.where(self._margin_state[order] < 0, np.inf, self._length[order])
-            self._csr = csr_matrix((data, self.edges[order, 1], indptr), shape=(n, n))
+            self._csr = csr_matrix((data, self.edges[order, 1], indptr), shape=(len(self.nodes),) * 2)
         return self._csr
 
     def _fail(self, hops: np.ndarray) -> None:
         """Mark node hops (indices in `edges`) as failed the margin check: never searched again."""
         self._margin_state[hops] = -1
         if self._csr is not None:
-            self._csr.data[self._edge_position()[hops]] = np.inf
+            self._csr.data[self._edge_sort[2][hops]] = np.inf
 
-    def _edge_order(self) -> np.ndarray:
-        """The hops between nodes sorted by (from, to), as the CSR matrix holds them (made once)."""
-        if self._edge_keys is None:
-            keys = self.edges[:, 0].astype(np.int64) * len(self.nodes) + self.edges[:, 1]
-            order = np.argsort(keys, kind="stable")
-            position = np.empty_like(order)
-            position[order] = np.arange(len(order))
-            self._edge_keys = (keys[order], order, position)
-        return self._edge_keys[1]
-
-    def _edge_position(self) -> np.ndarray:
-        self._edge_order()
-        return self._edge_keys[2]
+    @cached_property
+    def _edge_sort(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sorted keys, order, position): the hops between nodes sorted by (from, to) as the CSR matrix holds
+        them, and each hop's place in that order."""
+        keys = self._key(self.edges[:, 0], self.edges[:, 1])
+        order = np.argsort(keys, kind="stable")
+        position = np.empty_like(order)
+        position[order] = np.arange(len(order))
+        return keys[order], order, position
 
     def _edge_index(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """The index in `edges` of each hop u → v between nodes."""
-        order = self._edge_order()
-        return order[np.searchsorted(self._edge_keys[0], u.astype(np.int64) * len(self.nodes) + v)]
+        keys, order, _ = self._edge_sort
+        return order[np.searchsorted(keys, self._key(u, v))]
 
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
@@ -434,6 +434,7 @@ class HallucinatedGraph:
         gp, gn, gl = self.links(goals, outgoing=False)
         order = np.lexsort((sn, sp))  # the start links row by row, as CSR holds them; the goal links by goal
         sp, sn, sl = sp[order], sn[order], sl[order]
+        start_keys = self._key(sp, sn)  # sorted
         order = np.lexsort((gn, gp))
         gp, gn, gl = gp[order], gn[order], gl[order]
         link_state = np.zeros(len(sp) + len(gp), dtype=np.int8)
@@ -473,7 +474,7 @@ class HallucinatedGraph:
                         break
                     k = int(pred[row, k])
                 path = np.array(path[::-1])
-                first = np.flatnonzero((sp == i) & (sn == path[1]))[0]
+                first = int(np.searchsorted(start_keys, self._key(i, path[1])))
                 hops[i] = np.concatenate([[e + first], self._edge_index(path[1:-2], path[2:-1]),
                                           [e + len(sp) + last]])
                 paths[i] = path
