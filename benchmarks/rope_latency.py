@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from cigan.errors import CiganError
 from cigan.io import write_atomic
 from explorer.registry import ASSETS
 from explorer.rope_view import load_world
@@ -65,4 +67,7 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except CiganError as e:
+        sys.exit(f"error: {e}")
