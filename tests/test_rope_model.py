@@ -336,3 +336,36 @@ def test_gate_lower_bound_never_exceeds_the_true_residual():
     lb = rp.gate_lower_bound(data.frames, area)
     assert (lb <= check.residual(data.frames, data.nodes.astype(np.float64)) + 1e-6).all()
     assert rp.gate_lower_bound(np.zeros((1, 64, 64), np.float32), area)[0] > 0.9  # a grey frame is no rope
+
+
+@pytest.mark.parametrize("variant", ["causal", "infogan"])
+def test_coverage_term_reconstructs_real_frames_through_q(data, variant):
+    """Images: the coverage term is the mean over the real pairs' first frames of the nearest of K frames G draws at
+    Q's mean code of that frame (clamped to the prior's box) — a reconstruction through Q; it trains G, not Q."""
+    from cigan.model import step
+    from cigan.model.model import CausalInfoGANModel
+
+    cfg = rope_config(variant, width=4, batch=6, coverage_weight=0.5, coverage_samples=3)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    sampler = RopePairs(data.frames, data.pairs(1))
+    gen = torch.Generator().manual_seed(0)
+    draws = step.draw(model, sampler, len(sampler), cfg, 0, 1.0, gen)
+    pairs = step.generate(model, draws, 1.0, cfg)
+    seen = step.what_d_sees(pairs, draws, 0.0)
+    loss, terms = step.losses_g(model, pairs, seen, draws, cfg)
+    cover = terms[step.LOSS_NAMES.index("loss_cover") - 1]
+
+    o = draws["o_real"]
+    with torch.no_grad():
+        s = model.latent.posterior_hard(model.posterior(o)).clamp(-1, 1)
+        c = model.generator.frames(draws["z_cover"], s.repeat_interleave(3, 0))
+    want = (c - o.repeat_interleave(3, 0)).flatten(1).norm(dim=1).view(6, 3).min(1).values.mean()
+    assert draws["z_cover"].shape == (18, cfg.noise_dim)
+    assert torch.allclose(cover, want, rtol=1e-4) and float(cover.detach()) > 0
+    q_grads = torch.autograd.grad(cover, list(model.posterior.parameters()), allow_unused=True, retain_graph=True)
+    assert all(g is None or float(g.abs().max()) == 0 for g in q_grads)
+    g_grads = torch.autograd.grad(cover, list(model.generator.parameters()), allow_unused=True)
+    assert any(g is not None and float(g.abs().max()) > 0 for g in g_grads)
+    # the plain GAN has no trained Q to encode with: no such term
+    assert step.loss_weights(rope_config("gan", coverage_weight=0.5), model.latent)["cover"] == 0.0

@@ -106,7 +106,9 @@ class TrainConfig:
     coverage_weight: float = 0.0
     """Ours, off: weight of a mode-covering term (IMLE, Li & Malik 2018) during the GAN, each real pair pulling
     the nearest of `coverage_samples` generated pairs; the coverage phase after the GAN replaced it
-    (`coverage_iterations`)."""
+    (`coverage_iterations`). On images (DCGAN networks, Causal InfoGAN and InfoGAN) the same term is a
+    reconstruction of each real pair's first frame by G at Q's mean code of it (`cigan.model.step`), which ties
+    G's range to the real ropes; the rope's measurements are in benchmarks/rope_samples.py's results."""
     critic_iterations: int = 1500
     """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
     the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans

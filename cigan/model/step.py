@@ -63,7 +63,16 @@ def loss_weights(config: TrainConfig, latent) -> dict[str, float]:
             "sc": config.self_consistency_weight if causal else 0.0,
             "real_mi": config.real_mi_weight if latent.discrete else 0.0,
             "cont": config.cont_weight if causal else 0.0,
-            "cover": config.coverage_weight if latent.discrete and config.network == "mlp" else 0.0}
+            "cover": config.coverage_weight if _covers(config, latent) else 0.0}
+
+
+def _covers(config: TrainConfig, latent) -> bool:
+    """Where the coverage term is defined: discrete 2D models (s* = Q's hard label), and image models whose Q is
+    trained (Causal InfoGAN, InfoGAN; s* = Q's posterior mean, in the prior's box): there it is a reconstruction
+    of the real frames through Q, which is what ties G's range to the real ropes (`rope_config`)."""
+    if config.network == "mlp":
+        return latent.discrete
+    return config.variant != "gan"
 
 
 def draw(model, sample: Sample, n_pairs: int, config: TrainConfig, it: int, tau: float,
@@ -141,7 +150,16 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
         loss_cont = o_fake.new_zeros(())
 
     # ---------------------------------------------------------------- Q on the real pairs
-    q_real = Q(torch.cat([o_real, o_next_real])) if (w["sc"] > 0 or w["real_mi"] > 0 or w["cover"] > 0) else None
+    # (image models use only the first frame of each real pair for the coverage term: every frame is the first
+    # of some pair, and a second pass through G and Q would cost a third of an iteration)
+    frame_cover = (config.network == "dcgan" and config.image_generator == "frame" and w["sc"] == 0
+                   and w["real_mi"] == 0)
+    if frame_cover and w["cover"] > 0:
+        q_real = Q(o_real)
+    elif w["sc"] > 0 or w["real_mi"] > 0 or w["cover"] > 0:
+        q_real = Q(torch.cat([o_real, o_next_real]))
+    else:
+        q_real = None
 
     # ---------------------------------------------------------------- self-consistency on real pairs
     # -log T(s*(o')|s*(o)), s* = hard Q labels of the real observations (trains T, not Q).
@@ -162,9 +180,15 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     if w["cover"] > 0:
         k = config.coverage_samples
         s_star = latent.posterior_hard(q_real.detach())
-        c_o, c_next = G(draws["z_cover"], s_star[:n].repeat_interleave(k, 0), s_star[n:].repeat_interleave(k, 0))
-        real_pair = torch.cat([o_real, o_next_real], 1).repeat_interleave(k, 0)
-        dist = (torch.cat([c_o, c_next], 1) - real_pair).norm(dim=1).view(n, k)
+        if not latent.discrete:  # Q's mean may leave the prior's support; G was never trained there
+            s_star = s_star.clamp(-1.0, 1.0)
+        if frame_cover:  # the first frame of each pair, from its own code
+            c = G.frames(draws["z_cover"], s_star[:n].repeat_interleave(k, 0))
+            dist = (c - o_real.repeat_interleave(k, 0)).flatten(1).norm(dim=1).view(n, k)
+        else:
+            c_o, c_next = G(draws["z_cover"], s_star[:n].repeat_interleave(k, 0), s_star[n:].repeat_interleave(k, 0))
+            real_pair = torch.cat([o_real, o_next_real], 1).repeat_interleave(k, 0)
+            dist = (torch.cat([c_o, c_next], 1) - real_pair).flatten(1).norm(dim=1).view(n, k)
         loss_cover = dist.min(1).values.mean()
     else:
         loss_cover = o_fake.new_zeros(())

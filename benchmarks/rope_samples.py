@@ -1,0 +1,170 @@
+"""How many of a rope model's generated frames are one rope, and how close its generated start of a real frame is.
+
+    python benchmarks/rope_samples.py --runs assets/models --models rope-cigan --data runs/rope-data
+    python benchmarks/rope_samples.py --runs runs/rope7 --models causal_w16_s0 infogan_w16_s0 --n 100
+
+The 57-task benchmark (`benchmarks/rope_plans.py`) takes most of an hour on one CPU thread; this asks the two
+questions a plan's frames fail first, in minutes, with the same exact check (`cigan.rope.check`, calibrated on the
+same training runs as rope_plans.py, its calibration cached in `--calibration`):
+
+* **samples**: codes s ~ U(-1, 1)ⁿ and noise z ~ N(0, 1) → G's frame → the check's gate (fitted from the nearest
+  training frames, as the check's fallback is). The share that is one rope is the chance that a frame of an
+  imagined plan passes the gate.
+* **ends**: held-out real frames x (the tasks' runs) → the model's encoder (`--encoder`) → G's frame of that code:
+  does it pass the gate, and is its fitted rope within one poke of x's true state — the check's "ends match"
+  condition for a plan's first and last frames.
+
+Writes `--out`/samples.json (per model: pass shares, quantiles, timing) and prints a table.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import tyro
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark's loading and pre-gate
+from rope_plans import _summary, gate_lower_bound, load_data, rope_area  # noqa: E402
+
+from cigan.errors import CiganError
+from cigan.io import jsonable, write_json
+from cigan.rope import check
+from cigan.rope.model import RopeAbstraction
+from cigan.rope.simulator import curve_distance
+
+
+@dataclass
+class Args:
+    runs: Path = Path("runs/rope")
+    """Folder of rope_train.py run folders (each with checkpoint/ and summary.json)."""
+    models: tuple[str, ...] = ("causal_w16_s0",)
+    """Run folders under --runs."""
+    data: Path | None = None
+    """The saved RopeData folder the models were trained on; None: regenerate it from the first summary.json."""
+    n: int = 100
+    """Generated samples, and held-out real frames, per model."""
+    encoder: str = "hybrid"
+    """search, amortised or hybrid (RopeAbstraction.encode_full)."""
+    calibration: Path = Path("runs/rope-calibration.json")
+    """Cache of the check's calibration (made on the first run: ~2.5 min); delete it to recalibrate."""
+    calib_pairs: int = 200
+    calib_share: float = 0.2
+    seed: int = 0
+    threads: int = 1
+    out: Path = Path("runs/rope-samples")
+
+
+def calibration(args: Args, data, train_runs) -> check.Calibration:
+    n_cal = max(1, int(round(args.calib_share * len(train_runs))))
+    key = {"runs": [int(r) for r in train_runs[-n_cal:]], "pairs": args.calib_pairs, "seed": args.seed,
+           "frames": int(len(data))}
+    if args.calibration.is_file():
+        saved = json.loads(args.calibration.read_text())
+        if saved.get("key") == key:
+            return check.Calibration(**saved["calibration"])
+    cal = check.calibrate(data, runs=train_runs[-n_cal:], reference=data.subset(train_runs[:-n_cal]),
+                          n_pairs=args.calib_pairs, seed=args.seed)
+    write_json(args.calibration, jsonable({"key": key, "calibration": cal.to_dict()}))
+    return cal
+
+
+def gate(frames: np.ndarray, reference, cal: check.Calibration, area: int, init: np.ndarray | None = None):
+    """(passes (n,), residual (n,), unexplained (n,), states (n, L, 2)) of single frames: fitted from the nearest
+    reference frame (and `init` states when given), polished from the next nearest; frames whose residual cannot
+    be under the gate for any rope (`gate_lower_bound`) fail without a fit."""
+    n = len(frames)
+    lb = gate_lower_bound(frames, area)
+    ok = lb <= cal.gate
+    res, unexp = lb.copy(), np.full(n, np.inf)
+    states = np.full((n, reference.nodes.shape[1], 2), np.nan)
+    passes = np.zeros(n, bool)
+    k = np.flatnonzero(ok)
+    if len(k):
+        ref_nodes = reference.nodes.astype(np.float64)
+        nn = check.nearest_frames(reference.frames, frames[k], 1 + check.N_POLISH)
+        cands = [ref_nodes[nn[:, 0]]] + ([init[k]] if init is not None else [])
+        s, r, u = check.recover(frames[k], cands, cal.link, polish=[ref_nodes[nn[:, c]] for c in range(1, nn.shape[1])])
+        states[k], res[k], unexp[k] = s, r, u
+        passes[k] = check.gate_passes(r, u, check.rope_area(s), cal)
+    return passes, res, unexp, states
+
+
+def q(a: np.ndarray) -> dict:
+    a = np.asarray(a, np.float64)
+    a = a[np.isfinite(a)]
+    return {f"p{x}": float(np.percentile(a, x)) for x in (10, 50, 90)} if len(a) else {}
+
+
+def main(args: Args) -> dict:
+    torch.set_num_threads(args.threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for name in args.models:
+        d = args.runs / name
+        if not (d / "checkpoint").is_dir():
+            raise SystemExit(f"error: {d}/checkpoint is not a rope checkpoint folder")
+        runs[name] = d
+    summary = _summary(next(iter(runs.values())))
+    data, held, _ = load_data(args, summary)
+    train_runs = np.setdiff1d(data.runs(), held)
+    reference = data.subset(train_runs)
+    t0 = time.perf_counter()
+    cal = calibration(args, data, train_runs)
+    print(f"calibration ({time.perf_counter() - t0:.0f} s): gate {cal.gate:.3f} RMS, {cal.unexplained:.1f} px, "
+          f"one poke {cal.one_poke:.3f}", flush=True)
+    area = rope_area(reference)
+    rng = np.random.default_rng(args.seed)
+    pool = data.subset(held)
+    hits = np.flatnonzero(np.nan_to_num(pool.actions[:, 3]) == 1)
+    real_idx = rng.choice(hits, min(args.n, len(hits)), replace=False)
+    x, x_true = pool.frames[real_idx], pool.nodes[real_idx].astype(np.float64)
+
+    out = {"command": " ".join(sys.argv), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
+           "calibration": cal.to_dict(), "models": {}}
+    for name, d in runs.items():
+        try:
+            ab = RopeAbstraction.load(d / "checkpoint")
+        except CiganError as e:
+            raise SystemExit(f"error: {e}") from None
+        model = ab.model_
+        gen = torch.Generator().manual_seed(args.seed)
+        with torch.no_grad():
+            s = model.latent.sample_prior(args.n, gen)
+            z = model.noise(args.n, gen)
+            model.generator.eval()
+            frames = model.generator.first(z, s, s).numpy()[:, 0].astype(np.float32)
+        t0 = time.perf_counter()
+        p_s, r_s, u_s, _ = gate(frames, reference, cal, area)
+        t_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        codes = ab.encode_full(x, args.encoder)
+        t_enc = time.perf_counter() - t0
+        with torch.no_grad():
+            s_next = codes.get("s_next", codes["s"])  # two-channel baselines: their searched s'
+            rec = model.generator.first(codes["z"], codes["s"], s_next).numpy()[:, 0].astype(np.float32)
+        p_e, r_e, u_e, st_e = gate(rec, reference, cal, area, init=x_true)
+        err = np.where(np.isfinite(st_e[:, 0, 0]), curve_distance(np.nan_to_num(st_e), x_true), np.inf)
+        near = err <= cal.one_poke
+        row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
+               "ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
+               "ends_match": float((p_e & near).mean()), "ends_error": q(err), "ends_rmse": q(codes["rmse"].numpy()),
+               "gate_s": t_s, "encode_s_per_image": t_enc / len(x), "n": int(args.n)}
+        out["models"][name] = row
+        print(f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
+              f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
+              f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px); ends: one rope "
+              f"{100 * row['ends_pass_gate']:.0f}%, within one poke {100 * row['ends_within_one_poke']:.0f}%, both "
+              f"{100 * row['ends_match']:.0f}% (error median {row['ends_error'].get('p50', float('nan')):.3f}, "
+              f"encoding RMSE median {row['ends_rmse']['p50']:.3f})", flush=True)
+    write_json(args.out / "samples.json", jsonable(out))
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
