@@ -84,6 +84,9 @@ class Args:
     """Tasks: least distance between the start and goal rope states (None: `check.tasks`' default)."""
     exact: bool = True
     """Run the exact check (about 1–2 s per plan on one CPU thread)."""
+    check_controls: bool = True
+    """Also run the exact check on the control plans (about 25 minutes of the run on one thread; they do not
+    depend on the models, so a run comparing models against an earlier run's controls may skip them)."""
     calib_pairs: int = 200
     """Real hits (and half as many misses) that calibrate the exact check."""
     calib_share: float = 0.2
@@ -416,6 +419,8 @@ def main(args: Args) -> dict:
                 print(f"gate: {k}: {100 * g['pass']:.0f}% of {g['n']} pass (margin {g['margin']:.2f})", flush=True)
         pregated = {}
         for m in methods:
+            if m in CONTROLS and not args.check_controls:
+                continue
             t0 = time.perf_counter()
             verdicts[m], pregated[m] = check_with_pregate(plans[m], data.nodes[i_start].astype(np.float64),
                                                           data.nodes[i_goal].astype(np.float64), reference, cal, area)
@@ -433,7 +438,7 @@ def main(args: Args) -> dict:
     for m in methods:
         r = {"kind": "control" if m in CONTROLS else "reference" if m == REFERENCE else "generated",
              "trajectory_score": _stats(scores[m])}
-        if verdicts:
+        if m in verdicts:
             v = verdicts[m]
             r["exact"] = check.summary(v)
             r["exact"]["reasons"] = _reason_counts(v)
@@ -453,10 +458,10 @@ def main(args: Args) -> dict:
               "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
                                **({"feasible": [x.feasible for x in verdicts[m]],
-                                   "reason": [x.reason for x in verdicts[m]]} if verdicts else {})}
+                                   "reason": [x.reason for x in verdicts[m]]} if m in verdicts else {})}
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
-    passes = {m: rows[m]["exact"]["feasible"] for m in methods} if verdicts else None
+    passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None
     title = f"rope: {len(tk)} tasks, best of K={args.samples}, {T} frames"
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []
@@ -464,7 +469,7 @@ def main(args: Args) -> dict:
         for m in ["real path"] + [labels[n] for n in models] + ([REFERENCE] if args.replay else []) + ["crossfade"]:
             tag = f"task {k}: {m}" if m == "real path" else m
             extra = f"\nscore {scores[m][k]:.2f}" + (
-                f", {'pass' if verdicts[m][k].feasible else 'fail'}" if verdicts else "")
+                f", {'pass' if verdicts[m][k].feasible else 'fail'}" if m in verdicts else "")
             strip_rows.append((tag + extra, plans[m][k]))
     cv2.imwrite(str(args.out / "strips.png"), draw_strips(strip_rows))
     (args.out / "table.md").write_text(table_md(result, methods))
@@ -490,7 +495,7 @@ def _validity(scores: dict, verdicts: dict) -> dict:
     cs = {c: {"real_median": float(np.median(real)), "control_median": float(np.median(scores[c])),
               "real_wins_share": float(np.mean(real > scores[c]))} for c in CONTROLS[1:]}
     out["trajectory_score"] = {"valid": all(v["real_median"] > v["control_median"] for v in cs.values()), **cs}
-    if verdicts:
+    if all(c in verdicts for c in CONTROLS):
         pr = {m: float(np.mean([x.feasible for x in verdicts[m]])) for m in CONTROLS}
         out["exact"] = {"valid": all(pr["real path"] > pr[c] for c in CONTROLS[1:]), "pass_rates": pr}
     return out
@@ -517,7 +522,9 @@ def table_md(r: dict, methods: list[str]) -> str:
         row, t = r["methods"][m], r["timing"].get(m, {})
         ts = row["trajectory_score"]
         cells = [m, _fmt(ts["median"]), _fmt(ts["mean"]), f"{_fmt(ts['q1'])}–{_fmt(ts['q3'])}"]
-        if exact:
+        if exact and "exact" not in row:
+            cells += ["not checked (--no-check-controls)", "–", "–", "–"]
+        elif exact:
             e = row["exact"]
             cells += [f"{100 * e['feasible']:.0f}%", f"{100 * e['off_gate']:.0f}%" + (
                 f" ({e['pregated']} by bound)" if e.get("pregated") else ""), f"{e['jumps']:.2f}",
@@ -533,7 +540,7 @@ def table_md(r: dict, methods: list[str]) -> str:
               f"higher on {100 * v['crossfade']['real_wins_share']:.0f}% of tasks) and stay-then-jump "
               f"{_fmt(v['stay then jump']['control_median'])} ({100 * v['stay then jump']['real_wins_share']:.0f}%) "
               f"and shuffled {_fmt(v['shuffled']['control_median'])} ({100 * v['shuffled']['real_wins_share']:.0f}%)."]
-    if exact:
+    if exact and "exact" in r["validity"]:
         e = r["validity"]["exact"]
         pr = e["pass_rates"]
         c = r["calibration"]
