@@ -88,6 +88,8 @@ class Args:
     """Override D's target for real pairs (one-sided label smoothing)."""
     coverage_weight: float | None = None
     """Override rope_config's weight of the reconstruction-through-Q term (`TrainConfig.coverage_weight`)."""
+    coverage_trains_q: bool | None = None
+    """Override whether that term's gradient also trains Q (an autoencoder through Q)."""
     coverage_samples: int | None = None
     """Override the noise samples z per real pair of that term (the nearest one is pulled)."""
     encoder_iterations: int = 1500
@@ -198,7 +200,8 @@ def main(args: Args) -> dict:
                              **({} if args.posterior_log_var is None else {"posterior_log_var": (
                                  None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
                              **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
-                                                              "real_label", "coverage_weight", "coverage_samples")
+                                                              "real_label", "coverage_weight", "coverage_samples",
+                                                              "coverage_trains_q")
                                 if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()

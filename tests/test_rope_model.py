@@ -367,5 +367,11 @@ def test_coverage_term_reconstructs_real_frames_through_q(data, variant):
     assert all(g is None or float(g.abs().max()) == 0 for g in q_grads)
     g_grads = torch.autograd.grad(cover, list(model.generator.parameters()), allow_unused=True)
     assert any(g is not None and float(g.abs().max()) > 0 for g in g_grads)
+    # with coverage_trains_q the same term is an autoencoder through Q: its gradient reaches Q too
+    cfg_q = rope_config(variant, width=4, batch=6, coverage_weight=0.5, coverage_samples=3, coverage_trains_q=True)
+    cover_q = step.losses_g(model, pairs, seen, draws, cfg_q)[1][step.LOSS_NAMES.index("loss_cover") - 1]
+    assert torch.allclose(cover_q, cover)
+    q_grads = torch.autograd.grad(cover_q, list(model.posterior.parameters()), allow_unused=True)
+    assert any(g is not None and float(g.abs().max()) > 0 for g in q_grads)
     # the plain GAN has no trained Q to encode with: no such term
     assert step.loss_weights(rope_config("gan", coverage_weight=0.5), model.latent)["cover"] == 0.0

@@ -122,6 +122,10 @@ class TrainConfig:
     128); 96 (critics saved before 2026-12-17) → the first three (`cigan.model.critic.CriticConfig`)."""
     coverage_samples: int = 8
     """Generated candidates per real pair for `coverage_weight`."""
+    coverage_trains_q: bool = False
+    """Ours, images only: the coverage term's gradient also reaches Q through its mean code of the real frame, so
+    that G and Q together are an autoencoder of the real frames (False: Q's code is a fixed target and the term
+    trains G alone, as on the 2D domains)."""
     cont_weight: float = 0.1
     """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
     temperature: float = 1.0

@@ -179,7 +179,8 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     # each real pair pulls the nearest of K pairs generated for its own states s*(o), s*(o')
     if w["cover"] > 0:
         k = config.coverage_samples
-        s_star = latent.posterior_hard(q_real.detach())
+        trains_q = config.coverage_trains_q and config.network == "dcgan"
+        s_star = latent.posterior_hard(q_real if trains_q else q_real.detach())
         if not latent.discrete:  # Q's mean may leave the prior's support; G was never trained there
             s_star = s_star.clamp(-1.0, 1.0)
         if frame_cover:  # the first frame of each pair, from its own code
