@@ -100,6 +100,9 @@ class Args:
     """Replay graph: pixel-space nearest frames per frame that are candidate edges."""
     replay_min_score: float = 0.5
     """Replay graph: least classifier score of an edge."""
+    hallucinated: int = 0
+    """Also plan each model through a graph of this many imagined frames (`cigan.rope.hallucinated`, HTM; the
+    replay graph's neighbours and least score; the straight line where it finds no path); 0: not."""
     strips: int = 4
     """Tasks drawn in strips.png."""
     seed: int = 0
@@ -364,6 +367,8 @@ def main(args: Args) -> dict:
 
     # ------------------------------------------------------------------ generated plans
     labels = {}
+    extra_generated: list[tuple[str, str]] = []  # (model, method) of the imagined-graph plans
+    hallucinated_info: dict[str, dict] = {}
     for name, (ab, summ) in models.items():
         label = NAMES.get(ab.variant, ab.variant)
         if label in labels.values():
@@ -391,9 +396,25 @@ def main(args: Args) -> dict:
         print(f"{label}: encode {t_enc / (2 * len(tk)):.3f} s/image (median RMSE "
               f"{timing[label]['encode_rmse_median']:.3f}), decode best of {args.samples}: "
               f"{t_dec / len(tk):.3f} s/plan", flush=True)
+        if args.hallucinated > 0:
+            from cigan.rope.hallucinated import HallucinatedRopeGraph
+
+            hl = f"{label}, imagined graph"
+            t0 = time.perf_counter()
+            hg = HallucinatedRopeGraph(ab, clf, n_nodes=args.hallucinated, neighbours=args.replay_neighbours,
+                                       min_score=args.replay_min_score, seed=args.seed)
+            plans[hl], hinfo = hg.plan_frames(starts, goals, T)
+            dt = time.perf_counter() - t0
+            extra_generated.append((name, hl))
+            hallucinated_info[hl] = hinfo
+            timing[hl] = {"plan_s_per_task": dt / len(tk), **{k: timing[label][k] for k in (
+                "train_iterations", "train_s_per_iteration", "train_wall_s", "width")}}
+            print(f"{hl}: {hinfo['edges']} edges among {hinfo['frames']} frames; a path for "
+                  f"{sum(hinfo['found'])} of {len(tk)} tasks ({dt:.0f} s)", flush=True)
 
     # ------------------------------------------------------------------ trajectory scores
-    methods = [labels[n] for n in models] + ([REFERENCE] if args.replay else []) + list(CONTROLS)
+    methods = ([labels[n] for n in models] + [m for _, m in extra_generated] + ([REFERENCE] if args.replay else [])
+               + list(CONTROLS))
     scores = {m: clf.trajectory_scores(plans[m]) for m in methods}
 
     # ------------------------------------------------------------------ exact check
@@ -455,7 +476,7 @@ def main(args: Args) -> dict:
               "models": {labels[n]: str(args.runs / n) for n in models}, "missing": missing, "notes": notes,
               "held_out_runs": held.tolist(), "tasks": tk.tolist(),
               "calibration": None if cal is None else cal.to_dict(), "gate_report": gate, "replay": replay_info,
-              "methods": rows, "validity": validity, "timing": timing,
+              "hallucinated": hallucinated_info, "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
                                **({"feasible": [x.feasible for x in verdicts[m]],
                                    "reason": [x.reason for x in verdicts[m]]} if m in verdicts else {})}
@@ -466,7 +487,8 @@ def main(args: Args) -> dict:
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []
     for k in range(min(args.strips, len(tk))):
-        for m in ["real path"] + [labels[n] for n in models] + ([REFERENCE] if args.replay else []) + ["crossfade"]:
+        for m in (["real path"] + [labels[n] for n in models] + [m for _, m in extra_generated]
+                  + ([REFERENCE] if args.replay else []) + ["crossfade"]):
             tag = f"task {k}: {m}" if m == "real path" else m
             extra = f"\nscore {scores[m][k]:.2f}" + (
                 f", {'pass' if verdicts[m][k].feasible else 'fail'}" if m in verdicts else "")
