@@ -112,3 +112,34 @@ def test_shipped_classifier_links_a_run(data):
     # so within a run, a few pokes apart, a path exists
     (path,) = g.plan([0], [4])
     assert path is not None and path[0] == 0 and path[-1] == 4
+
+
+def test_hallucinated_graph_plans_through_imagined_frames_only(data):
+    """HTM on the rope (cigan.rope.hallucinated): every frame of a plan is one G drew — the first and last are G at
+    the encoder's codes of the real start and goal — and with no edge the paper's straight line stands in."""
+    import torch
+
+    from cigan.rope.hallucinated import HallucinatedRopeGraph
+    from cigan.rope.model import RopeAbstraction
+
+    torch.manual_seed(0)
+    ab = RopeAbstraction("causal", width=4, batch=8, iterations=2, log_every=1, restarts=2, steps=2, hybrid_steps=1,
+                         hybrid_restarts=1, encoder_iterations=2, n_samples=1, n_frames=5, progress=False).fit(data)
+    starts, goals = data.frames[[0, 9]], data.frames[[5, 14]]
+    ends = ab.encode_full(np.concatenate([starts, goals]))
+    with torch.no_grad():
+        ab.model_.generator.eval()
+        want = ab.model_.generator.first(ends["z"], ends["s"], ends["s"]).numpy()[:, 0]
+    plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, neighbours=6, min_score=1e-6).plan_frames(
+        starts, goals, n_frames=5)
+    assert plans.shape == (2, 5, 64, 64) and info["found"] == [True, True] and info["frames"] == 44
+    assert all(1 <= h <= 4 for h in info["hops"])
+    np.testing.assert_allclose(plans[:, 0], want[:2], atol=1e-6)
+    np.testing.assert_allclose(plans[:, -1], want[2:], atol=1e-6)
+    plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, min_score=1 - 1e-9).plan_frames(
+        starts, goals, n_frames=5)
+    assert info["found"] == [False, False] and info["edges"] == 0
+    line = ab.decode(ab.plan(ends["s"][:2].numpy(), ends["s"][2:].numpy()))
+    np.testing.assert_allclose(plans, np.stack(line), atol=1e-6)
+    with pytest.raises(CiganError, match="goal"):
+        HallucinatedRopeGraph(ab, DistanceScorer()).plan_frames(starts, goals[:1])
