@@ -65,7 +65,11 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
     0.3 on D's inputs, annealed to 0 over 3,000 iterations — without it the Causal InfoGAN's D won at once (loss_d
     0.006 and sample diversity 0.23 of the real frames' at 500 iterations, < 0.001 and 0.22 at 1,500), with it
     loss_d 0.16 and diversity 0.70 at 500 (label smoothing to 0.9 instead: diversity 0.50); 4,000 iterations,
-    the last 1,000 without noise (about 20 minutes alone on one core, 0.3 s / iteration)."""
+    the last 1,000 without noise (about 20 minutes alone on one core, 0.3 s / iteration). Causal InfoGAN and
+    InfoGAN: the coverage term at weight 0.3 with one z (`TrainConfig.coverage_weight`: G reconstructs each real
+    frame at Q's code of it), which ties G's range to the real ropes — a generated start within one poke of the
+    real one for 64% of held-out frames against 34% without, the worst frame of a plan at a median residual of
+    0.257 against 0.523 (docs/decisions.md "Rope: the judge and imagined plans"); +22% time per iteration."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
@@ -73,7 +77,8 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
                 transition_hidden=64, lr_g=2e-4, lr_d=2e-4, beta1=0.5, batch=64, mi_weight=0.1, cont_weight=0.1,
                 cont_squared=True, min_log_var=log_var, max_log_var=log_var, self_consistency_weight=0.0,
                 real_mi_weight=0.0, temperature_final=None, instance_noise=0.3,
-                instance_noise_iterations=3000, iterations=4000, log_every=50, num_threads=1)
+                instance_noise_iterations=3000, iterations=4000, log_every=50, num_threads=1,
+                coverage_weight=0.3 if variant != "gan" else 0.0, coverage_samples=1)
     base.update(overrides)
     return TrainConfig(**base).validate()
 
