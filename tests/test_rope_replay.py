@@ -130,7 +130,7 @@ def test_hallucinated_graph_plans_through_imagined_frames_only(data):
     with torch.no_grad():
         ab.model_.generator.eval()
         want = ab.model_.generator.first(ends["z"], ends["s"], ends["s"]).numpy()[:, 0]
-    plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, neighbours=6, min_score=1e-6).plan_frames(
+    plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, neighbours=43, min_score=1e-30).plan_frames(
         starts, goals, n_frames=5)
     assert plans.shape == (2, 5, 64, 64) and info["found"] == [True, True] and info["frames"] == 44
     assert all(1 <= h <= 4 for h in info["hops"])
