@@ -29,6 +29,7 @@ from cigan.evaluation import evaluate
 from cigan.evaluation.metrics import score
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import write_atomic, write_json
+from cigan.names import PROTOCOLS
 
 RESULTS = Path(__file__).parent / "results" / "pointmaze"
 ROWS = [("cigan", "imagined", "Causal InfoGAN: hallucinated graph + critic"),
@@ -64,7 +65,7 @@ def run_cigan(maze: str, seeds: int) -> None:
         model = CausalInfoGAN(domain, seed=seed, progress=False).fit(Dataset.generate(domain, seed))
         fit = time.perf_counter() - t0
         out = {"maze": maze, "seed": seed, "fit_time_s": fit, "protocols": {}}
-        for protocol in ("imagined", "data"):
+        for protocol in PROTOCOLS:
             planner = model.with_options(protocol=protocol)
             t0 = time.perf_counter()
             metrics, _ = score(domain, test, planner.plan_observations(test.starts, test.goals))
@@ -76,7 +77,7 @@ def run_cigan(maze: str, seeds: int) -> None:
 
 def run_harness(maze: str, method: str, seeds: int) -> None:
     domain = make_domain(f"pointmaze:{maze}")
-    for protocol in (("data",) if method == "replay-graph" else ("imagined", "data")):
+    for protocol in (("data",) if method == "replay-graph" else PROTOCOLS):
         path = _path(maze, method, protocol)
         if path.exists() and json.loads(path.read_text())["n_seeds"] >= seeds:
             continue

@@ -23,6 +23,7 @@ import tyro
 from cigan.domains import ASSETS
 from cigan.errors import CiganError
 from cigan.io import write_json
+from cigan.names import PROTOCOLS
 from cigan.planning.add_graph import add_graph
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -49,9 +50,9 @@ def choose(domain: str, checkpoints: Path) -> dict:
         if not result.is_file():
             raise CiganError(f"{str(folder)!r} has no benchmark result {str(result)!r} to choose it by")
         p = json.loads(result.read_text())["planners"]
-        dev = {k: p[k]["dev"]["feasibility"] for k in ("imagined", "data")}
+        dev = {k: p[k]["dev"]["feasibility"] for k in PROTOCOLS}
         rows.append({"seed": seed, "folder": str(folder), "dev": dev,
-                     "test": {k: p[k]["test"]["feasibility"] for k in ("imagined", "data")}})
+                     "test": {k: p[k]["test"]["feasibility"] for k in PROTOCOLS}})
     if not rows:
         raise CiganError(f"--checkpoints {str(checkpoints)!r} holds no {name}-seed* folder")
     best = max(rows, key=lambda r: (min(r["dev"].values()), r["dev"]["imagined"]))

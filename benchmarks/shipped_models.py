@@ -19,24 +19,24 @@ from pathlib import Path
 import tyro
 
 from cigan.causal_infogan import CausalInfoGAN
-from cigan.domains import ASSETS, make_domain, shipped_model
+from cigan.domains import ASSETS, make_domain, shipped_domains, shipped_model
 from cigan.errors import CiganError
 from cigan.io import write_atomic, write_json
+from cigan.names import PROTOCOLS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark's per-split scoring
 from imagined import score_splits  # noqa: E402
 
 
 RESULTS = Path(__file__).parent / "results" / "shipped_models.json"
-MODELS = {d: shipped_model(d).name for d in ("tunnels", "door-key", "rescaled-door-key", "maze:serpentine",
-                                            "maze:four-rooms", "maze:spiral")}
+MODELS = {d: shipped_model(d).name for d in shipped_domains()}
 """The shipped checkpoints' folder names (under `Args.models`), by domain."""
 
 
 @dataclass
 class Args:
     domains: list[str] = field(default_factory=lambda: list(MODELS))
-    protocols: list[str] = field(default_factory=lambda: ["imagined", "data"])
+    protocols: list[str] = field(default_factory=lambda: list(PROTOCOLS))
     models: Path = ASSETS / "models"
     """Folder of the checkpoints (named as in MODELS)."""
     table_only: bool = False

@@ -312,3 +312,15 @@ def test_shipped_mazes_load_by_bare_name(get_domain, name):
     rng = np.random.default_rng(0)
     starts = maze.sample_starts(20, rng)
     assert maze.is_free(starts).all()
+
+
+def test_shipped_domains_are_the_shipped_checkpoints():
+    """One list of the shipped 2D models (assets/models/shipped.json), and each of its domains has its folder."""
+    from cigan.domains import ASSETS, shipped_domains, shipped_model
+
+    names = shipped_domains()
+    assert {"tunnels", "door-key", "rescaled-door-key"} <= set(names)
+    assert all((shipped_model(d) / "model.safetensors").is_file() or (shipped_model(d) / "config.json").is_file()
+               for d in names)
+    folders = {p.name for p in (ASSETS / "models").glob("*-cigan")} - {"rope-cigan"}  # the image model: its own
+    assert folders == {shipped_model(d).name for d in names}

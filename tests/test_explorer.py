@@ -12,6 +12,7 @@ import pytest
 
 from cigan.abstraction import Abstraction
 from cigan.errors import CiganError
+from cigan.names import PROTOCOLS
 from explorer import fitcache
 from explorer.colouring import WALL, cluster_raster, colour_points, palette
 from explorer.export import plan_document, plan_json
@@ -693,7 +694,7 @@ def test_the_protocol_dropdown_replans_both_maps_and_says_imagined(imagined_runs
         app.wait_ready(60)
         fc, view = connect_tab(app, timeout=30)
         p, s = view.panel, view.state
-        assert p.protocol.value == s.protocol == "imagined" and p.protocol.options == ("imagined", "data")  # default
+        assert p.protocol.value == s.protocol == "imagined" and p.protocol.options == PROTOCOLS  # default
         fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
         assert _wait_for(lambda: s.protocol == "data", 20)
         cx = view.layout.centres_x[0]

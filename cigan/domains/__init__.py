@@ -7,6 +7,7 @@ family of domains: "PREFIX:ARGUMENT" → function of the argument). Adding one i
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Callable
 
@@ -24,6 +25,13 @@ def shipped_model(domain_name: str) -> Path:
     """Where a domain's shipped Causal InfoGAN checkpoint lies, shipped or not: assets/models/NAME-cigan with
     the family's ':' as '-' (maze:spiral → maze-spiral-cigan)."""
     return ASSETS / "models" / f"{domain_name.replace(':', '-')}-cigan"
+
+
+def shipped_domains() -> tuple[str, ...]:
+    """The domains with a shipped Causal InfoGAN, as benchmarks/ship_models.py recorded them
+    (assets/models/shipped.json); () where nothing is shipped."""
+    record = ASSETS / "models" / "shipped.json"
+    return tuple(json.loads(record.read_text())) if record.is_file() else ()
 
 
 def _maze(argument: str) -> PlanarDomain:
@@ -67,4 +75,4 @@ def make_domain(name: str) -> PlanarDomain:
 
 
 __all__ = ["DOMAINS", "FAMILIES", "PAPER_DOMAINS", "KeyRegion", "PlanarDomain", "Verdict", "Wall", "make_domain",
-           "shipped_model"]
+           "shipped_model", "shipped_domains"]
