@@ -322,6 +322,14 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
         assert (tmp_path / "plans" / f).is_file(), f
     assert "missing run folder: gan_w4_s0" in (tmp_path / "plans" / "table.md").read_text()
+    rs = load_benchmark("rope_samples")
+    args = rs.Args(runs=tmp_path, models=("causal_w4_s0",), n=3, calib_pairs=8, calibration=tmp_path / "cal.json",
+                   out=tmp_path / "samples")
+    out = rs.main(args)
+    row = out["models"]["causal_w4_s0"]
+    assert row["n"] == 3 and 0 <= row["ends_match"] <= row["ends_within_one_poke"] <= 1
+    assert 0 <= row["samples_pass_gate"] <= 1 and (tmp_path / "samples" / "samples.json").is_file()
+    assert rs.main(args)["calibration"] == out["calibration"]  # the cached calibration is read back
     with pytest.raises(SystemExit, match="classifier"):
         rp.main(rp.Args(runs=tmp_path, classifier=tmp_path / "nothing", out=tmp_path / "p2"))
 
