@@ -51,10 +51,15 @@ class HallucinatedRopeGraph:
         self.abstraction, self.classifier = abstraction, classifier
         self.n_nodes, self.neighbours, self.min_score, self.seed = n_nodes, neighbours, min_score, seed
 
+    def _model(self):
+        model = getattr(self.abstraction, "model_", None)
+        if model is None:
+            raise CiganError("the rope model is not fitted: fit it or load it (RopeAbstraction.load) first")
+        return model
+
     @torch.no_grad()
     def _draw(self, s: torch.Tensor, z: torch.Tensor) -> np.ndarray:
-        model = self.abstraction._check_fitted()
-        G = model.generator
+        G = self._model().generator
         was = G.training
         G.eval()
         try:
@@ -67,7 +72,7 @@ class HallucinatedRopeGraph:
                     ) -> tuple[np.ndarray, dict]:
         """Plans (n, n_frames, 64, 64) for start / goal images (n, 64, 64), and what happened: per task whether a
         graph path was found (else the straight line stands in) and its hops; the graph's size and edges."""
-        model = self.abstraction._check_fitted()
+        model = self._model()
         n = len(start_frames)
         if len(goal_frames) != n:
             raise CiganError(f"{n} start images but {len(goal_frames)} goal images")
