@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/rope_plans.py --samples 400 --encoder search       # the paper's K and encoder
     .venv/bin/python benchmarks/rope_plans.py --runs /tmp/rt --n-tasks 4 --samples 4 --calib-pairs 30 --out /tmp/rp
     .venv/bin/python benchmarks/rope_plans.py --runs assets/models --models rope-cigan    # the shipped model
+    .venv/bin/python benchmarks/rope_plans.py --runs R --models M --hallucinated 3000 --no-check-controls \
+        --gate-frames 0 --no-replay            # a model's straight-line and imagined-graph plans, no controls
 
 For `--n-tasks` (the paper: 57) start/goal pairs of the HELD-OUT runs (`cigan.rope.check.tasks`: 5–9 hits apart and
 far apart as rope states), every model encodes the start and the goal (latent search, amortised or hybrid), plans by
