@@ -174,6 +174,19 @@ def load_data(args: Args, summary: dict):
     return data, held, notes
 
 
+def calibration_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
+    """The last `share` of the training runs (at least one): the runs that calibrate the check."""
+    return train_runs[-max(1, int(round(share * len(train_runs)))):]
+
+
+def calibrate_on_training(data, train_runs: np.ndarray, share: float, pairs: int, seed: int) -> check.Calibration:
+    """The check calibrated on `calibration_runs`, the other training runs as its reference: no frame of a task's
+    (held-out) run sets a threshold."""
+    runs = calibration_runs(train_runs, share)
+    return check.calibrate(data, runs=runs, reference=data.subset(np.setdiff1d(train_runs, runs)), n_pairs=pairs,
+                           seed=seed)
+
+
 # ---------------------------------------------------------------------------------------------- the reference
 def plan_replay(args: Args, clf: CausalClassifier, reference, starts: np.ndarray, goals: np.ndarray, T: int):
     """The no-learning reference's plans (n, T, 64, 64), its graph's numbers and its timing. A task without a path
@@ -424,9 +437,8 @@ def main(args: Args) -> dict:
     cal, gate = None, None
     if args.exact:
         t0 = time.perf_counter()
-        n_cal = max(1, int(round(args.calib_share * len(train_runs))))
-        calib_runs, calib_ref = train_runs[-n_cal:], data.subset(train_runs[:-n_cal])
-        cal = check.calibrate(data, runs=calib_runs, reference=calib_ref, n_pairs=args.calib_pairs, seed=args.seed)
+        calib_runs = calibration_runs(train_runs, args.calib_share)
+        cal = calibrate_on_training(data, train_runs, args.calib_share, args.calib_pairs, args.seed)
         t_cal = time.perf_counter() - t0
         area = rope_area(reference)
         print(f"calibrated on training runs {calib_runs[0]}-{calib_runs[-1]} in {t_cal:.0f} s: gate {cal.gate:.3f} RMS "

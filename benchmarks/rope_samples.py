@@ -30,7 +30,8 @@ import torch
 import tyro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark's loading and pre-gate
-from rope_plans import _summary, gate_lower_bound, load_data, rope_area  # noqa: E402
+from rope_plans import (_summary, calibrate_on_training, calibration_runs, gate_lower_bound, load_data,  # noqa: E402
+                        rope_area)
 
 from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
@@ -61,15 +62,14 @@ class Args:
 
 
 def calibration(args: Args, data, train_runs) -> check.Calibration:
-    n_cal = max(1, int(round(args.calib_share * len(train_runs))))
-    key = {"runs": [int(r) for r in train_runs[-n_cal:]], "pairs": args.calib_pairs, "seed": args.seed,
-           "frames": int(len(data))}
+    """rope_plans.py's calibration, read from `args.calibration` when it was made for the same runs and data."""
+    key = {"runs": [int(r) for r in calibration_runs(train_runs, args.calib_share)], "pairs": args.calib_pairs,
+           "seed": args.seed, "frames": int(len(data))}
     if args.calibration.is_file():
         saved = json.loads(args.calibration.read_text())
         if saved.get("key") == key:
             return check.Calibration(**saved["calibration"])
-    cal = check.calibrate(data, runs=train_runs[-n_cal:], reference=data.subset(train_runs[:-n_cal]),
-                          n_pairs=args.calib_pairs, seed=args.seed)
+    cal = calibrate_on_training(data, train_runs, args.calib_share, args.calib_pairs, args.seed)
     write_json(args.calibration, jsonable({"key": key, "calibration": cal.to_dict()}))
     return cal
 
@@ -86,10 +86,7 @@ def gate(frames: np.ndarray, reference, cal: check.Calibration, area: int, init:
     passes = np.zeros(n, bool)
     k = np.flatnonzero(ok)
     if len(k):
-        ref_nodes = reference.nodes.astype(np.float64)
-        nn = check.nearest_frames(reference.frames, frames[k], 1 + check.N_POLISH)
-        cands = [ref_nodes[nn[:, 0]]] + ([init[k]] if init is not None else [])
-        s, r, u = check.recover(frames[k], cands, cal.link, polish=[ref_nodes[nn[:, c]] for c in range(1, nn.shape[1])])
+        s, r, u = check.fit_frames(frames[k], reference, cal.link, [] if init is None else [init[k]])
         states[k], res[k], unexp[k] = s, r, u
         passes[k] = check.gate_passes(r, u, check.rope_area(s), cal)
     return passes, res, unexp, states

@@ -330,6 +330,8 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     assert row["n"] == 3 and 0 <= row["ends_match"] <= row["ends_within_one_poke"] <= 1
     assert 0 <= row["samples_pass_gate"] <= 1 and (tmp_path / "samples" / "samples.json").is_file()
     assert rs.main(args)["calibration"] == out["calibration"]  # the cached calibration is read back
+    with pytest.raises(SystemExit, match="nothing/checkpoint"):
+        rs.main(rs.Args(runs=tmp_path, models=("nothing",), out=tmp_path / "s2"))
     with pytest.raises(SystemExit, match="classifier"):
         rp.main(rp.Args(runs=tmp_path, classifier=tmp_path / "nothing", out=tmp_path / "p2"))
 

@@ -105,7 +105,6 @@ def gate_report(data, calibration, reference, n: int = 100, seed: int = 0, *, re
 
     rng = np.random.default_rng(seed)
     pool = data if real_runs is None else data.subset(real_runs)
-    ref_nodes = reference.nodes.astype(np.float64)
     p = pool.pairs(1)
     p = p[np.nan_to_num(pool.actions[p[:, 1], 3]) == 1] if pool.actions is not None else p
     p = p[rng.choice(len(p), min(n, len(p)), replace=False)]
@@ -129,8 +128,6 @@ def gate_report(data, calibration, reference, n: int = 100, seed: int = 0, *, re
 
     out = {"real": row("real", res_r, u_r, s_r)}
     for kind, (frames, true) in kinds.items():
-        nn = check.nearest_frames(reference.frames, frames, 1 + check.N_POLISH)
-        s, res, u = check.recover(frames, [ref_nodes[nn[:, 0]], true], calibration.link,
-                                  polish=[ref_nodes[nn[:, c]] for c in range(1, nn.shape[1])], **fit)
+        s, res, u = check.fit_frames(frames, reference, calibration.link, [true], **fit)
         out[kind] = row(kind, res, u, s)
     return out

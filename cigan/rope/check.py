@@ -422,6 +422,15 @@ def fit_tracked(data, pairs: np.ndarray, reference, link: float, **fit):
     return (s_i, r_i, u_i), (s_j, r_j, u_j)
 
 
+def fit_frames(frames: np.ndarray, reference, link: float, extra: list[np.ndarray] = (), **fit):
+    """Fit single frames with no plan to track: from their nearest `reference` frame's state (and each `extra`
+    state, (B, L, 2)), polished from the next nearest (`recover`). Returns (states, residuals, unexplained)."""
+    ref_nodes = reference.nodes.astype(np.float64)
+    nn = nearest_frames(reference.frames, frames, 1 + N_POLISH)
+    return recover(frames, [ref_nodes[nn[:, 0]], *extra], link, polish=[ref_nodes[nn[:, c]] for c in range(1, nn.shape[1])],
+                   **fit)
+
+
 def _link(data) -> float:
     if data.meta and "params" in data.meta:
         pr = data.meta["params"]
