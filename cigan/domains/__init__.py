@@ -11,9 +11,10 @@ import json
 from pathlib import Path
 from typing import Callable
 
-from cigan.domains.base import KeyRegion, PlanarDomain, Verdict, Wall
+from cigan.domains.base import KeyRegion, PlanarDomain, Wall
 from cigan.domains.doorkey import door_key
 from cigan.domains.maze import load_maze
+from cigan.domains.oracle import Verdict
 from cigan.domains.tunnels import tunnels
 from cigan.errors import CiganError
 from cigan.names import ASSETS_DIR

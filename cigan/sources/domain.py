@@ -28,7 +28,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from cigan.domains.base import PlanarDomain, Verdict
+from cigan.domains.base import PlanarDomain
+from cigan.domains.oracle import Verdict
 from cigan.errors import CiganError
 from cigan.sources import MINARI_PREFIX, Episodes, load_episodes, parse_dims
 
