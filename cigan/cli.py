@@ -21,7 +21,8 @@ import numpy as np
 import tyro
 
 from cigan.errors import CiganError, TrainingDiverged
-from cigan.model.config import MAX_SEED, ConfigError, TrainConfig
+from cigan.model.config import TrainConfig
+from cigan.model.config_check import MAX_SEED, ConfigError
 
 MAX_SEEDS = 1000
 MAX_WORKERS = 1024  # local Ray workers; a cluster is sized by --ray

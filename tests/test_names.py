@@ -13,7 +13,8 @@ import pytest
 from cigan import names
 from cigan.domains import PlanarDomain, make_domain
 from cigan.errors import CiganError
-from cigan.model.config import ConfigError, TrainConfig, field_kind
+from cigan.model.config import TrainConfig
+from cigan.model.config_check import ConfigError, field_kind
 
 
 def test_the_names_module_imports_nothing_heavy():
@@ -59,8 +60,9 @@ def test_train_config_fields_are_typed_with_the_literals():
     hints = typing.get_type_hints(TrainConfig)
     assert hints["latent"] is names.Latent and hints["variant"] is names.Variant
     assert hints["network"] is names.Network and hints["obs_scaling"] is names.ObsScaling
-    assert field_kind("latent") == ("str", names.LATENTS, False)
-    assert field_kind("temperature_final") == ("float", None, True) and field_kind("n_bits") == ("int", None, False)
+    assert field_kind(TrainConfig, "latent") == ("str", names.LATENTS, False)
+    assert field_kind(TrainConfig, "temperature_final") == ("float", None, True)
+    assert field_kind(TrainConfig, "n_bits") == ("int", None, False)
 
 
 @pytest.mark.parametrize("changes, message", [

@@ -1,59 +1,21 @@
 """Training configuration of Causal InfoGAN on the 2D domains (paper Appendix B.1, plus what it leaves open).
 
 Every field says where its default comes from: the paper, the released rope code, or our tunnels experiment
-(shared/notes/tunnels-experiment.md). A `TrainConfig` checks itself when it is made (`validate`): an impossible value
-raises `ConfigError` naming the field, what it expects and what it got.
+(shared/notes/tunnels-experiment.md). A `TrainConfig` checks itself when it is made (`validate`, by
+`cigan.model.config_check`): an impossible value raises `ConfigError` naming the field, what it expects and what it
+got.
 """
 
 from __future__ import annotations
 
-import math
-import typing
 from dataclasses import asdict, dataclass, fields
-from functools import cache
-
-import numpy as np
 
 from cigan.errors import CiganError
+from cigan.model.config_check import check
 from cigan.names import (IMAGE_GENERATORS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, ImageGenerator, Latent,
                          Network, ObsScaling, Variant)
 
-MAX_SEED = 2**31 - 1
-LIMITS: dict[str, tuple[int, int]] = {
-    "n_bits": (1, 12), "n_action_bits": (1, 8), "n_states": (1, 4096), "code_dim": (1, 64), "noise_dim": (1, 1024),
-    "hidden": (1, 2048), "transition_hidden": (1, 1024), "batch": (1, 65536), "iterations": (1, 10_000_000),
-    "num_threads": (1, 256), "log_every": (1, 10_000_000), "width": (1, 256), "coverage_samples": (1, 256),
-    "critic_iterations": (0, 1_000_000), "critic_features": (32, 128), "coverage_iterations": (0, 1_000_000),
-    "instance_noise_iterations": (1, 10_000_000), "seed": (0, MAX_SEED),
-}
-"""Inclusive bounds of the integer fields. The upper ones keep every tensor the model builds to a few hundred MB
-(2^12 binary states: a 4096 × 4096 joint in the IIC term; hidden 2048: ~4M weights per layer) and are far above
-anything the experiments used (n_bits 4, hidden 100, batch 128, 15000 iterations)."""
-
-__all__ = ["TrainConfig", "ConfigError", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS",
-           "LIMITS", "MAX_SEED", "field_kind"]
-
-
-class ConfigError(CiganError):
-    """A bad `TrainConfig` value; `flag_message` says the same naming the CLI's flags (--n-bits) for the fields."""
-
-    def __init__(self, message: str, flag_message: str | None = None) -> None:
-        super().__init__(message)
-        self.flag_message = message if flag_message is None else flag_message
-
-
-@cache
-def field_kind(name: str) -> tuple[str, tuple | None, bool]:
-    """(base kind, Literal choices or None, optional) of a TrainConfig field: kind is "bool", "int", "float" or
-    "str" (Literal fields are "str" with their choices)."""
-    hint = typing.get_type_hints(TrainConfig)[name]
-    args = typing.get_args(hint)
-    optional = type(None) in args
-    if optional:
-        hint = next(a for a in args if a is not type(None))
-    if typing.get_origin(hint) is typing.Literal:
-        return "str", typing.get_args(hint), optional
-    return hint.__name__, None, optional
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS"]
 
 
 @dataclass
@@ -190,63 +152,12 @@ class TrainConfig:
         self.validate()
 
     def validate(self, *, flags: bool = False) -> "TrainConfig":
-        """Check every field's type, choices (its `Literal`) and range (`LIMITS`); `ConfigError` naming the field,
-        expected vs got. Runs when the config is made, before any network is built, so an absurd size (hidden
-        100000) is refused before anything is allocated. `flags`: name the fields as the CLI's flags (--n-bits)."""
-        problem = self._problem(lambda f: f)
-        if problem is not None:
-            flag_problem = self._problem(lambda f: "--" + f.replace("_", "-"))
-            raise ConfigError(flag_problem if flags else problem, flag_problem)
+        """Check every field's type, choices (its `Literal`) and range (`config_check.LIMITS`); `ConfigError`
+        naming the field, expected vs got. Runs when the config is made, before any network is built, so an absurd
+        size (hidden 100000) is refused before anything is allocated. `flags`: name the fields as the CLI's flags
+        (--n-bits)."""
+        check(self, flags=flags)
         return self
-
-    def _problem(self, name) -> str | None:
-        """The first bad value, in words, with `name(field)` naming the fields; None if every field is good."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            base, choices, optional = field_kind(f.name)
-            if value is None and optional:
-                continue
-            if base == "bool":
-                ok = isinstance(value, (bool, np.bool_))
-            elif base == "int":
-                ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-            elif base == "float":
-                ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-            else:
-                ok = isinstance(value, str)
-            if not ok:
-                expected = {"bool": "true or false", "int": "an integer", "float": "a number", "str": "a string"}[base]
-                return (f"{name(f.name)} must be {expected}{' or null' if optional else ''}, got {value!r} "
-                        f"({type(value).__name__})")
-            if base == "float" and not math.isfinite(value):
-                return f"{name(f.name)} must be a finite number, got {value!r}"
-            if f.name in LIMITS:
-                lo, hi = LIMITS[f.name]
-                if not lo <= value <= hi:
-                    return f"{name(f.name)} must be from {lo:,} to {hi:,}, got {value!r}"
-        for f in fields(self):  # the `Literal` fields, after the types: a wrong type is named as such first
-            _, choices, optional = field_kind(f.name)
-            value = getattr(self, f.name)
-            if choices is not None and value not in choices and not (value is None and optional):
-                return f"{name(f.name)} must be one of {', '.join(choices)}, got {value!r}"
-        if self.min_log_var is not None and self.max_log_var is not None and self.min_log_var > self.max_log_var:
-            return f"{name('min_log_var')} {self.min_log_var} > {name('max_log_var')} {self.max_log_var}"
-        if self.latent == "onehot" and self.n_states < 2:
-            return f"{name('n_states')} must be ≥ 2, got {self.n_states}"
-        for f in ("lr_g", "lr_d", "temperature"):
-            if not getattr(self, f) > 0:
-                return f"{name(f)} must be > 0, got {getattr(self, f)}"
-        if self.temperature_final is not None and not self.temperature_final > 0:
-            return f"{name('temperature_final')} must be > 0, got {self.temperature_final}"
-        for f in ("mi_weight", "self_consistency_weight", "real_mi_weight", "cont_weight", "key_noise_std",
-                  "coverage_weight", "instance_noise"):
-            if getattr(self, f) < 0:
-                return f"{name(f)} must be ≥ 0, got {getattr(self, f)}"
-        if not 0.5 < self.real_label <= 1:
-            return f"{name('real_label')} must be in (0.5, 1], got {self.real_label}"
-        if not 0 <= self.beta1 < 1:
-            return f"{name('beta1')} must be in [0, 1), got {self.beta1}"
-        return None
 
     def temperature_at(self, iteration: int) -> float:
         """τ at `iteration` (geometric annealing when `temperature_final` is set)."""
