@@ -22,9 +22,16 @@ __all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
 class TrainConfig:
     """Hyper-parameters of one training run (`cigan.model.train.train`)."""
 
+    # -- the model: latent system, variant, networks, and their sizes (each size says which latent it is for)
     latent: Latent = "binary"
     """Latent planning system: "binary" (s ∈ {0,1}^n_bits with actions, §4.3.2; the paper's 2D choice),
     "onehot" (n_states one-hot states, §4.3.1) or "continuous" (s ∈ R^code_dim, §4.3.3)."""
+    variant: Variant = "causal"
+    """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
+    independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
+    network: Network = "mlp"
+    """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
+    Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
     n_bits: int = 4
     """Binary latent: number of state bits N (2^N abstract states). Appendix B.1: 4 (3–5 similar)."""
     n_action_bits: int = 3
@@ -39,6 +46,8 @@ class TrainConfig:
     """Width of the two hidden layers of G1, G2, D and Q. Appendix B.1: 100."""
     transition_hidden: int = 10
     """Width of the two hidden layers of the transition MLP. Appendix B.1: 10 (the continuous T uses it too)."""
+
+    # -- optimisation
     batch: int = 128
     """Minibatch size, for real and for generated pairs (the paper gives none; the experiment used 128)."""
     iterations: int = 8000
@@ -51,6 +60,8 @@ class TrainConfig:
     """Adam learning rate of D (3× the paper's 5e-4, as lr_g)."""
     beta1: float = 0.5
     """Adam β1 for both optimisers (0.5 as in the released rope code and DCGAN)."""
+
+    # -- the GAN's losses (both network families)
     mi_weight: float = 1.0
     """Weight of the mutual-information loss -E[log Q(s|o) + log Q(s'|o')]. Appendix B.1 weights the
     generator, posterior and transition-consistency losses equally: 1. Ignored (0) for variant "gan"."""
@@ -65,55 +76,69 @@ class TrainConfig:
     -I(s; s') of the symmetrised joint E_pairs[Q(s|o) Q(s'|o')ᵀ] over each minibatch (0: the paper, Q sees
     generated pairs only). Why: without it Q's states straddle the thin walls of the low-density tunnels
     (docs/decisions.md#training-defaults)."""
-    coverage_weight: float = 0.0
-    """Ours, off: weight of a mode-covering term (IMLE, Li & Malik 2018) during the GAN, each real pair pulling
-    the nearest of `coverage_samples` generated pairs; the coverage phase after the GAN replaced it
-    (`coverage_iterations`). On images (DCGAN networks, Causal InfoGAN and InfoGAN) the same term is a
-    reconstruction of each real pair's first frame by G at Q's mean code of it (`cigan.model.step`), which ties
-    G's range to the real ropes; the rope's measurements are in benchmarks/rope_samples.py's results."""
-    critic_iterations: int = 1500
-    """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
-    the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans
-    with it. 0: no critic (MLP networks only)."""
-    coverage_iterations: int = 400
-    """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone, so that its samples cover
-    each state's region; Q, T, D frozen), at most a 20th of `iterations`; run only with a critic. 0: none (models
-    saved before 2026-12-17)."""
-    critic_features: int = 128
-    """Random Fourier features of the critic's point field, 32 per frequency scale: 128 → scales (4, 16, 64,
-    128); 96 (critics saved before 2026-12-17) → the first three (`cigan.model.critic.CriticConfig`)."""
-    coverage_samples: int = 8
-    """Generated candidates per real pair for `coverage_weight`."""
-    coverage_trains_q: bool = False
-    """Ours, images only: the coverage term's gradient also reaches Q through its mean code of the real frame, so
-    that G and Q together are an autoencoder of the real frames (False: Q's code is a fixed target and the term
-    trains G alone, as on the 2D domains)."""
-    cont_weight: float = 0.1
-    """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
     temperature: float = 1.0
     """Relaxation temperature τ of the Gumbel-softmax / binary-concrete samples of s' at the start of training
     (not in the paper; the throwaway experiment used a fixed 0.5)."""
     temperature_final: float | None = 0.2
     """If set, τ is annealed geometrically from `temperature` to this value over the run (None: fixed τ;
     measured better than a fixed 0.5, docs/decisions.md#training-defaults)."""
-    key_noise_std: float = 0.1
-    """Door-key domains: std of Gaussian noise added to the key dimension of real observations during
-    training, as a fraction of the domain's key_scale. The paper: ≤ 0.2·key scale (more is more stable but
-    blurs boundaries). No effect on domains without a key."""
+    instance_noise: float = 0.0
+    """Std of Gaussian noise added to every input of D (real and generated alike), annealed linearly to 0 over
+    `instance_noise_iterations` (instance noise, Sønderby et al. 2017). 0: none (the paper)."""
+    instance_noise_iterations: int | None = None
+    """Iterations over which the instance noise falls to 0 (None: the whole run)."""
+    real_label: float = 1.0
+    """D's target for real pairs (one-sided label smoothing below 1; the paper: 1)."""
+    coverage_weight: float = 0.0
+    """Ours, off: weight of a mode-covering term (IMLE, Li & Malik 2018) during the GAN, each real pair pulling
+    the nearest of `coverage_samples` generated pairs; the coverage phase after the GAN replaced it
+    (`coverage_iterations`). On images (DCGAN networks, Causal InfoGAN and InfoGAN) the same term is a
+    reconstruction of each real pair's first frame by G at Q's mean code of it (`cigan.model.step`), which ties
+    G's range to the real ropes; the rope's measurements are in benchmarks/rope_samples.py's results."""
+    coverage_samples: int = 8
+    """Generated candidates per real pair for `coverage_weight`."""
+
+    # -- continuous latent only (latent="continuous")
+    cont_weight: float = 0.1
+    """Continuous latent: weight of L_cont = E‖Σ_θ(s)‖ (§4.3.3; the rope code used 0.1)."""
+    cont_squared: bool = False
+    """Continuous latent: L_cont as E Σ σ⁴ (the released rope code) instead of E ‖Σ_θ(s)‖₂ (the paper, §4.3.3)."""
+    min_log_var: float | None = None
+    """Continuous latent: lower bound of log σ²_θ(s) of the transition (None: unbounded). See ContinuousLatent:
+    a learned σ² drifts to wherever the losses balance, so the rope model bounds it deliberately."""
+    max_log_var: float | None = None
+    """Continuous latent: upper bound of log σ²_θ(s) (min == max fixes σ²). None: unbounded."""
+    posterior_log_var: float | None = None
+    """Continuous latent: fix log σ² of Q(s|o) (InfoGAN's fixed-std posterior) instead of Q's own
+    log-variance output (None, the released rope code). Off: it did not help on the rope
+    (docs/decisions.md#training-defaults)."""
+
+    # -- MLP networks only (network="mlp", the 2D domains); the critic and the coverage phase follow the GAN
     residual: bool = True
     """G2 predicts o' = o + 0.5·tanh(·) (ours; measured better, docs/decisions.md#training-defaults). False
     is the paper's plain G2."""
-    variant: Variant = "causal"
-    """"causal": Causal InfoGAN (s' ~ T(s'|s)); "infogan": a code without transitions (s' drawn from the prior,
-    independent of s; no T, no self-consistency); "gan": no mutual-information term either."""
     obs_scaling: ObsScaling = "range"
     """Ours (MLP networks): how observations are scaled before G, D and Q see them (stored in the checkpoint).
     "range": each dimension divided by its data range over the largest range (no shift), so door-key's and
     rescaled door-key's keys look the same to the networks; "std": (o - mean) / std; "none": the paper's raw
     input (docs/decisions.md#training-defaults)."""
-    network: Network = "mlp"
-    """"mlp": the Appendix B.1 networks for low-dimensional observations (the 2D domains); "dcgan": the
-    Appendix B.2 convolutional networks for 64×64 grayscale images (the rope domain, `cigan.model.dcgan`)."""
+    key_noise_std: float = 0.1
+    """Door-key domains: std of Gaussian noise added to the key dimension of real observations during
+    training, as a fraction of the domain's key_scale. The paper: ≤ 0.2·key scale (more is more stable but
+    blurs boundaries). No effect on domains without a key."""
+    critic_iterations: int = 1500
+    """Training steps of the reachability critic (`cigan.model.critic`), trained on the walks' one-step moves after
+    the GAN, for at most `iterations` steps (a short test run gets a short critic); the imagined protocol plans
+    with it. 0: no critic (MLP networks only)."""
+    critic_features: int = 128
+    """Random Fourier features of the critic's point field, 32 per frequency scale: 128 → scales (4, 16, 64,
+    128); 96 (critics saved before 2026-12-17) → the first three (`cigan.model.critic.CriticConfig`)."""
+    coverage_iterations: int = 400
+    """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone, so that its samples cover
+    each state's region; Q, T, D frozen), at most a 20th of `iterations`; run only with a critic. 0: none (models
+    saved before 2026-12-17)."""
+
+    # -- DCGAN networks only (network="dcgan", 64×64 images)
     width: int = 16
     """DCGAN networks: channels of the first (discriminator) / last (generator) conv layer; the others are 2×, 4×,
     8× that. The paper and the released code use 64 (a GPU); 16 trains on 2 CPU cores (≈0.3 s per iteration in
@@ -123,24 +148,12 @@ class TrainConfig:
     g(z, s')), so a pair of close codes is a near copy by construction; "two-channel": the released code's
     G(z, s, s') → a 2-channel image (o, o'), which D beat at once on the CPU rope model
     (docs/decisions.md#training-defaults). The image baselines are single-frame models, as in the paper."""
-    min_log_var: float | None = None
-    """Continuous latent: lower bound of log σ²_θ(s) of the transition (None: unbounded). See ContinuousLatent:
-    a learned σ² drifts to wherever the losses balance, so the rope model bounds it deliberately."""
-    max_log_var: float | None = None
-    """Continuous latent: upper bound of log σ²_θ(s) (min == max fixes σ²). None: unbounded."""
-    instance_noise: float = 0.0
-    """Std of Gaussian noise added to every input of D (real and generated alike), annealed linearly to 0 over
-    `instance_noise_iterations` (instance noise, Sønderby et al. 2017). 0: none (the paper)."""
-    instance_noise_iterations: int | None = None
-    """Iterations over which the instance noise falls to 0 (None: the whole run)."""
-    real_label: float = 1.0
-    """D's target for real pairs (one-sided label smoothing below 1; the paper: 1)."""
-    posterior_log_var: float | None = None
-    """Continuous latent: fix log σ² of Q(s|o) (InfoGAN's fixed-std posterior) instead of Q's own
-    log-variance output (None, the released rope code). Off: it did not help on the rope
-    (docs/decisions.md#training-defaults)."""
-    cont_squared: bool = False
-    """Continuous latent: L_cont as E Σ σ⁴ (the released rope code) instead of E ‖Σ_θ(s)‖₂ (the paper, §4.3.3)."""
+    coverage_trains_q: bool = False
+    """Ours, images only: the coverage term's gradient also reaches Q through its mean code of the real frame, so
+    that G and Q together are an autoencoder of the real frames (False: Q's code is a fixed target and the term
+    trains G alone, as on the 2D domains)."""
+
+    # -- the run
     seed: int = 0
     """Seeds torch (network initialisation) and the training torch.Generator (batches, noise)."""
     num_threads: int = 1
