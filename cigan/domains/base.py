@@ -182,6 +182,7 @@ class PlanarDomain:
     # ------------------------------------------------------------------ ground truth and oracle (cigan.domains.oracle)
     @cached_property
     def oracle(self) -> Oracle:
+        """This domain's ground truth and plan checks (its visibility graphs are built on first use and kept)."""
         return Oracle(self)
 
     def shortest_length(self, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
