@@ -26,6 +26,7 @@ import numpy as np
 import tyro
 
 from cigan.evaluation import evaluation_set
+from cigan.protocols import check_protocol
 from explorer import fitcache
 from explorer.app import Explorer
 from explorer.testing import click_message, connect_tab
@@ -43,6 +44,8 @@ class Args:
     """Start from an empty fit cache (first launch on a fresh machine)."""
     runs: Path | None = None
     """A folder of Causal InfoGAN checkpoints (then Causal InfoGAN is the left method where one matches)."""
+    protocol: str | None = None
+    """Planning protocol of the tab ("imagined", the explorer's default, or "data"); None keeps the default."""
     out: Path | None = None
     """Write the results as JSON here."""
 
@@ -62,6 +65,13 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
     ready_s = app.wait_ready(600)
     try:
         fc, view = connect_tab(app)
+        protocol = view.state.protocol if args.protocol is None else check_protocol(args.protocol)
+        for m in app.methods:  # the planners first (a saved graph loads in seconds), as a tab's first click waits
+            app.registry.planner(domain, m, app.registry.get(domain, m), protocol).result(600)
+        if protocol != view.state.protocol:  # as the panel's protocol dropdown does
+            with view.state.lock:
+                view.state.protocol = protocol
+                view.refresh("protocol")
         dev = evaluation_set(app.registry.domain(domain), "dev")
         times, headlines = [], []
         for s, g in zip(dev.starts[:args.clicks], dev.goals[:args.clicks]):
@@ -76,7 +86,8 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
     finally:
         app.stop()
     t = np.array(times)
-    return {"domain": domain, "methods": app.methods, "ready_s": ready_s, "launch_s": time.perf_counter() - t0,
+    return {"domain": domain, "methods": app.methods, "protocol": protocol, "ready_s": ready_s,
+            "launch_s": time.perf_counter() - t0,
             "cold_cache": args.cold, "clicks": len(t), "goal_ms_median": float(np.median(t)),
             "goal_ms_p90": float(np.percentile(t, 90)), "goal_ms_p95": float(np.percentile(t, 95)),
             "goal_ms_max": float(t.max()),
@@ -120,7 +131,8 @@ def main(args: Args) -> None:
             cache_kind = "cold" if args.cold else "warm"
             print(f"{domain:>18}: ready {r['ready_s']:.2f} s{proc} ({cache_kind} cache); goal click → "
                   f"both plans drawn: median {r['goal_ms_median']:.1f} ms, p90 {r['goal_ms_p90']:.1f} ms, "
-                  f"max {r['goal_ms_max']:.1f} ms over {r['clicks']} clicks; {r['methods']}", flush=True)
+                  f"max {r['goal_ms_max']:.1f} ms over {r['clicks']} clicks; {r['methods']}, {r['protocol']} "
+                  "protocol", flush=True)
     if args.out is not None:
         args.out.write_text(json.dumps(results, indent=1) + "\n")
 

@@ -37,7 +37,8 @@ class Args:
     """Write the results as JSON here."""
 
 
-def main(args: Args) -> None:
+def measure(args: Args) -> dict:
+    """Load the model, calibrate the exact check, then time `args.pairs` plans and their checks."""
     t0 = time.perf_counter()
     world = load_world(args.checkpoint)
     load_s = time.perf_counter() - t0
@@ -59,9 +60,14 @@ def main(args: Args) -> None:
               "plan_ms_median": float(np.median(p)), "plan_ms_p95": float(np.percentile(p, 95)),
               "judge_ms_median": float(np.median(q)), "judge_ms_p95": float(np.percentile(q, 95)),
               "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
-    print(f"rope: loaded in {load_s:.1f} s; plan median {result['plan_ms_median']:.0f} ms, p95 "
+    return result
+
+
+def main(args: Args) -> None:
+    result = measure(args)
+    print(f"rope: plan median {result['plan_ms_median']:.0f} ms, p95 "
           f"{result['plan_ms_p95']:.0f} ms; exact check median {result['judge_ms_median']:.0f} ms, p95 "
-          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs")
+          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs (loaded in {result['load_s']:.1f} s)")
     if args.out is not None:
         write_atomic(args.out, (json.dumps(result, indent=1) + "\n").encode())
 

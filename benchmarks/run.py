@@ -10,10 +10,17 @@ Measured, in one process, in this order:
     of the same 5 seeds as one batched ensemble (`cigan.model.ensemble`, bit for bit the same models). Each is
     timed `--rounds` times, interleaved, and the best round kept, since the machine may be shared; the claims are
     the ratios between them, measured in the same run.
+  * per domain, one seed of the Table-1 recipe (the default TrainConfig): the GAN phase's iterations per second over
+    `--iterations` iterations and the post-GAN phases (coverage fine-tune, reachability critic) timed in full; the
+    time of one seed of the recipe projected from them (a seed that needs restarts takes that again per restart);
+  * image (rope) training: seconds per iteration of `train_rope` with the default `rope_config` (w = 16, batch 64)
+    on generated rope data;
   * with `--table1`: Table 1's 5 seeds of Causal InfoGAN on tunnels at the full 8,000 iterations as one ensemble,
     the GAN phase and the post-GAN phases (coverage, critic) timed separately.
-  * click to plan: the explorer's default planners on every shipped 2D domain (`explorer_latency.measure`: the
-    server time of a goal click, both plans computed, judged and drawn), p50 and p95;
+  * click to plan: the explorer's planners under each protocol it offers (the default "imagined" and "data") on
+    every shipped 2D domain (`explorer_latency.measure`: the server time of a goal click, both plans computed,
+    judged and drawn), p50 and p95; and the rope model's click (`rope_latency.measure`: the generated plan, and
+    the exact check shown after it);
   * explorer launch to ready to click (`explorer_launch.launch_once`, the README's command, an empty fit cache);
   * data generation: training transitions per second of `Dataset.generate` per domain;
   * peak memory: the largest resident set of this process (training, the explorers of the click measure).
@@ -60,6 +67,10 @@ class Args:
     """Goal clicks per domain."""
     launches: int = 3
     """Explorer launches (the median is kept)."""
+    rope_iterations: int = 20
+    """Rope training iterations timed (after 2 untimed ones)."""
+    rope_pairs: int = 12
+    """Start/goal pairs of the rope click."""
     table1: bool = False
     """Also train Table 1's 5 seeds on tunnels at the full default iterations as one ensemble (minutes)."""
     out: Path = RESULTS
@@ -117,6 +128,59 @@ def training(args: Args) -> dict:
             "seeds_per_hour_at_8000": 3600 * its["ensemble_5"] / TrainConfig().iterations}
 
 
+def per_domain_training(args: Args, domains: list[str]) -> list[dict]:
+    """One seed of the Table-1 recipe per domain, projected from timed parts: the GAN phase's rate over
+    `args.iterations` iterations, and each post-GAN phase (G's coverage fine-tune, the reachability critic) over
+    `args.iterations` of its own iterations (each phase's cost per iteration does not depend on its length)."""
+    from cigan.model.train import attach_imagination
+
+    default, n = TrainConfig(), args.iterations
+    out = []
+    for name in domains:
+        domain = make_domain(name)
+        data = Dataset.generate(domain, 0)
+        cfg = TrainConfig(seed=0, iterations=n, critic_iterations=0, coverage_iterations=0, log_every=n)
+        t0 = time.perf_counter()
+        model = train(domain, data, cfg, progress=False)
+        gan_rate = n / (time.perf_counter() - t0)
+        # each phase timed with the other at one iteration
+        coverage_rate = n / _timed(lambda: attach_imagination(model, data, coverage_iterations=n, critic_iterations=1))
+        critic_rate = n / _timed(lambda: attach_imagination(model, data, coverage_iterations=1, critic_iterations=n))
+        post = default.coverage_iterations / coverage_rate + default.critic_iterations / critic_rate
+        out.append({"domain": name, "gan_iterations_per_s": gan_rate, "coverage_iterations_per_s": coverage_rate,
+                    "critic_iterations_per_s": critic_rate, "post_gan_projected_s": post,
+                    "one_seed_projected_s": default.iterations / gan_rate + post})
+        print(f"  train {name}: GAN {gan_rate:.1f} it/s, coverage {coverage_rate:.1f} it/s, critic "
+              f"{critic_rate:.1f} it/s", flush=True)
+    return out
+
+
+def rope_training(args: Args) -> dict:
+    """Seconds per iteration of the rope image model's training (the default preset, one thread): two runs of
+    2 and 2 + `rope_iterations` iterations, logging once each, so the difference is iterations only (no set-up,
+    no logging)."""
+    from cigan.rope.dataset import generate
+    from cigan.rope.model import rope_config, train_rope
+
+    data = generate(20, pokes_per_run=30, seed=0)
+    short, n = 2, args.rope_iterations
+
+    def run(iterations: int) -> float:
+        cfg = rope_config(iterations=iterations, log_every=iterations)
+        return _timed(lambda: train_rope(data, cfg, progress=False))
+
+    per_it = (run(short + n) - run(short)) / n
+    cfg = rope_config()
+    return {"config": {"width": cfg.width, "batch": cfg.batch, "variant": cfg.variant}, "iterations": n,
+            "s_per_iteration": per_it}
+
+
+def rope_click(args: Args) -> dict:
+    import rope_latency
+
+    return rope_latency.measure(rope_latency.Args(pairs=args.rope_pairs))
+
+
 def table1_seeds() -> dict:
     """Table 1's 5 seeds of Causal InfoGAN on tunnels, default config, as one ensemble: GAN phase, then the
     post-GAN phases of each seed (`attach_imagination`)."""
@@ -134,19 +198,23 @@ def table1_seeds() -> dict:
 
 
 def clicks(args: Args, domains: list[str]) -> list[dict]:
+    from cigan.names import PROTOCOLS
     from explorer import fitcache
     from explorer.app import Explorer
     import explorer_latency
 
     out = []
     for domain in domains:
-        la = explorer_latency.Args(domains=[domain], clicks=args.clicks)
         first = Explorer(domain, port=0, cache_dir=fitcache.DEFAULT_DIR)  # fills the fit cache: a second launch
         first.wait_ready(600)
         first.stop()
-        r = explorer_latency.measure(domain, la, fitcache.DEFAULT_DIR)
-        out.append({k: r[k] for k in ("domain", "methods", "clicks", "goal_ms_median", "goal_ms_p95", "goal_ms_max")})
-        print(f"  click {domain}: p50 {r['goal_ms_median']:.1f} ms, p95 {r['goal_ms_p95']:.1f} ms", flush=True)
+        for protocol in PROTOCOLS:
+            la = explorer_latency.Args(domains=[domain], clicks=args.clicks, protocol=protocol)
+            r = explorer_latency.measure(domain, la, fitcache.DEFAULT_DIR)
+            out.append({k: r[k] for k in ("domain", "methods", "protocol", "clicks", "goal_ms_median", "goal_ms_p95",
+                                          "goal_ms_max")})
+            print(f"  click {domain} ({protocol}): p50 {r['goal_ms_median']:.1f} ms, p95 {r['goal_ms_p95']:.1f} ms",
+                  flush=True)
     return out
 
 
@@ -197,13 +265,28 @@ def markdown(r: dict) -> str:
              f"| Table 1's 5 seeds × {TrainConfig().iterations:,} iterations, GAN phase, at the ensemble's measured rate "
              f"(projected, not timed) | {5 * TrainConfig().iterations / its['ensemble_5']:.0f} s (serially "
              f"{5 * TrainConfig().iterations / its['serial_5']:.0f} s) |"]
+    for d in r.get("per_domain", []):
+        lines.append(f"| one seed of the Table-1 recipe, {d['domain']} (GAN {TrainConfig().iterations:,} it, coverage "
+                     f"{TrainConfig().coverage_iterations}, critic {TrainConfig().critic_iterations:,}), projected from "
+                     f"their rates | GAN {d['gan_iterations_per_s']:.1f} it/s, post-GAN {d['post_gan_projected_s']:.0f} s; "
+                     f"**{d['one_seed_projected_s']:.0f} s** a run (a seed using all 3 restarts: 3 runs) |")
+    if "rope_training" in r:
+        x = r["rope_training"]
+        lines.append(f"| rope (image) training, w = {x['config']['width']}, batch {x['config']['batch']} | "
+                     f"{x['s_per_iteration']:.2f} s/iteration ({1 / x['s_per_iteration']:.1f} it/s) |")
     if "table1" in r:
         x = r["table1"]
         lines.append(f"| Table 1's 5 seeds on tunnels, {x['iterations']:,} iterations, one ensemble | GAN phase "
                      f"{x['gan_phase_s']:.0f} s; coverage + critic phases {x['post_gan_s']:.0f} s |")
     for c in r["clicks"]:
-        lines.append(f"| click to plan, {c['domain']} ({' / '.join(c['methods'])}), {c['clicks']} clicks | p50 "
-                     f"{c['goal_ms_median']:.1f} ms, p95 {c['goal_ms_p95']:.1f} ms |")
+        protocol = f", {c['protocol']} protocol" if "protocol" in c else ""
+        lines.append(f"| click to plan, {c['domain']} ({' / '.join(c['methods'])}{protocol}), {c['clicks']} clicks | "
+                     f"p50 {c['goal_ms_median']:.1f} ms, p95 {c['goal_ms_p95']:.1f} ms |")
+    if "rope_click" in r:
+        x = r["rope_click"]
+        lines.append(f"| click to plan, rope (shipped model), {x['pairs']} pairs | generated plan p50 "
+                     f"{x['plan_ms_median']:.0f} ms, p95 {x['plan_ms_p95']:.0f} ms; its exact check p50 "
+                     f"{x['judge_ms_median']:.0f} ms, p95 {x['judge_ms_p95']:.0f} ms |")
     lines.append(f"| explorer launch to ready to click (tunnels, empty fit cache, median of {r['launch']['launches']}) | "
                  f"{r['launch']['ready_to_click_s_median']:.2f} s |")
     for d in r["data"]:
@@ -222,12 +305,17 @@ def main(args: Args) -> dict:
         return {}
     if args.quick:
         args.iterations, args.rounds, args.clicks, args.launches = 60, 1, 10, 1
+        args.rope_iterations, args.rope_pairs = 3, 2
     from explorer.registry import shipped_domains
 
     domains = ["tunnels", "maze:serpentine"] if args.quick else shipped_domains()
     r = {"quick": args.quick, "machine": machine()}
     print("training ...", flush=True)
     r["training"] = training(args)
+    print("one seed per domain ...", flush=True)
+    r["per_domain"] = per_domain_training(args, domains)
+    print("rope training ...", flush=True)
+    r["rope_training"] = rope_training(args)
     if args.table1:
         print("Table 1's 5 seeds ...", flush=True)
         r["table1"] = table1_seeds()
@@ -235,6 +323,8 @@ def main(args: Args) -> dict:
     r["data"] = data_rate(domains)
     print("click to plan ...", flush=True)
     r["clicks"] = clicks(args, domains)
+    print("rope click ...", flush=True)
+    r["rope_click"] = rope_click(args)
     print("launch ...", flush=True)
     r["launch"] = launch(args)
     # ru_maxrss is in kB on Linux. Only this process: a launched explorer forks from it, so the children's
