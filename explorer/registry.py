@@ -1,95 +1,42 @@
-"""Which methods the explorer can show for a domain, and the fitted models behind them, loaded lazily.
+"""The fitted models behind the explorer's methods, loaded or fitted lazily in the background and shared by every
+browser tab, with the domain data they are fitted on; the one object the tabs ask for domains, methods, models and
+planners.
 
-Method ids:
+What is offered and what it is called: `explorer.catalogue.Catalogue` (domains, checkpoints, methods, labels).
+How each method's model is made (`request`):
   * "kmeans", "temporal-kmeans", "spectral": the clustering baselines, fitted on the domain's seed-0 data with
     the number of clusters chosen on dev (from `benchmarks/results`, else 64), cached on disk (see
     `explorer.fitcache`) so that a second launch is instant — or read from `assets/baselines` when shipped;
   * "replay-graph": the no-learning reference (`cigan.baselines.ReplayGraph`: Dijkstra over every training
     observation), data protocol only; it has no abstract states, so the views draw no cluster map, transition
     graph or latent nodes for it (`explorer.derived.ModelViews.abstract`);
-  * "cigan:PATH": a Causal InfoGAN checkpoint folder (any folder holding `config.json` + `model.safetensors`)
-    found under `assets/` or the user's `--runs` folder, loaded with `CausalInfoGAN.load`
+  * "cigan:PATH": a Causal InfoGAN checkpoint found by the catalogue, loaded with `CausalInfoGAN.load`
     (`cigan.model.checkpoint`) in the data protocol (the views draw its Q-label graph).
-Models are shared by every browser tab; per-tab ε gives a shallow copy with its own planning graph, so no tab
-changes another's model.
+The models the tabs plan with (per-tab ε, decoder and best-of-K; each method's planner under a planning protocol)
+are derived from these by `explorer.planners.PlannerCache`, so no tab changes another's model.
 
-Planning protocols (`cigan.protocols`, the panel's "Planning protocol"): `planner(domain, method, model, protocol)`
-is the model each method plans with under a protocol, as `cigan.evaluation.methods.method_options` defines them —
-Causal InfoGAN `with_params(protocol=...)` ("imagined": through the observations G hallucinates, hops accepted by
-its critic; the graph is built in the background, a few seconds), the clustering baselines by their decoder
-("imagined": centroids, "data": routes through their labels of the training walks), the replay graph in "data"
-only. A planner that cannot exist (no critic, the replay graph imagined) is a failed future with a sentence for
-the panel.
-
-Domains and methods are looked up by name among those the registry offers (`domain_names`: the shipped ones and
-those given on the command line; `methods(domain)`): a name a client sends is never parsed as a path, so a tab
-can only open what the server itself listed (see explorer.security).
+A domain or method the catalogue does not offer is refused unopened (see explorer.security).
 """
 
 from __future__ import annotations
 
-import json
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from cigan.abstraction import Abstraction
 from cigan.data import Dataset
-from cigan.domains import ASSETS, PAPER_DOMAINS, PlanarDomain, make_domain
+from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
-from cigan.names import BASELINES, CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, METHODS, SAMPLING_DECODERS
-from cigan.protocols import check_protocol
+from cigan.names import BASELINES, DATA_REFERENCES
 from explorer import fitcache
-from explorer.scores import REPO, Score, load_scores
+from explorer.catalogue import ASSETS, CIGAN_PREFIX, Catalogue, Checkpoint, discover_checkpoints, shipped_domains
+from explorer.planners import PlannerCache
+from explorer.scores import Score
 
 __all__ = ["ASSETS", "CIGAN_PREFIX", "Checkpoint", "ModelRegistry", "discover_checkpoints", "shipped_domains"]
-
-NO_CRITIC = ("this checkpoint has no critic: retrain it with one (critic_iterations > 0, the default — e.g. "
-             "**Train Causal InfoGAN** below) to plan in the imagined protocol, or switch the protocol to data")
-"""The panel's note for a Causal InfoGAN without a reachability critic under the imagined protocol."""
-REPLAY_DATA_ONLY = ("the replay graph plans over the training observations themselves, so it exists only in the "
-                    "data protocol: switch the protocol to data")
-DEFAULT_CLUSTERS = 64
-CIGAN_PREFIX = "cigan:"
-
-
-def shipped_domains() -> list[str]:
-    """The paper's domains and every maze shipped in assets/mazes."""
-    mazes = sorted(p.stem for p in (ASSETS / "mazes").glob("*.txt"))
-    return [*PAPER_DOMAINS, *(f"maze:{m}" for m in mazes)]
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    path: Path
-    domain: str
-    """The domain named in its config.json."""
-    label: str
-
-
-def discover_checkpoints(roots: list[Path]) -> list[Checkpoint]:
-    """Every folder under `roots` holding config.json + model.safetensors (unreadable configs are skipped)."""
-    found: dict[Path, Checkpoint] = {}
-    for root in roots:
-        if not root.is_dir():
-            continue
-        for cfg in sorted(root.rglob("config.json")):
-            folder = cfg.parent.resolve()
-            if folder in found or not (folder / "model.safetensors").is_file():
-                continue
-            try:
-                domain = str(json.loads(cfg.read_text())["domain"])
-            except (OSError, ValueError, KeyError, TypeError):
-                continue
-            try:
-                label = str(folder.relative_to(REPO))
-            except ValueError:
-                label = str(folder)
-            found[folder] = Checkpoint(folder, domain, label)
-    return list(found.values())
 
 
 class ModelRegistry:
@@ -98,38 +45,70 @@ class ModelRegistry:
     def __init__(self, *, runs: Path | None = None, n_clusters: int | None = None, seed: int = 0,
                  cache_dir: Path | None = fitcache.DEFAULT_DIR, extra_domains: list[str] | None = None) -> None:
         self.runs = runs
-        self.n_clusters = n_clusters
         self.seed = seed
         self.cache_dir = cache_dir
-        self.scores: dict[tuple[str, str], Score] = load_scores()
-        self.checkpoints = discover_checkpoints([ASSETS] + ([runs] if runs is not None else []))
-        self.domain_names = shipped_domains() + [d for d in (extra_domains or []) if d not in shipped_domains()]
+        self.catalogue = Catalogue(runs=runs, n_clusters=n_clusters, extra_domains=extra_domains)
+        """What is offered (domains, checkpoints, methods) and what the panel calls it."""
+        self.domain_names = self.catalogue.domain_names
         self._lock = threading.Lock()
-        self._domains: dict[str, PlanarDomain] = {}
         self._data: dict[str, Dataset] = {}
         self._data_locks: dict[str, threading.Lock] = {}
         self._samples: dict[str, np.ndarray] = {}
         self._models: dict[tuple[str, str], Future] = {}
-        self._eps: dict[tuple, tuple[Abstraction, Abstraction]] = {}
-        """Derived models (per-tab ε, decoder, best-of-K): key → (the model it was made from, the variant)."""
-        self._planners: dict[tuple, tuple[Abstraction, Future]] = {}
-        """(domain, method, protocol) → (the model it was made from, the future of its planner)."""
-        self.imagined_options: dict = {}
-        """ImaginedConfig fields for the imagined protocol's hallucinated graph (e.g. {"n_nodes": 600} in tests);
-        empty: the library's own (`CausalInfoGAN.hallucinated`)."""
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="explorer-fit")
+        self.planners = PlannerCache(self._pool, self.dataset)
+        """The models the tabs plan with, derived from the fitted ones."""
 
-    # ------------------------------------------------------------------ domains and methods
+    # ------------------------------------------------------------------ what is offered (`Catalogue`)
     def domain(self, name: str) -> PlanarDomain:
-        """One of the offered domains (`domain_names`), made once; any other name is refused unopened."""
-        if name not in self.domain_names:
-            raise CiganError(f"domain {str(name)[:200]!r} is not offered by this explorer; expected one of "
-                             f"{', '.join(self.domain_names)}")
-        with self._lock:
-            if name not in self._domains:
-                self._domains[name] = make_domain(name)
-            return self._domains[name]
+        """One of the offered domains, made once; any other name is refused unopened (`Catalogue.domain`)."""
+        return self.catalogue.domain(name)
 
+    def methods(self, domain_name: str) -> list[str]:
+        return self.catalogue.methods(domain_name)
+
+    def default_pair(self, domain_name: str) -> tuple[str, str]:
+        return self.catalogue.default_pair(domain_name)
+
+    def label(self, method: str, domain_name: str | None = None) -> str:
+        return self.catalogue.label(method, domain_name)
+
+    def clusters(self, domain_name: str, method: str) -> int:
+        return self.catalogue.clusters(domain_name, method)
+
+    def score(self, domain_name: str, method: str) -> Score | None:
+        return self.catalogue.score(domain_name, method)
+
+    def add_checkpoint(self, folder: Path, domain_name: str) -> str:
+        return self.catalogue.add_checkpoint(folder, domain_name)
+
+    # ------------------------------------------------------------------ what the tabs plan with (`PlannerCache`)
+    def with_epsilon(self, model: Abstraction, domain_name: str, method: str, epsilon: float) -> Abstraction:
+        """`model` planning with edges P > epsilon (`PlannerCache.with_epsilon`)."""
+        return self.planners.with_epsilon(model, domain_name, method, epsilon)
+
+    def with_planning(self, model: Abstraction, domain_name: str, method: str, *, epsilon: float | None = None,
+                      decoder: str | None = None, n_samples: int | None = None) -> Abstraction:
+        """`model` with a tab's planning options (`PlannerCache.with_planning`)."""
+        return self.planners.with_planning(model, domain_name, method, epsilon=epsilon, decoder=decoder,
+                                           n_samples=n_samples)
+
+    def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, *, start: bool = True
+                ) -> Future | None:
+        """Future of `method`'s planner under `protocol`, made from its fitted `model` (the one `request` gives;
+        `PlannerCache.planner`)."""
+        return self.planners.planner(domain_name, method, model, protocol, start=start)
+
+    @property
+    def imagined_options(self) -> dict:
+        """ImaginedConfig fields for the imagined protocol's hallucinated graph (`PlannerCache.imagined_options`)."""
+        return self.planners.imagined_options
+
+    @imagined_options.setter
+    def imagined_options(self, options: dict) -> None:
+        self.planners.imagined_options = options
+
+    # ------------------------------------------------------------------ data and models
     def warm(self, domain_name: str) -> Future:
         """Build the domain's oracle caches (horizon R, visibility graphs) in the background, so that the first
         goal click is as fast as the others."""
@@ -142,46 +121,6 @@ class ModelRegistry:
             d.shortest_length(p[:1], p[1:])
         return self._pool.submit(run)
 
-    def add_checkpoint(self, folder: Path, domain_name: str) -> str:
-        """Register a checkpoint saved while the explorer runs (panel training); returns its method id."""
-        folder = Path(folder).resolve()
-        try:
-            label = str(folder.relative_to(REPO))
-        except ValueError:
-            label = str(folder)
-        with self._lock:
-            if all(c.path != folder for c in self.checkpoints):
-                self.checkpoints.append(Checkpoint(folder, domain_name, label))
-        return CIGAN_PREFIX + label
-
-    def methods(self, domain_name: str) -> list[str]:
-        """Causal InfoGAN checkpoints of this domain first, then the baselines, then the replay graph."""
-        return ([CIGAN_PREFIX + c.label for c in self.checkpoints if c.domain == domain_name] + list(BASELINES)
-                + list(DATA_REFERENCES))
-
-    def default_pair(self, domain_name: str) -> tuple[str, str]:
-        """(left, right): Causal InfoGAN beside K-means when a checkpoint exists, else K-means beside temporal
-        K-means."""
-        m = self.methods(domain_name)
-        return (m[0], "kmeans") if m[0].startswith(CIGAN_PREFIX) else ("kmeans", "temporal-kmeans")
-
-    def label(self, method: str, domain_name: str | None = None) -> str:
-        if method.startswith(CIGAN_PREFIX):
-            return f"Causal InfoGAN ({Path(method[len(CIGAN_PREFIX):]).name})"
-        k = self.clusters(domain_name, method) if domain_name and method in BASELINES else None
-        label = METHODS[method].label if method in METHODS else method
-        return label + ("" if k is None else f" (k={k})")
-
-    def clusters(self, domain_name: str, method: str) -> int:
-        if self.n_clusters is not None:
-            return self.n_clusters
-        s = self.scores.get((domain_name, method))
-        return int(s.selected.get("n_clusters", DEFAULT_CLUSTERS)) if s else DEFAULT_CLUSTERS
-
-    def score(self, domain_name: str, method: str) -> Score | None:
-        return self.scores.get((domain_name, "cigan" if method.startswith(CIGAN_PREFIX) else method))
-
-    # ------------------------------------------------------------------ data and models
     def dataset(self, domain_name: str) -> Dataset:
         """The domain's seed data (the baselines' training data; the latent cloud is drawn from it), made once."""
         with self._lock:
@@ -241,101 +180,6 @@ class ModelRegistry:
     def get(self, domain_name: str, method: str, timeout: float | None = None) -> Abstraction:
         return self.request(domain_name, method).result(timeout)
 
-    def with_epsilon(self, model: Abstraction, domain_name: str, method: str, epsilon: float) -> Abstraction:
-        """The model planning with edges P > epsilon (`with_params`: its own graph, the shared one untouched)."""
-        graph = model.transition_graph()
-        if graph is None or "epsilon" not in model.PLAN_PARAMS or abs(graph.epsilon - epsilon) < 1e-12:
-            return model
-        key = ("eps", domain_name, method, model.planning_decoder, round(float(epsilon), 6))
-        return self._variant(key, model, lambda: model.with_params(epsilon=float(epsilon)))
-
-    def with_planning(self, model: Abstraction, domain_name: str, method: str, *, epsilon: float | None = None,
-                      decoder: str | None = None, n_samples: int | None = None) -> Abstraction:
-        """A Causal InfoGAN with other planning options (ε, decoder, best-of-K `n_samples`), sharing the trained
-        network and tables (`with_params`); other models get only ε (`with_epsilon`).
-        None keeps the model's own value; K matters only for the sampling decoders (generator, sequential)."""
-        if model.FAMILY != "generative":
-            return model if epsilon is None else self.with_epsilon(model, domain_name, method, epsilon)
-        options = {}
-        if epsilon is not None and abs(float(epsilon) - float(model.epsilon)) > 1e-12:
-            options["epsilon"] = round(float(epsilon), 6)
-        if decoder is not None and decoder != model.planning_decoder:
-            options["decoder"] = decoder
-        sampling = options.get("decoder", model.planning_decoder) in SAMPLING_DECODERS
-        if sampling and n_samples is not None and int(n_samples) != int(model.n_samples):
-            options["n_samples"] = int(n_samples)
-        if not options:
-            return model
-        key = ("planning", domain_name, method, tuple(sorted(options.items())))
-        return self._variant(key, model, lambda: model.with_params(**options))
-
-    # ------------------------------------------------------------------ planning protocols
-    def planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, *, start: bool = True
-                ) -> Future | None:
-        """Future of the model `method` plans with under `protocol`, made from its fitted `model` (the one
-        `request` gives) and shared by every tab; per-tab ε, decoder and best-of-K go on top (`with_planning`).
-        A failed future (CiganError with a sentence for the panel) when the method has no such planner.
-        `start=False`: None instead of starting work in the background (the caller asks again when it needs it)."""
-        check_protocol(protocol)
-        key = (domain_name, method, protocol)
-        with self._lock:
-            hit = self._planners.get(key)
-            if hit is not None and hit[0] is model:
-                return hit[1]
-        fut = self._make_planner(domain_name, method, model, protocol, start)
-        if fut is None:
-            return None
-        with self._lock:
-            hit = self._planners.get(key)
-            if hit is not None and hit[0] is model:  # another tab was quicker
-                fut.cancel()
-                return hit[1]
-            self._planners[key] = (model, fut)
-        return fut
-
-    def _make_planner(self, domain_name: str, method: str, model: Abstraction, protocol: str, start: bool
-                      ) -> Future | None:
-        if method in DATA_REFERENCES:
-            return _done(model) if protocol == "data" else _failed(CiganError(REPLAY_DATA_ONLY))
-        if model.FAMILY == "generative":
-            if protocol == "data":
-                try:
-                    return _done(model if model.protocol == "data" else model.with_params(protocol="data"))
-                except CiganError as e:
-                    return _failed(e)
-            if not model.can_imagine:
-                return _failed(CiganError(NO_CRITIC))
-            return self._pool.submit(self._imagined, model) if start else None
-        decoder = CLUSTER_DECODER_BY_PROTOCOL[protocol]
-        if model.planning_decoder == decoder:
-            return _done(model)
-        return self._pool.submit(self._with_decoder, domain_name, method, model, decoder) if start else None
-
-    def _imagined(self, model: Abstraction) -> Abstraction:
-        """Causal InfoGAN in the imagined protocol, its hallucinated graph built (G's samples, critic-scored hops)."""
-        variant = model.with_params(protocol="imagined")
-        variant.hallucinated(**self.imagined_options)
-        return variant
-
-    def _with_decoder(self, domain_name: str, method: str, model: Abstraction, decoder: str) -> Abstraction:
-        """A clustering baseline decoding by `decoder`: for "routes", with the routes decoder over its labels of
-        the domain's training walks (`ClusterAbstraction.with_routes`, as `fit(decoder="routes")` builds it)."""
-        if decoder == "routes":
-            return model.with_routes(self.dataset(domain_name))
-        return model.with_params(decoder=decoder)
-
-    def _variant(self, key: tuple, source: Abstraction, make) -> Abstraction:
-        """Cached derived model; rebuilt when `source` is another object than the one it was made from (a
-        reloaded checkpoint, or a live training snapshot)."""
-        with self._lock:
-            hit = self._eps.get(key)
-            if hit is not None and hit[0] is source:
-                return hit[1]
-        variant = make()
-        with self._lock:
-            self._eps[key] = (source, variant)
-        return variant
-
     def _build(self, domain_name: str, method: str) -> Abstraction:
         domain = self.domain(domain_name)
         if method.startswith(CIGAN_PREFIX):
@@ -356,31 +200,24 @@ class ModelRegistry:
         return model
 
     def _load_checkpoint(self, domain: PlanarDomain, label: str) -> Abstraction:
-        match = [c for c in self.checkpoints if c.label == label]
-        if not match:
-            raise CiganError(f"no Causal InfoGAN checkpoint {label!r} (found: "
-                             f"{', '.join(c.label for c in self.checkpoints) or 'none'})")
+        checkpoint = self.catalogue.checkpoint(label)
         try:
             from cigan.causal_infogan import CausalInfoGAN  # needs cigan.model.checkpoint
         except ImportError as e:
             raise CiganError(f"cannot load checkpoint {label!r}: this cigan has no Causal InfoGAN loader "
                              f"(cigan.causal_infogan / cigan.model.checkpoint: {e})") from None
         try:  # the views draw the Q-label graph: load in the data protocol where the checkpoint has its tables
-            return CausalInfoGAN.load(match[0].path, domain, protocol="data")
+            return CausalInfoGAN.load(checkpoint.path, domain, protocol="data")
         except CiganError:
-            return CausalInfoGAN.load(match[0].path, domain)
+            return CausalInfoGAN.load(checkpoint.path, domain)
+
+    def opened(self) -> list:
+        """The keys of everything made so far: domain names, the data's and samples' domain names, (domain,
+        method) of the models requested (explorer.security's tests check that no path a client sent is among
+        them)."""
+        with self._lock:
+            made = [*self._data, *self._samples, *self._models]
+        return [*self.catalogue.made_domains(), *made]
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
-
-
-def _done(value) -> Future:
-    f: Future = Future()
-    f.set_result(value)
-    return f
-
-
-def _failed(error: BaseException) -> Future:
-    f: Future = Future()
-    f.set_exception(error)
-    return f

@@ -29,7 +29,8 @@ from cigan.data import Dataset
 from cigan.errors import CiganError
 from cigan.model.config import TrainConfig
 from cigan.names import LATENTS, LOSS_NAMES
-from explorer.registry import REPO, ModelRegistry
+from explorer.registry import ModelRegistry
+from explorer.scores import REPO
 
 DEFAULT_RUNS = REPO / "runs" / "explorer"
 """Where panel-trained checkpoints go without --runs (runs/ is git-ignored)."""

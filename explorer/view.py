@@ -23,7 +23,7 @@ from explorer.live import LiveTraining
 from explorer.observer import TabObserver
 from explorer.pane import MapPane
 from explorer.panel import build_panel, results_markdown
-from explorer.registry import CIGAN_PREFIX
+from explorer.catalogue import CIGAN_PREFIX
 from explorer.session import TabState, plan_all
 from explorer.training import LIVE_PREFIX
 

@@ -178,15 +178,14 @@ def test_a_domain_that_is_a_file_path_is_never_opened(app, file_spy):
     assert p.domain.value == "tunnels" and p.domain.options == options and view.state.domain_name == "tunnels"
     assert view.state.methods == ["kmeans", "temporal-kmeans"] and p.methods[0].value == "kmeans"
     reg = app.registry
-    assert not any(str(trap) in str(k) or "/dev/zero" in str(k)
-                   for k in [*reg._domains, *reg._models, *reg._data, *reg._samples])
+    assert not any(str(trap) in str(k) or "/dev/zero" in str(k) for k in reg.opened())
     assert "Rejected" in p.status.content  # the tab is told
     # the registry itself opens only what it offered, whoever asks
     with pytest.raises(CiganError, match="not offered"):
         reg.domain(hostile)
     assert reg.request(hostile, "kmeans").exception() is not None
     assert reg.request("tunnels", f"cigan:{trap}").exception() is not None
-    assert touched == [] and ("tunnels", f"cigan:{trap}") not in reg._models
+    assert touched == [] and ("tunnels", f"cigan:{trap}") not in reg.opened()
     fc.close()
 
 
