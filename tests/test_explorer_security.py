@@ -147,9 +147,9 @@ def file_spy(monkeypatch, tmp_path):
         return run
 
     import cigan.domains
-    import explorer.registry
+    import explorer.catalogue
 
-    monkeypatch.setattr(explorer.registry, "make_domain", spy(explorer.registry.make_domain, "make_domain"))
+    monkeypatch.setattr(explorer.catalogue, "make_domain", spy(explorer.catalogue.make_domain, "make_domain"))
     monkeypatch.setattr(cigan.domains, "load_maze", spy(cigan.domains.load_maze, "load_maze"))
     for name in ("open", "read_text", "read_bytes"):
         monkeypatch.setattr(pathlib.Path, name, spy(getattr(pathlib.Path, name), f"Path.{name}"))
