@@ -26,7 +26,7 @@ def wire(view: "ClientView") -> None:
 
     def muted(fn):
         def run(_event) -> None:
-            if not view.is_muted:
+            if not view.panel_view.is_muted:
                 fn()
         return run
 

@@ -102,7 +102,7 @@ class LiveTraining:
                 return  # the user chose another method for the left map: leave it
             if s.methods[0] != job.live_method:
                 s.methods[0] = job.live_method
-                view.set_picker_options(extra=[job.live_method], values={0: job.live_method})
+                view.panel_view.set_picker_options(extra=[job.live_method], values={0: job.live_method})
             self.show(view.panes[0])
 
     def _done(self, job: TrainJob) -> None:
@@ -127,8 +127,8 @@ class LiveTraining:
             if job.method is not None and not self.draws:
                 take = sorted(set(take) | {0})
             final = job.method or view.registry.default_pair(s.domain_name)[1]
-            view.set_picker_options(values={i: final for i in take})
-            view.update_notice()
+            view.panel_view.set_picker_options(values={i: final for i in take})
+            view.panel_view.update_notice()
             for i in take:
                 s.methods[i] = final
                 view.refresh("method", (i,))

@@ -128,4 +128,4 @@ class MapPlanner:
                     or pane.views is None or not self.pending or self.future is not fut):
                 return  # the tab moved on while the planner was made, or a goal click already took it
             self._set(fut)
-            tab.planner_ready(pane)
+            tab.planning.planner_ready(pane)
