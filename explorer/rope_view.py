@@ -6,7 +6,8 @@ between them — the latent path drawn through the PCA of the plan's codes, with
 generated frames along it; the panel shows the start and goal frames, the generated strip, the verdict (the exact
 check, or the causal classifier's score) and how long the plan took. Each tab has its own selection and scene.
 
-The logic lives in `explorer.rope_state` (no viser); this module draws it. The model loads before the server
+The logic lives in `explorer.rope_state` (no viser); this module serves it and shows it in each tab's panel, and
+`explorer.rope_scene` draws it in the tab's scene. The model loads before the server
 starts (a bad checkpoint fails at once); the data and the encoded sample are prepared in the background, and a tab
 shows "loading" until they are ready.
 """
@@ -23,18 +24,11 @@ import viser
 
 from cigan.errors import CiganError
 from explorer import pointer, security
-from explorer.rope_state import (BILLBOARD_WXYZ, COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data,
-                                 strip, to_uint8, upright)
+from explorer.rope_scene import THUMB, RopeScene
+from explorer.rope_state import COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data, strip
 from explorer.session import SessionStore
 from explorer.tabs import TabHost
 
-THUMB = 0.1
-"""Side of a data thumbnail in the latent view."""
-BILLBOARD = 0.16
-"""Side of a generated frame along the plan."""
-LIFT = 0.13
-"""Generated frames float this far above their point of the path."""
-START_COLOUR, GOAL_COLOUR, PATH_COLOUR = (40, 170, 60), (210, 40, 40), (240, 120, 20)
 CAMERA = ((0.3, -2.0, 0.75), (0.3, 0.0, 0.0), (0.0, 0.0, 1.0))
 """Position, look-at, up: from the front (-y), the side the thumbnails face; a little right (the panel's side)."""
 _BLANK = np.full((8, 8, 3), 200, np.uint8)
@@ -126,8 +120,8 @@ class RopeTabView:
         self._draw_lock = threading.Lock()
         self._scene_lock = threading.RLock()
         """Clicks run on viser's thread pool: two draws of the same node names at once race inside viser."""
-        self.cloud = None
-        self.thumbs: list = []
+        self.scene = RopeScene(client.scene)
+        """What it draws in its scene."""
         gui = client.gui
         self.header = gui.add_markdown("**Rope model**: loading the data and encoding it …")
         self.message = gui.add_markdown(state.message)
@@ -163,14 +157,8 @@ class RopeTabView:
             return
         w = self.app.world
         self.header.content = self._header(w)
-        sc = self.client.scene
         with self._scene_lock, self.client.atomic():
-            self.cloud = sc.add_point_cloud("/rope/cloud", points=w.points, colors=w.colours(self.state.colour_by),
-                                            point_size=0.018, point_shape="circle", precision="float32")
-            self.thumbs = [sc.add_image(f"/rope/thumbs/{k}", image=upright(w.thumbnail(int(w.index[r]))),
-                                        render_width=THUMB, render_height=THUMB, format="png", wxyz=BILLBOARD_WXYZ,
-                                        position=tuple(map(float, w.points[r])), visible=self.state.show_thumbnails)
-                           for k, r in enumerate(w.thumb_rows)]
+            self.scene.draw_world(w, self.state.colour_by, self.state.show_thumbnails)
         self._draw_selection()
 
     def _header(self, w: RopeWorld) -> str:
@@ -192,13 +180,12 @@ class RopeTabView:
     def _recolour(self) -> None:
         self.state.colour_by = self.colour_by.value
         w = self.app.world
-        if w is not None and self.cloud is not None:
-            self.cloud.colors = w.colours(self.state.colour_by)
+        if w is not None:
+            self.scene.recolour(w.colours(self.state.colour_by))
 
     def _toggle_thumbs(self) -> None:
         self.state.show_thumbnails = bool(self.show_thumbs.value)
-        for t in self.thumbs:
-            t.visible = self.state.show_thumbnails
+        self.scene.show_thumbnails(self.state.show_thumbnails)
 
     def _reset_camera(self) -> None:
         pos, look, up = CAMERA
@@ -259,16 +246,9 @@ class RopeTabView:
         w, s = self.app.world, self.state
         if w is None or self.closed:
             return
-        sc = self.client.scene
         self.message.content = s.message
         with self.client.atomic():
-            sc.remove_by_name("/rope/plan")
-            for name, i, colour in (("start", s.start, START_COLOUR), ("goal", s.goal, GOAL_COLOUR)):
-                if i is None:
-                    sc.remove_by_name(f"/rope/{name}")
-                    continue
-                row = int(np.searchsorted(w.index, i))
-                sc.add_icosphere(f"/rope/{name}", radius=0.03, color=colour, position=tuple(map(float, w.points[row])))
+            self.scene.draw_ends(w, s.start, s.goal)
             if s.start is not None:
                 frames = [w.data.frames[s.start]] + ([w.data.frames[s.goal]] if s.goal is not None else [])
                 self.pair.image = strip(np.stack(frames), per_row=2, scale=2)
@@ -287,29 +267,11 @@ class RopeTabView:
                 self._draw_plan_locked(plan)
 
     def _draw_plan_locked(self, plan) -> None:
-        sc = self.client.scene
-        p = plan.points
-        T = len(p)
         with self.client.atomic():
-            sc.remove_by_name("/rope/plan")
-            sc.add_line_segments("/rope/plan/path", points=np.stack([p[:-1], p[1:]], axis=1), colors=PATH_COLOUR,
-                                 thickness=4.0, thickness_units="screen")
-            w, s = self.app.world, self.state
-            picked = w.points[np.searchsorted(w.index, [plan.i_start, plan.i_goal])]
-            # the plan's ends are the model's encoding of the picked frames: show how far that lands from the cloud
-            sc.add_line_segments("/rope/plan/ends", points=np.stack([picked, p[[0, -1]]], axis=1),
-                                 colors=(120, 120, 120), thickness=1.5, thickness_units="screen")
-            lifted = p + np.array([0.0, 0.0, LIFT], np.float32)
-            sc.add_line_segments("/rope/plan/stems", points=np.stack([p, lifted - [0, 0, BILLBOARD / 2]], axis=1),
-                                 colors=(150, 150, 150), thickness=1.0, thickness_units="screen")
-            tiles = to_uint8(plan.frames, 2)
-            for t in range(T):
-                sc.add_image(f"/rope/plan/frame{t:02d}", image=upright(tiles[t]), render_width=BILLBOARD,
-                             render_height=BILLBOARD, format="png", wxyz=BILLBOARD_WXYZ,
-                             position=tuple(map(float, lifted[t])))
+            self.scene.draw_plan(self.app.world, plan)
             self.strip.image = strip(plan.frames, per_row=5, scale=2)
-            self.strip_title.content = (f"**Generated walkthrough**: {T} frames (the model's own start and goal at "
-                                        f"the ends)")
+            self.strip_title.content = (f"**Generated walkthrough**: {len(plan.points)} frames (the model's own start "
+                                        f"and goal at the ends)")
             self.strip.visible = self.strip_title.visible = True
             self.verdict.content = "**Verdict**: judging …"
 
