@@ -1,4 +1,4 @@
-"""One tab's control panel (`client.gui`): typed handles, built in one place. `explorer.view` wires callbacks.
+"""One tab's control panel (`client.gui`): typed handles, built in one place. `explorer.controls` wires callbacks.
 
 Markdown builders for the status and the verdicts, and the lines saying how a map plans, live here too (plain
 strings, testable).

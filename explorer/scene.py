@@ -1,7 +1,8 @@
 """Drawing into a viser scene (one tab's `client.scene`): map copies, cluster maps, graphs, plans, latent views.
 
 Every function takes a scene API and plain arrays and returns the handles it made; node names are the only
-shared vocabulary with `explorer.view` (see `names`). No logic lives here.
+shared vocabulary with the modules that draw a tab (`explorer.view`, `explorer.pane_drawing`; see `names`). No
+logic lives here.
 """
 
 from __future__ import annotations

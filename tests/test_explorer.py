@@ -761,7 +761,7 @@ def test_replay_graph_plans_in_the_data_protocol_and_no_critic_gives_a_note(imag
         assert view.state.protocol == "imagined" and "this checkpoint has no critic: retrain" in p.results.content
         assert "only in the data protocol" in p.results.content
         assert view.state.plans == [] and [p.planner.base for p in view.panes] == [None, None]
-        assert [p.title.text.endswith("cannot plan (imagined protocol)") for p in view.panes] == [True, True]
+        assert [p.drawing.title.text.endswith("cannot plan (imagined protocol)") for p in view.panes] == [True, True]
         assert view.loaded  # both maps stay drawn
 
         fc.send(_messages.GuiUpdateMessage(p.protocol._impl.uuid, {"value": "data"}))
