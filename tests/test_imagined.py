@@ -68,6 +68,8 @@ def test_a_saved_graph_is_reused_only_when_it_fits(imagined_model, tunnels, tmp_
     """A checkpoint saved after the graph was built holds it (nodes and one verdict bit per candidate hop): the
     load plans the same without generating nodes or judging hops again; under another config, or with verdicts
     that do not fit the candidates, it is built afresh."""
+    from cigan.planning import imagined
+    from cigan.planning.hop_judge import HopJudge
     from cigan.planning.imagined import SAVED_PREFIX, HallucinatedGraph, ImaginedConfig
     dev = evaluation_set(tunnels, "dev")
     before = imagined_model.plan_observations(dev.starts[:40], dev.goals[:40])  # builds the graph
@@ -82,17 +84,17 @@ def test_a_saved_graph_is_reused_only_when_it_fits(imagined_model, tunnels, tmp_
     def never(*_a, **_k):
         raise AssertionError("the saved graph was not used")
     with monkeypatch.context() as m:
-        m.setattr(HallucinatedGraph, "_hallucinate", never)
-        m.setattr(HallucinatedGraph, "_accept", never)
+        m.setattr(imagined, "hallucinate", never)
+        m.setattr(HopJudge, "accept", never)
         graph = HallucinatedGraph(loaded.model_, ImaginedConfig(seed=loaded.seed), saved=loaded.saved_graph_)
     built = imagined_model.hallucinated()
     assert np.array_equal(graph.nodes, built.nodes) and np.array_equal(graph.edges, built.edges)
     assert _same(before, loaded.plan_observations(dev.starts[:40], dev.goals[:40]))
 
     calls = []
-    monkeypatch.setattr(HallucinatedGraph, "_hallucinate",
-                        lambda self: calls.append(1) or np.asarray(loaded.saved_graph_[f"{SAVED_PREFIX}nodes"],
-                                                                   dtype=np.float64))
+    monkeypatch.setattr(imagined, "hallucinate",
+                        lambda *_: calls.append(1) or np.asarray(loaded.saved_graph_[f"{SAVED_PREFIX}nodes"],
+                                                                 dtype=np.float64))
     HallucinatedGraph(loaded.model_, ImaginedConfig(seed=loaded.seed, threshold=0.45), saved=loaded.saved_graph_)
     assert calls == [1]  # another config: built afresh
     bad = dict(loaded.saved_graph_)
@@ -165,26 +167,23 @@ def test_the_sweep_names_a_bad_variant():
         sweep.parse_variant("threshold=abc")
 
 
-def _bare_graph(config, critic=None):
-    """A HallucinatedGraph with no nodes, for its per-hop helpers (they read only the config and the critic)."""
-    from cigan.planning.imagined import HallucinatedGraph
-    graph = HallucinatedGraph.__new__(HallucinatedGraph)
-    graph.config, graph.critic, graph._saved_margins = config, critic, None
-    return graph
+def _judge(config, critic=None):
+    from cigan.planning.hop_judge import HopJudge
+    return HopJudge(config, critic)
 
 
 def test_link_trust_cuts_only_the_real_ends():
     """The unchecked part of a link is cut next to the real start or goal only, in x, y only, and a short hop
     keeps its middle."""
     from cigan.planning.imagined import ImaginedConfig
-    graph = _bare_graph(ImaginedConfig(link_trust=0.01))
+    judge = _judge(ImaginedConfig(link_trust=0.01))
     a = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     b = np.array([[0.1, 0.0, 1.0], [0.0, 0.004, 1.0]])
-    a2, b2 = graph._trust(a, b, np.array([True, True]), np.array([False, True]))
+    a2, b2 = judge.trust(a, b, np.array([True, True]), np.array([False, True]))
     assert np.allclose(a2[0], [0.01, 0.0, 1.0]) and np.array_equal(b2[0], b[0])  # from the start only
     assert np.allclose(a2[1, :2], [0.0, 0.002]) and np.allclose(b2[1, :2], [0.0, 0.002])  # met in the middle
     assert a2[1, 2] == 0.0 and b2[1, 2] == 1.0  # the flags are left as they are
-    same = _bare_graph(ImaginedConfig(link_trust=0.0))._trust(a, b, True, True)
+    same = _judge(ImaginedConfig(link_trust=0.0)).trust(a, b, True, True)
     assert all(np.array_equal(x, y) for x, y in zip(same, (a, b)))  # 0: off
 
 
@@ -193,25 +192,29 @@ def test_change_cost_weighs_only_key_changes_by_the_critics_doubt():
     critic = fit_critic(Dataset.generate(dom, 0).trajectories[:200], np.ones(3), CriticConfig(iterations=30))
     from cigan.planning.imagined import ImaginedConfig
     config = ImaginedConfig(change_cost=0.3)
-    graph = _bare_graph(config, critic)
+    judge = _judge(config, critic)
     a = np.array([[0.5, 0.5, 0.0], [0.5, 0.5, 0.0]])
     b = np.array([[0.55, 0.5, 0.0], [0.55, 0.5, 1.0]])
-    extra = graph._change_cost(a, b)
+    extra = judge.change_cost(a, b)
     p = critic.probability(a[1:], b[1:], spacing=config.spacing, change_margin=config.change_margin)
     assert extra[0] == 0.0 and np.isclose(extra[1], 0.3 * (1 - p[0])) and extra[1] > 0
-    assert np.all(_bare_graph(ImaginedConfig(change_cost=0.0), critic)._change_cost(a, b) == 0.0)
+    assert np.all(_judge(ImaginedConfig(change_cost=0.0), critic).change_cost(a, b) == 0.0)
 
 
 def test_relinked_shares_nodes_and_edges_and_refuses_other_fields():
     """A sweep over the link fields reuses one graph: `relinked` keeps its nodes and edges, starts its margin checks
     afresh, and refuses a change of any field the nodes or edges depend on."""
-    from cigan.planning.imagined import ImaginedConfig
-    graph = _bare_graph(ImaginedConfig())
+    from cigan.planning.edge_checks import EdgeChecks
+    from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
+    graph = HallucinatedGraph.__new__(HallucinatedGraph)  # no nodes to build: only what relinked reads
+    graph.config, graph.critic = ImaginedConfig(), None
     graph.nodes, graph.edges = np.zeros((3, 2)), np.array([[0, 1], [1, 2]])
-    graph._margin_state = np.array([1, -1], dtype=np.int8)
+    graph.checks = EdgeChecks(graph.edges, np.ones(2), 3)
+    graph.checks.record(np.arange(2), np.array([True, False]))
     other = graph.relinked(ImaginedConfig(link_threshold=0.2, link_trust=0.0))
     assert other.nodes is graph.nodes and other.edges is graph.edges and other.config.link_threshold == 0.2
-    assert np.array_equal(other._margin_state, [0, 0]) and np.array_equal(graph._margin_state, [1, -1])
+    assert other.judge.config.link_threshold == 0.2
+    assert np.array_equal(other.checks.state, [0, 0]) and np.array_equal(graph.checks.state, [1, -1])
     with pytest.raises(ValueError, match="link_threshold, link_trust"):
         graph.relinked(ImaginedConfig(threshold=0.5))
 
@@ -289,12 +292,12 @@ def test_saved_margin_checks_plan_as_lazy_checking_does(imagined_model, tunnels,
     loaded = CausalInfoGAN.load(tmp_path / "ck", tunnels)
     assert f"{SAVED_PREFIX}margins" in loaded.saved_graph_
     graph = loaded.hallucinated()
-    assert (graph._margin_state != 0).all() and (graph._margin_state < 0).any()
-    assert np.array_equal(graph.relinked(ImaginedConfig(seed=loaded.seed, link_trust=0.0))._margin_state,
-                          graph._margin_state)
+    assert (graph.checks.state != 0).all() and (graph.checks.state < 0).any()
+    assert np.array_equal(graph.relinked(ImaginedConfig(seed=loaded.seed, link_trust=0.0)).checks.state,
+                          graph.checks.state)
     lazy = CausalInfoGAN.load(_saved(imagined_model, tmp_path / "lazy"), tunnels)
     lazy.saved_graph_ = {k: v for k, v in lazy.saved_graph_.items() if k != f"{SAVED_PREFIX}margins"}
-    assert (lazy.hallucinated()._margin_state == 0).all()
+    assert (lazy.hallucinated().checks.state == 0).all()
     assert _same(lazy.plan_observations(dev.starts[:60], dev.goals[:60]),
                  loaded.plan_observations(dev.starts[:60], dev.goals[:60]))
 
