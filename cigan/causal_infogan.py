@@ -18,8 +18,8 @@ of `n_samples` z by D) and "sequential" (the paper's chain of G1 then G2, best o
 plan is a linear interpolation between the Q means of start and goal (`n_interp` steps), decoded by the
 generator. Plans always begin at the real start and end at the real goal. The model is `CausalInfoGANModel`
 (`cigan.model.model`); the training data enters planning only through `PlanningTables` (`cigan.planning.tables`).
-The class composes these parts; restarts are chosen by `cigan.evaluation.selection.Restarts`, checkpoints written
-and read by `cigan.planning.saved`.
+The class composes these parts: its parameters are `cigan.causal_infogan_params.CausalInfoGANParams`'s, its fit
+trains and chooses the restarts (`cigan.restart_fit`), checkpoints are written and read by `cigan.planning.saved`.
 """
 
 from __future__ import annotations
@@ -29,20 +29,19 @@ from typing import Sequence
 
 import numpy as np
 
-from cigan.abstraction import Abstraction
+from cigan import restart_fit
+from cigan.causal_infogan_params import CausalInfoGANParams
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.model.config import TrainConfig
 from cigan.model.model import CausalInfoGANModel
-from cigan.model.train import train
-from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, PROTOCOLS, Decoder, Graph, Protocol
+from cigan.names import DATA_DECODERS, DATA_GRAPHS, DECODERS, GRAPHS, PROTOCOLS
 from cigan.planning import TransitionGraph, saved
 from cigan.planning.decoders import ImaginedPlans, PathDecoder
 from cigan.planning.imagined import HallucinatedGraph, ImaginedConfig
-from cigan.planning.options import (SAVED_KINDS, abstract_graph, abstract_plans, changed_protocol, check_options,
-                                    check_variant, graph_decoder, protocol_options, routes_decoder)
-from cigan.planning.routes import ROUTE_RADIUS
+from cigan.planning.options import (abstract_graph, abstract_plans, changed_protocol, graph_decoder, protocol_options,
+                                    routes_decoder)
 from cigan.planning.tables import PlanningTables
 
 __all__ = ["CausalInfoGAN", "straddling_share", "protocol_options", "GRAPHS", "DECODERS", "PROTOCOLS"]
@@ -63,120 +62,28 @@ def straddling_share(labels: np.ndarray, regions: np.ndarray) -> float:
     return float(wrong / len(labels))
 
 
-class CausalInfoGAN(Abstraction):
-    """Causal InfoGAN: Q's hard labels are the abstract states; Dijkstra plans over them; see the module doc.
+class CausalInfoGAN(CausalInfoGANParams):
+    """Causal InfoGAN: Q's hard labels are the abstract states; Dijkstra plans over them; see the module doc. The
+    constructor's parameters, their defaults and checks: `CausalInfoGANParams`."""
 
-    The constructor stores its arguments as given; `fit` (and `load`, `from_model`) checks them, so a bad choice
-    is a CiganError before any training. `with_params` re-plans a trained model with other `PLAN_PARAMS`.
-
-    Args:
-        domain: the planar domain.
-        seed: training seed (TrainConfig.seed).
-        protocol: "data" (default) or "imagined"; sets `graph` and `decoder` when they are not given
-            (`protocol_options`).
-        graph: "data", "model" or "hallucinated" (see the module docstring); None: the protocol's
-            (`planning_graph` is the one in use).
-        decoder: "routes", "edges", "generator" or "sequential"; None: the protocol's (`planning_decoder`).
-        route_radius: decoder "routes": links between observations closer than this (`cigan.planning.routes`).
-        epsilon: edge threshold ε on P(s'|s) (data graph) or T(s'|s) (model graph); e⁻³ ≈ 0.05 as the authors.
-        count_self: data graph — count pairs that stay in one state (see TransitionGraph.from_labels).
-        n_samples: generator decoders — best of this many noise samples z, scored by D.
-        n_interp: continuous latent — interpolation steps between start and goal codes.
-        restarts: train up to this many models (seeds seed, seed + 1000, ...) and keep the one with the best
-            feasibility on the domain's dev pairs (never the test pairs), stopping at the first that reaches
-            `restart_target`. The time of every restart is part of `fit`. Why: on some seeds one state mixes two
-            sides of a wall or two key layers, and one false edge answers half of door-key's unreachable pairs
-            with a plan (see README).
-        restart_target: dev feasibility at which no further restart is trained.
-        progress: show a tqdm bar while training.
-        log_dir: TensorBoard log folder for training (None: no logs).
-        **config: any TrainConfig field (latent, iterations, lr_g, ...).
-    """
-
-    PLAN_PARAMS = tuple(SAVED_KINDS)  # the options a checkpoint stores: one list (cigan.planning.options)
     FAMILY = "generative"
 
-    def __init__(self, domain: PlanarDomain, *, seed: int = 0, protocol: Protocol = "data", graph: Graph | None = None,
-                 decoder: Decoder | None = None, epsilon: float = 0.05, count_self: bool = False, n_samples: int = 32,
-                 n_interp: int = 10, route_radius: float = ROUTE_RADIUS, restarts: int = 1,
-                 restart_target: float = 0.99, progress: bool = True, log_dir: str | Path | None = None,
-                 **config) -> None:
-        self.domain = domain
-        self.seed = seed
-        self.protocol = protocol
-        self.graph = graph
-        self.decoder = decoder
-        self.epsilon = epsilon
-        self.count_self = count_self
-        self.n_samples = n_samples
-        self.n_interp = n_interp
-        self.route_radius = route_radius
-        self.restarts = restarts
-        self.restart_target = restart_target
-        self.progress = progress
-        self.log_dir = log_dir
-        self.config = config
-
-    # ------------------------------------------------------------------ parameters
-    @property
-    def planning_graph(self) -> str:
-        """The graph this model plans over: `graph`, else the protocol's (`protocol_options`)."""
-        return protocol_options(self.protocol)["graph"] if self.graph is None else self.graph
-
-    @property
-    def planning_decoder(self) -> str:
-        """The decoder this model decodes with: `decoder`, else the protocol's."""
-        return protocol_options(self.protocol)["decoder"] if self.decoder is None else self.decoder
-
+    # ------------------------------------------------------------------ the trained model
     @property
     def can_imagine(self) -> bool:
         """The trained model has the reachability critic the imagined protocol's hallucinated graph needs."""
         return self._check_fitted().critic is not None
 
-    @property
-    def train_config(self) -> TrainConfig:
-        """The training config of restart 0: `seed` and the TrainConfig fields given as keywords (checked as it
-        is made, `TrainConfig.validate`)."""
-        return TrainConfig(seed=self.seed, **self.config)
-
-    def get_params(self) -> dict:
-        """The constructor's arguments and every TrainConfig field but the seed (the given ones, else defaults)."""
-        defaults = TrainConfig().to_dict()
-        defaults.pop("seed")
-        return {**super().get_params(), **defaults, **self.config}
-
-    def with_params(self, **changes) -> "CausalInfoGAN":
-        """The same trained model with other planning options (`PLAN_PARAMS`), without retraining; a new protocol
-        brings its own graph and decoder unless they are given too."""
-        return super().with_params(**changed_protocol(self.protocol, changes))
-
     def _replan(self, params: dict) -> "CausalInfoGAN":
         new = type(self)(self.domain, **params)
         new.restart_dev_ = self.restart_dev_
-        new._attach(self.model_, self.planning_tables_)
+        new.attach(self.model_, self.planning_tables_)
         if hasattr(self, "saved_graph_"):  # the same networks: a graph saved with them still fits
             new.saved_graph_ = self.saved_graph_
         return new
 
     def is_fitted(self) -> bool:
         return hasattr(self, "model_")
-
-    def _check_params(self) -> None:
-        """CiganError for parameters that cannot go together, naming them (run by fit and by every loader)."""
-        graph, _ = check_options(self.protocol, self.graph, self.decoder)
-        if self.restarts < 1:
-            raise CiganError(f"restarts must be ≥ 1, got {self.restarts}")
-        if self.restarts > 1 and not self.domain.has_oracle:
-            raise CiganError(f"restarts keep the best model on the dev pairs' feasibility, which "
-                             f"{self.domain.name!r} cannot measure (recorded data has no oracle): use 1 restart")
-        check_variant(self.protocol, graph, self.train_config.variant)  # train_config checks every field
-
-    @property
-    def planning_options(self) -> dict:
-        """The `PLAN_PARAMS` with graph and decoder resolved (`planning_graph`, `planning_decoder`): what `save`
-        stores, so that a checkpoint plans the same whatever the protocol's defaults become."""
-        options = {k: getattr(self, k) for k in self.PLAN_PARAMS}
-        return {**options, "graph": self.planning_graph, "decoder": self.planning_decoder}
 
     @property
     def tables_(self) -> dict[str, np.ndarray]:
@@ -201,59 +108,17 @@ class CausalInfoGAN(Abstraction):
             checkpoint_every: int = 500) -> "CausalInfoGAN":
         """Train on `data`; `callback(model, iteration, losses)` is passed to `train` (called every
         `log_every` iterations, the model in eval mode; returning False stops training early). With
-        `restarts` > 1, the best of the restarts on the dev pairs (see the class doc). `state_dir`: a folder for
+        `restarts` > 1, the best of the restarts on the dev pairs (see `CausalInfoGANParams`). `state_dir`: a folder for
         each restart's resumable training state (`restartK.safetensors`, see `train`); a fit with the same folder
-        continues where one was killed."""
-        self._check_params()
-        restarts = self._restarts()
-        for k in range(self.restarts):
-            log_dir = self.log_dir if self.log_dir is None or self.restarts == 1 else Path(self.log_dir) / f"restart{k}"
-            state = None if state_dir is None else Path(state_dir) / f"restart{k}.safetensors"
-            model = train(self.domain, data, restarts.config(k), log_dir=log_dir, progress=self.progress,
-                          callback=callback, state_path=state, checkpoint_every=checkpoint_every)
-            if self._offer(restarts, model, data):
-                break
-        return self._keep_best(restarts)
+        continues where one was killed. `cigan.restart_fit` trains the restarts."""
+        return restart_fit.fit(self, data, callback=callback, state_dir=state_dir, checkpoint_every=checkpoint_every)
 
     @classmethod
     def fit_together(cls, abstractions: list["CausalInfoGAN"], datas: list[Dataset]) -> list["CausalInfoGAN"]:
         """Fit several (one per seed, say) at once: each round of restarts trains every model still short of its
         target as one batched ensemble (`cigan.model.ensemble`), which gives each model bit for bit what `fit`
         gives it. They must share the domain and differ in their seed only."""
-        from cigan.model.ensemble import train_ensemble  # torch.func: only the batched path needs it
-
-        if any(a.domain.name != abstractions[0].domain.name for a in abstractions):
-            raise CiganError("fit_together: every model must be of the same domain")
-        for a in abstractions:
-            a._check_params()
-        restarts = [a._restarts() for a in abstractions]
-        todo = list(range(len(abstractions)))
-        for k in range(max(a.restarts for a in abstractions)):
-            todo = [i for i in todo if k < abstractions[i].restarts]
-            if not todo:
-                break
-            models = train_ensemble(abstractions[0].domain, [datas[i] for i in todo],
-                                    [restarts[i].config(k) for i in todo])
-            todo = [i for i, m in zip(todo, models) if not abstractions[i]._offer(restarts[i], m, datas[i])]
-        return [a._keep_best(r) for a, r in zip(abstractions, restarts)]
-
-    def _restarts(self):
-        from cigan.evaluation.selection import Restarts  # cigan.evaluation loads the baselines
-
-        return Restarts(self.train_config, self.restarts, self.restart_target)
-
-    def _offer(self, restarts, model: CausalInfoGANModel, data: Dataset) -> bool:
-        """Attach a trained restart and offer it with its dev score (taken only with several restarts); True when
-        no further restart is needed."""
-        self._attach(model, self._tables(model, data))
-        return restarts.offer((model, self.planning_tables_), self.dev_feasibility)
-
-    def _keep_best(self, restarts) -> "CausalInfoGAN":
-        """Self with the best restart attached; `restart_dev_`: each restart's dev feasibility, in training order
-        (empty with one restart)."""
-        self.restart_dev_ = restarts.scores
-        model, tables = restarts.best
-        return self if model is self.model_ else self._attach(model, tables)
+        return restart_fit.fit_together(abstractions, datas)
 
     def dev_feasibility(self) -> float:
         """Feasibility of this model's plans on the domain's fixed dev pairs (cigan.evaluation.pairs)."""
@@ -265,15 +130,13 @@ class CausalInfoGAN(Abstraction):
     def from_model(cls, domain: PlanarDomain, model: CausalInfoGANModel, data: Dataset, **options) -> "CausalInfoGAN":
         """Wrap an already trained model; `data` gives the planning tables (labels of the training pairs)."""
         self = cls(domain, seed=model.config.seed, **options, **_config_kwargs(model.config))
-        self._check_params()  # before the tables are built (a second on the full data)
-        return self._attach(model, self._tables(model, data))
+        self.check_params()  # before the tables are built (a second on the full data)
+        return self.attach(model, PlanningTables.of(model, data))
 
-    @staticmethod
-    def _tables(model: CausalInfoGANModel, data: Dataset) -> PlanningTables | None:
-        return PlanningTables.build(model, data) if model.latent.discrete else None
-
-    def _attach(self, model: CausalInfoGANModel, tables: PlanningTables | None) -> "CausalInfoGAN":
-        self._check_params()
+    def attach(self, model: CausalInfoGANModel, tables: PlanningTables | None) -> "CausalInfoGAN":
+        """Plan with this trained model and its planning tables (None: none, as for the continuous latent): the
+        parts the options name are built now, the hallucinated graph on first use."""
+        self.check_params()
         self.model_ = model
         if not hasattr(self, "restart_dev_"):
             self.restart_dev_: list[float] = []
@@ -306,12 +169,12 @@ class CausalInfoGAN(Abstraction):
         planning.update(changed_protocol(planning["protocol"], options))
         self = cls(domain, seed=stored.model.config.seed, progress=False, **planning,
                    **_config_kwargs(stored.model.config))
-        self._check_params()
+        self.check_params()
         if stored.model.latent.discrete and stored.tables is None and (self.planning_graph in DATA_GRAPHS
                                                                        or self.planning_decoder in DATA_DECODERS):
             raise CiganError(f"checkpoint {str(directory)!r} has no planning tables (saved without CausalInfoGAN?)")
         self.restart_dev_ = stored.restart_dev
-        self._attach(stored.model, stored.tables)
+        self.attach(stored.model, stored.tables)
         self.saved_graph_ = stored.graph  # a saved HallucinatedGraph (`hallucinated` uses it if its config fits)
         return self
 

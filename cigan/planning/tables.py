@@ -29,6 +29,11 @@ class PlanningTables:
     routes: RouteTables
 
     @classmethod
+    def of(cls, model: CausalInfoGANModel, data: Dataset) -> "PlanningTables | None":
+        """`build`'s tables for a discrete latent; None for the continuous one (it plans by interpolating codes)."""
+        return cls.build(model, data) if model.latent.discrete else None
+
+    @classmethod
     def build(cls, model: CausalInfoGANModel, data: Dataset) -> "PlanningTables":
         n_states = model.latent.num_states
         lab, lab_next = model.encode_index(data.o), model.encode_index(data.o_next)
