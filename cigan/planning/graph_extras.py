@@ -20,7 +20,7 @@ SAVED_PREFIX = "imagined."
 """Checkpoint extras of a saved hallucinated graph (`HallucinatedGraph.to_extras`) start with this."""
 
 _KEYS = ("config", "nodes", "counts", "verdicts", "hops_sha256")
-"""The extras every saved graph has (`margins` may be absent)."""
+"""The extras every saved graph has, after SAVED_PREFIX (`margins` may be absent)."""
 
 
 @dataclass(frozen=True)
@@ -47,17 +47,18 @@ def to_extras(config: str, nodes: np.ndarray, ok: np.ndarray, more_ok: np.ndarra
               margins: np.ndarray | None) -> dict[str, torch.Tensor]:
     """The extras of a graph built under `config` (JSON); `margins`: each edge's margin check passed, or None
     while some are not made."""
-    saved_margins = {} if margins is None else {f"{SAVED_PREFIX}margins": torch.from_numpy(np.packbits(margins))}
     text = np.frombuffer(config.encode(), dtype=np.uint8)
     stored = nodes.astype(np.float32)  # G's outputs are float32: half the bytes, nothing lost ...
     if not np.array_equal(stored, nodes):  # ... unless they are not
         stored = nodes
-    return {f"{SAVED_PREFIX}config": torch.from_numpy(text.copy()),
-            f"{SAVED_PREFIX}nodes": torch.from_numpy(stored.copy()),
-            f"{SAVED_PREFIX}counts": torch.tensor([len(ok), len(more_ok)], dtype=torch.int64),
-            f"{SAVED_PREFIX}verdicts": torch.from_numpy(np.packbits(np.concatenate([ok, more_ok]))),
-            f"{SAVED_PREFIX}hops_sha256": torch.from_numpy(np.frombuffer(digest, np.uint8).copy()),
-            **saved_margins}
+    values = (torch.from_numpy(text.copy()), torch.from_numpy(stored.copy()),
+              torch.tensor([len(ok), len(more_ok)], dtype=torch.int64),
+              torch.from_numpy(np.packbits(np.concatenate([ok, more_ok]))),
+              torch.from_numpy(np.frombuffer(digest, np.uint8).copy()))
+    extras = {f"{SAVED_PREFIX}{k}": v for k, v in zip(_KEYS, values, strict=True)}
+    if margins is not None:
+        extras[f"{SAVED_PREFIX}margins"] = torch.from_numpy(np.packbits(margins))
+    return extras
 
 
 def read(saved: dict[str, torch.Tensor], config: str, obs_dim: int) -> SavedGraph | None:

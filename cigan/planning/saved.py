@@ -13,7 +13,7 @@ import torch
 from cigan.domains import PlanarDomain
 from cigan.errors import CiganError
 from cigan.model import checkpoint
-from cigan.planning.imagined import SAVED_PREFIX
+from cigan.planning.graph_extras import SAVED_PREFIX
 from cigan.planning.options import check_saved
 from cigan.planning.tables import PlanningTables
 
