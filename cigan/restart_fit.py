@@ -14,6 +14,7 @@ from cigan.planning.tables import PlanningTables
 
 if TYPE_CHECKING:
     from cigan.causal_infogan import CausalInfoGAN
+    from cigan.model.config import TrainConfig
     from cigan.model.model import CausalInfoGANModel
 
 __all__ = ["RestartFit", "fit", "fit_together"]
@@ -29,7 +30,7 @@ class RestartFit:
         self.abstraction = abstraction
         self.restarts = Restarts(abstraction.train_config, abstraction.restarts, abstraction.restart_target)
 
-    def config(self, k: int):
+    def config(self, k: int) -> TrainConfig:
         """The training config of restart k (`Restarts.config`)."""
         return self.restarts.config(k)
 
