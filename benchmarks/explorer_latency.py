@@ -90,7 +90,7 @@ def measure(domain: str, args: Args, cache_dir: Path) -> dict:
             "launch_s": time.perf_counter() - t0,
             "cold_cache": args.cold, "clicks": len(t), "goal_ms_median": float(np.median(t)),
             "goal_ms_p90": float(np.percentile(t, 90)), "goal_ms_p95": float(np.percentile(t, 95)),
-            "goal_ms_max": float(t.max()),
+            "goal_ms_max": float(t.max()), "goal_ms": t.round(2).tolist(),
             "verdicts": {h: headlines.count(h) for h in sorted(set(headlines))}}
 
 

@@ -118,6 +118,10 @@ class Abstraction(ABC):
     def decode(self, paths: list[Sequence | None], starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Turn abstract plans into observation waypoints (m, obs_dim) that begin at the start and end at the goal."""
 
+    def prepare_start(self, start: np.ndarray) -> None:
+        """Do now what a plan from `start` (obs_dim,) can reuse once its goal is known (the explorer calls it on a
+        start click, so that the goal click answers sooner); plans are the same with or without it."""
+
     def plan_observations(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """encode → plan → decode for a batch of start/goal observations."""
         starts = np.asarray(starts, dtype=np.float64)

@@ -59,6 +59,11 @@ class TabPlanning:
         if outcome.kind in ("start", "goal"):
             for p in view.panes:  # made while the user picks a goal
                 p.planner.start_deferred()
+            if outcome.kind == "start":  # what a plan from it can reuse, before the goal click
+                for p in view.panes:
+                    model = p.planning_model()
+                    if model is not None:
+                        model.prepare_start(view.state.start)
             if outcome.kind == "goal":
                 self.plan()
             with view.client.atomic():

@@ -64,6 +64,24 @@ def test_save_load_gives_identical_imagined_plans(imagined_model, tunnels, tmp_p
                  loaded.plan_observations(dev.starts[:40], dev.goals[:40]))
 
 
+def test_a_prepared_start_plans_as_an_unprepared_one_and_links_once(imagined_model, tunnels, tmp_path, monkeypatch):
+    """`prepare_start` (the explorer's start click) links the start ahead; the goal's plan is the same, and the
+    start is not linked again (a fresh graph, so nothing is remembered from the other tests)."""
+    imagined_model.save(tmp_path)
+    fresh, prepared = CausalInfoGAN.load(tmp_path, tunnels), CausalInfoGAN.load(tmp_path, tunnels)
+    dev = evaluation_set(tunnels, "dev")
+    graph = prepared.hallucinated()
+    calls = []
+    real_links = graph.links
+    monkeypatch.setattr(graph, "links", lambda points, outgoing: calls.append(outgoing) or real_links(points, outgoing))
+    for s, g in zip(dev.starts[:12], dev.goals[:12]):
+        prepared.prepare_start(s)
+        assert calls[-1] is True
+        n = len(calls)
+        assert _same(prepared.plan_observations(s[None], g[None]), fresh.plan_observations(s[None], g[None]))
+        assert calls[n:] == [False]  # only the goal was linked by the plan
+
+
 def test_a_saved_graph_is_reused_only_when_it_fits(imagined_model, tunnels, tmp_path, monkeypatch, caplog):
     """A checkpoint saved after the graph was built holds it (nodes and one verdict bit per candidate hop): the
     load plans the same without generating nodes or judging hops again; under another config, or with verdicts

@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -34,6 +35,9 @@ from cigan.planning.node_pairs import NodePairs, pair_keys
 __all__ = ["ImaginedConfig", "HallucinatedGraph", "LINK_FIELDS", "SAVED_PREFIX"]
 
 log = logging.getLogger(__name__)
+
+START_LINKS_KEPT = 8
+"""Start batches whose links `HallucinatedGraph.link_starts` remembers (a start per open tab, say)."""
 
 LINK_FIELDS = ("link_threshold", "link_trust")
 """ImaginedConfig fields used only for the hops that link a start or goal, not for the graph's nodes and edges."""
@@ -144,6 +148,7 @@ class HallucinatedGraph:
         self.edges = np.concatenate([pairs[ok], more[more_ok]])
         cost = self.judge.cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
         self.checks = EdgeChecks(self.edges, cost, len(self.nodes), None if found is None else found.margins)
+        self._start_links: OrderedDict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
 
     def relinked(self, config: ImaginedConfig) -> "HallucinatedGraph":
         """This graph's nodes and edges under `config`, which may differ from this graph's only in LINK_FIELDS (the
@@ -152,6 +157,7 @@ class HallucinatedGraph:
             raise ValueError(f"relinked: only {', '.join(LINK_FIELDS)} may differ from the graph's config")
         graph = copy.copy(self)
         graph.config, graph.judge, graph.checks = config, HopJudge(config, self.critic), self.checks.fresh()
+        graph._start_links = OrderedDict()  # links under the new config
         return graph
 
     def check_margins(self, chunk: int = 65536) -> None:
@@ -216,13 +222,29 @@ class HallucinatedGraph:
         found = np.concatenate([first[ok], more[accepted(more)]])
         return found[:, 0], found[:, 1], self.judge.cost(*ends(found))
 
+    def link_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`links(starts, outgoing=True)`, remembered for the last few start batches: the explorer asks for a
+        start's links on the start click (`CausalInfoGAN.prepare_start`), so the goal click only links the goal."""
+        starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
+        key = starts.tobytes()
+        found = self._start_links.get(key)
+        if found is None:  # tabs share the graph: each step below is one atomic dict operation
+            found = self.links(starts, outgoing=True)
+            for a in found:  # shared by later plans: read-only
+                a.flags.writeable = False
+            self._start_links[key] = found
+            while len(self._start_links) > START_LINKS_KEPT:
+                self._start_links.popitem(last=False)
+        return found
+
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         goals = np.asarray(goals, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         n, q, e = len(self.nodes), len(starts), len(self.edges)
-        direct = ((np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius)
-                  & self.judge.accept(*self.judge.trust(starts, goals, True, True), link=True))
+        direct = np.linalg.norm(goals[:, :2] - starts[:, :2], axis=1) <= self.radius
+        if direct.any():  # the critic only for pairs within one hop (a far pair's long segment costs the most)
+            direct[direct] = self.judge.accept(*self.judge.trust(starts[direct], goals[direct], True, True), link=True)
         if self.config.margin > 0 and direct.any():
             direct[direct] = self.judge.accept_margin(*self.judge.trust(starts[direct], goals[direct], True, True),
                                                       link=True)
@@ -230,7 +252,7 @@ class HallucinatedGraph:
         # starts over it, and goal i's distance is the best of (distance to a node it links + that link), so the
         # cached node graph is searched as it is. Hop h of the search: h < e a node hop (`edges[h]`), then the
         # start links, then the goal links.
-        sp, sn, sl = self.links(starts, outgoing=True)
+        sp, sn, sl = self.link_starts(starts)
         gp, gn, gl = self.links(goals, outgoing=False)
         order = np.lexsort((sn, sp))  # the start links row by row, as CSR holds them; the goal links by goal
         sp, sn, sl = sp[order], sn[order], sl[order]
