@@ -310,23 +310,17 @@ def main(args: Args) -> dict:
 
     domains = ["tunnels", "maze:serpentine"] if args.quick else shipped_domains()
     r = {"quick": args.quick, "machine": machine()}
-    print("training ...", flush=True)
-    r["training"] = training(args)
-    print("one seed per domain ...", flush=True)
-    r["per_domain"] = per_domain_training(args, domains)
-    print("rope training ...", flush=True)
-    r["rope_training"] = rope_training(args)
-    if args.table1:
-        print("Table 1's 5 seeds ...", flush=True)
-        r["table1"] = table1_seeds()
-    print("data generation ...", flush=True)
-    r["data"] = data_rate(domains)
-    print("click to plan ...", flush=True)
-    r["clicks"] = clicks(args, domains)
-    print("rope click ...", flush=True)
-    r["rope_click"] = rope_click(args)
-    print("launch ...", flush=True)
-    r["launch"] = launch(args)
+    steps = [("training", "training", lambda: training(args)),
+             ("one seed per domain", "per_domain", lambda: per_domain_training(args, domains)),
+             ("rope training", "rope_training", lambda: rope_training(args)),
+             *([("Table 1's 5 seeds", "table1", table1_seeds)] if args.table1 else []),
+             ("data generation", "data", lambda: data_rate(domains)),
+             ("click to plan", "clicks", lambda: clicks(args, domains)),
+             ("rope click", "rope_click", lambda: rope_click(args)),
+             ("launch", "launch", lambda: launch(args))]
+    for label, key, measure in steps:
+        print(f"{label} ...", flush=True)
+        r[key] = measure()
     # ru_maxrss is in kB on Linux. Only this process: a launched explorer forks from it, so the children's
     # figure would count this process's pages too.
     r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
