@@ -222,16 +222,27 @@ class HallucinatedGraph:
         found = np.concatenate([first[ok], more[accepted(more)]])
         return found[:, 0], found[:, 1], self.judge.cost(*ends(found))
 
-    def link_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`links(starts, outgoing=True)`, remembered for the last few start batches: the explorer asks for a
-        start's links on the start click (`CausalInfoGAN.prepare_start`), so the goal click only links the goal."""
+    def link_margins(self, points: np.ndarray, p: np.ndarray, q: np.ndarray, outgoing: bool) -> np.ndarray | None:
+        """The margin check (`ImaginedConfig.margin`) of the links (point p → node q, or node q → point p), in one
+        batch; None without a margin."""
+        if self.config.margin <= 0:
+            return None
+        a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
+        return self.judge.accept_margin(*self.judge.trust(a, b, outgoing, not outgoing), link=True)
+
+    def link_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """`links(starts, outgoing=True)` and their `link_margins`, remembered for the last few start batches: the
+        explorer asks for a start's on the start click (`CausalInfoGAN.prepare_start`), so the goal click only
+        links the goal."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         key = starts.tobytes()
         found = self._start_links.get(key)
         if found is None:  # tabs share the graph: each step below is one atomic dict operation
-            found = self.links(starts, outgoing=True)
+            p, q, cost = self.links(starts, outgoing=True)
+            found = (p, q, cost, self.link_margins(starts, p, q, outgoing=True))
             for a in found:  # shared by later plans: read-only
-                a.flags.writeable = False
+                if a is not None:
+                    a.flags.writeable = False
             self._start_links[key] = found
             while len(self._start_links) > START_LINKS_KEPT:
                 self._start_links.popitem(last=False)
@@ -252,14 +263,19 @@ class HallucinatedGraph:
         # starts over it, and goal i's distance is the best of (distance to a node it links + that link), so the
         # cached node graph is searched as it is. Hop h of the search: h < e a node hop (`edges[h]`), then the
         # start links, then the goal links.
-        sp, sn, sl = self.link_starts(starts)
+        # A start's links come with their margin checks (made on its start click), so a start link that fails
+        # it is never searched; a goal link's is made when a found path uses it (most goals link many nodes).
+        sp, sn, sl, s_pass = self.link_starts(starts)
         gp, gn, gl = self.links(goals, outgoing=False)
         order = np.lexsort((sn, sp))  # the start links row by row, as CSR holds them; the goal links by goal
         sp, sn, sl = sp[order], sn[order], sl[order]
+        s_pass = None if s_pass is None else s_pass[order]
         start_keys = pair_keys(sp, sn, n)  # sorted
         order = np.lexsort((gn, gp))
         gp, gn, gl = gp[order], gn[order], gl[order]
         link_state = np.zeros(len(sp) + len(gp), dtype=np.int8)
+        if s_pass is not None:
+            link_state[:len(sp)] = np.where(s_pass, 1, -1)
         points = np.concatenate([self.nodes, starts, goals])
         hop_from = np.concatenate([sp + n, gn])  # each link's ends in `points`
         hop_to = np.concatenate([sn, gp + n + q])
