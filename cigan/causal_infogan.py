@@ -198,10 +198,10 @@ class CausalInfoGAN(CausalInfoGANParams):
         return self.path_decoder().decode(paths, starts, goals)
 
     def prepare_start(self, start: np.ndarray) -> None:
-        """The imagined protocol: link `start` to the hallucinated graph now (`HallucinatedGraph.link_starts`)."""
+        """The imagined protocol: link `start` to the hallucinated graph now (`HallucinatedGraph.prepare_starts`)."""
         if self.planning_graph == "hallucinated":
             model = self._check_fitted()
-            self.hallucinated().link_starts(np.asarray(start, dtype=np.float64).reshape(-1, model.obs_dim))
+            self.hallucinated().prepare_starts(np.asarray(start, dtype=np.float64).reshape(-1, model.obs_dim))
 
     def path_decoder(self) -> PathDecoder:
         """The decoder of this model's plans (`cigan.planning.decoders`): the imagined planner for the hallucinated

@@ -37,7 +37,7 @@ __all__ = ["ImaginedConfig", "HallucinatedGraph", "LINK_FIELDS", "SAVED_PREFIX"]
 log = logging.getLogger(__name__)
 
 START_LINKS_KEPT = 8
-"""Start batches whose links `HallucinatedGraph.link_starts` remembers (a start per open tab, say)."""
+"""Start batches whose links `HallucinatedGraph.prepare_starts` remembers (a start per open tab, say)."""
 
 LINK_FIELDS = ("link_threshold", "link_trust")
 """ImaginedConfig fields used only for the hops that link a start or goal, not for the graph's nodes and edges."""
@@ -148,7 +148,7 @@ class HallucinatedGraph:
         self.edges = np.concatenate([pairs[ok], more[more_ok]])
         cost = self.judge.cost(self.nodes[self.edges[:, 0]], self.nodes[self.edges[:, 1]])
         self.checks = EdgeChecks(self.edges, cost, len(self.nodes), None if found is None else found.margins)
-        self._start_links: OrderedDict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+        self._start_links: OrderedDict[bytes, tuple] = OrderedDict()  # `prepare_starts`: (p, q, cost, passed)
 
     def relinked(self, config: ImaginedConfig) -> "HallucinatedGraph":
         """This graph's nodes and edges under `config`, which may differ from this graph's only in LINK_FIELDS (the
@@ -209,44 +209,41 @@ class HallucinatedGraph:
     # ------------------------------------------------------------------ plans
     def links(self, points: np.ndarray, outgoing: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, node index, cost) of the accepted hops between each point and the nodes near it."""
-        def ends(pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            a, b = points[pairs[:, 0]], self.nodes[pairs[:, 1]]
-            return (a, b) if outgoing else (b, a)
-
         def accepted(pairs: np.ndarray) -> np.ndarray:
-            return self.judge.accept(*self.judge.trust(*ends(pairs), outgoing, not outgoing), link=True)
+            return self.judge.accept(*self._link_hops(points, pairs[:, 0], pairs[:, 1], outgoing, trusted=True),
+                                     link=True)
 
         first = self.nearby.near(points)
         ok = accepted(first)
         more = self.nearby.second_look(points, first, ok)
         found = np.concatenate([first[ok], more[accepted(more)]])
-        return found[:, 0], found[:, 1], self.judge.cost(*ends(found))
+        return found[:, 0], found[:, 1], self.judge.cost(*self._link_hops(points, found[:, 0], found[:, 1], outgoing))
 
-    def link_margins(self, points: np.ndarray, p: np.ndarray, q: np.ndarray, outgoing: bool) -> np.ndarray | None:
-        """The margin check (`ImaginedConfig.margin`) of the links (point p → node q, or node q → point p), in one
-        batch; None without a margin."""
-        if self.config.margin <= 0:
-            return None
+    def _link_hops(self, points: np.ndarray, p: np.ndarray, q: np.ndarray, outgoing: bool,
+                   trusted: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The hops point p → node q (outgoing) or node q → point p, cut by `HopJudge.trust` at the real end when
+        `trusted` (as the critic judges them)."""
         a, b = (points[p], self.nodes[q]) if outgoing else (self.nodes[q], points[p])
-        return self.judge.accept_margin(*self.judge.trust(a, b, outgoing, not outgoing), link=True)
+        return self.judge.trust(a, b, outgoing, not outgoing) if trusted else (a, b)
 
-    def link_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """`links(starts, outgoing=True)` and their `link_margins`, remembered for the last few start batches: the
-        explorer asks for a start's on the start click (`CausalInfoGAN.prepare_start`), so the goal click only
-        links the goal."""
+    def prepare_starts(self, starts: np.ndarray) -> None:
+        """Link `starts` to the nodes and margin-check those links now, remembered for the last START_LINKS_KEPT
+        start batches: the explorer does it on the start click (`CausalInfoGAN.prepare_start`), so that the goal
+        click links only the goal and never searches a start link that fails the margin check."""
         starts = np.asarray(starts, dtype=np.float64).reshape(-1, self.nodes.shape[1])
         key = starts.tobytes()
-        found = self._start_links.get(key)
-        if found is None:  # tabs share the graph: each step below is one atomic dict operation
-            p, q, cost = self.links(starts, outgoing=True)
-            found = (p, q, cost, self.link_margins(starts, p, q, outgoing=True))
-            for a in found:  # shared by later plans: read-only
-                if a is not None:
-                    a.flags.writeable = False
-            self._start_links[key] = found
-            while len(self._start_links) > START_LINKS_KEPT:
-                self._start_links.popitem(last=False)
-        return found
+        if key in self._start_links:
+            return
+        p, q, cost = self.links(starts, outgoing=True)
+        passed = (None if self.config.margin <= 0 else
+                  self.judge.accept_margin(*self._link_hops(starts, p, q, True, trusted=True), link=True))
+        found = (p, q, cost, passed)
+        for a in found:  # shared by later plans: read-only
+            if a is not None:
+                a.flags.writeable = False
+        self._start_links[key] = found  # tabs share the graph: each step here is one atomic dict operation
+        while len(self._start_links) > START_LINKS_KEPT:
+            self._start_links.popitem(last=False)
 
     def plan(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray | None]:
         """Waypoints (m, obs_dim) from each start to its goal through hallucinated nodes, or None."""
@@ -263,9 +260,10 @@ class HallucinatedGraph:
         # starts over it, and goal i's distance is the best of (distance to a node it links + that link), so the
         # cached node graph is searched as it is. Hop h of the search: h < e a node hop (`edges[h]`), then the
         # start links, then the goal links.
-        # A start's links come with their margin checks (made on its start click), so a start link that fails
-        # it is never searched; a goal link's is made when a found path uses it (most goals link many nodes).
-        sp, sn, sl, s_pass = self.link_starts(starts)
+        # A prepared start's links come with their margin checks (`prepare_starts`), so a start link that fails it
+        # is never searched; any other link's is made when a found path uses it (most goals link many nodes).
+        prepared = self._start_links.get(starts.tobytes())
+        sp, sn, sl, s_pass = prepared if prepared is not None else (*self.links(starts, outgoing=True), None)
         gp, gn, gl = self.links(goals, outgoing=False)
         order = np.lexsort((sn, sp))  # the start links row by row, as CSR holds them; the goal links by goal
         sp, sn, sl = sp[order], sn[order], sl[order]
