@@ -92,6 +92,11 @@ class Args:
     """Override whether that term's gradient also trains Q (an autoencoder through Q)."""
     coverage_samples: int | None = None
     """Override the noise samples z per real pair of that term (the nearest one is pulled)."""
+    g_ema: float | None = None
+    """Override rope_config's decay of G's weight average (0: off); with it, G's last weights are saved too, as
+    checkpoint_last/ (no encoder), to compare the two."""
+    image_output: str | None = None
+    """Override rope_config's output layer of G: tanh or clamped."""
     encoder_iterations: int = 1500
     """Iterations of the amortised encoder after training (0: none); not counted in --minutes."""
     classifier: bool = False
@@ -201,7 +206,7 @@ def main(args: Args) -> dict:
                                  None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
                              **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
                                                               "real_label", "coverage_weight", "coverage_samples",
-                                                              "coverage_trains_q")
+                                                              "coverage_trains_q", "g_ema", "image_output")
                                 if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
@@ -227,6 +232,12 @@ def main(args: Args) -> dict:
                                "s_per_iteration_excluding_logging": (wall - t_cb[0]) / max(done, 1),
                                "final": {k: v[-1] for k, v in model.history.items() if v}}
         print(f"trained {done} iterations in {wall:.0f} s: {wall / max(done, 1):.3f} s/iteration", flush=True)
+        last = getattr(model, "last_generator_state", None)
+        if last is not None:  # G's last weights beside their average, for comparisons
+            averaged = {k: v.clone() for k, v in model.generator.state_dict().items()}
+            model.generator.load_state_dict(last)
+            RopeAbstraction.from_model(model, progress=False).save(run_dir / "checkpoint_last")
+            model.generator.load_state_dict(averaged)
         ab = RopeAbstraction.from_model(model, progress=False)
         ab.save(run_dir / "checkpoint")  # now, and again with the encoder: a slow tail never leaves nothing
         write_json(run_dir / "summary.json", jsonable({**summary, "partial": "GAN trained; encoder, classifier and "

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 __all__ = [
-    "Latent", "Variant", "Network", "ImageGenerator", "ObsScaling", "Protocol", "Graph", "Decoder", "ClusterDecoder",
-    "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS",
+    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "ObsScaling", "Protocol", "Graph", "Decoder",
+    "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
+    "IMAGE_OUTPUTS", "OBS_SCALINGS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",
     "CLUSTER_DECODER_BY_PROTOCOL", "LOSS_NAMES", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES",
     "REFERENCES", "CACHEABLE", "ASSETS_DIR",
@@ -24,12 +25,14 @@ Latent = Literal["binary", "onehot", "continuous"]
 Variant = Literal["causal", "infogan", "gan"]
 Network = Literal["mlp", "dcgan"]
 ImageGenerator = Literal["frame", "two-channel"]
+ImageOutput = Literal["tanh", "clamped"]
 ObsScaling = Literal["range", "std", "none"]
 
 LATENTS: tuple[str, ...] = get_args(Latent)
 VARIANTS: tuple[str, ...] = get_args(Variant)
 NETWORKS: tuple[str, ...] = get_args(Network)
 IMAGE_GENERATORS: tuple[str, ...] = get_args(ImageGenerator)
+IMAGE_OUTPUTS: tuple[str, ...] = get_args(ImageOutput)
 OBS_SCALINGS: tuple[str, ...] = get_args(ObsScaling)
 
 LOSS_NAMES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")

@@ -182,3 +182,89 @@ def test_instance_noise_reaches_d_and_anneals_to_zero():
     real_stds = stds[0::3]  # per iteration: D(real), D(generated) in the D step, D(generated) in the G step
     assert len(real_stds) == 3
     assert abs(real_stds[0] - 0.5) < 0.02 and abs(real_stds[1] - 0.25) < 0.02 and real_stds[2] == 0.0
+
+
+def test_clamped_output_reaches_the_exact_background():
+    from cigan.model.dcgan import ClampedTanh
+
+    x = torch.tensor([-5.0, -1.9, -1.0, 0.0, 1.0, 5.0])
+    y = ClampedTanh()(x)
+    assert y[0] == -1.0 and y[1] == -1.0 and y[-1] == 1.0  # reached at |x| ≥ atanh(1 / 1.05) ≈ 1.85
+    assert torch.allclose(y[2:5], 1.05 * torch.tanh(x[2:5]))
+    assert float(torch.tanh(torch.tensor(-5.0))) > -1.0  # what tanh gives instead
+    torch.manual_seed(0)
+    G = DCGANGenerator(2, 3, 8, output="clamped")
+    G.init_output_bias(-0.92)  # starts at the data's brightness as the tanh generator does
+    with torch.no_grad():
+        o = G.frames(torch.randn(64, 2), torch.rand(64, 3) * 2 - 1)
+        assert abs(float(o.mean()) + 0.92) < 0.05
+        G.net[-2].bias.fill_(-3.0)
+        assert float(G.frames(torch.randn(8, 2), torch.rand(8, 3) * 2 - 1).max()) == -1.0
+    with pytest.raises(CiganError, match="output must be"):
+        DCGANGenerator(2, 3, 8, output="sigmoid")
+
+
+def test_weight_average_is_what_g_ends_with():
+    """TrainConfig.g_ema: G ends as the running average of its weights after every G step (its batch-norm
+    statistics re-estimated), and its last weights are kept beside it."""
+    from cigan.model.ema import WeightAverage
+
+    cfg = tiny_config(iterations=5, g_ema=0.5)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    expected = [p.detach().clone() for p in model.generator.parameters()]
+    opt_steps = []  # G's weights after each G step: the average's inputs
+    orig = torch.optim.Adam.step
+
+    def step_and_record(self, *a, **k):
+        out = orig(self, *a, **k)
+        if any(p is q for p in self.param_groups[0]["params"] for q in model.generator.parameters()):
+            opt_steps.append([p.detach().clone() for p in model.generator.parameters()])
+        return out
+    torch.optim.Adam.step = step_and_record
+    try:
+        fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    finally:
+        torch.optim.Adam.step = orig
+    assert len(opt_steps) == 5
+    for weights in opt_steps:
+        expected = [0.5 * e + 0.5 * w for e, w in zip(expected, weights)]
+    for p, e in zip(model.generator.parameters(), expected):
+        assert torch.allclose(p, e, atol=1e-6)
+    last = model.last_generator_state
+    names = [n for n, _ in model.generator.named_parameters()]
+    assert all(torch.equal(last[n], w) for n, w in zip(names, opt_steps[-1]))
+    bn = model.generator.net[1]
+    assert not torch.equal(bn.running_mean, last["net.1.running_mean"])  # re-estimated for the average
+    assert int(bn.num_batches_tracked) == 32
+    assert isinstance(WeightAverage(model.generator, 0.9).average[0], torch.Tensor)
+
+
+def test_weight_average_is_for_the_image_networks():
+    from cigan.model.config_check import ConfigError
+
+    with pytest.raises(ConfigError, match="g_ema must be in"):
+        tiny_config(g_ema=1.0)
+    with pytest.raises(ConfigError, match="g_ema is for the image networks"):
+        TrainConfig(g_ema=0.9)
+
+
+def test_a_resumed_run_continues_the_weight_average(tmp_path):
+    from cigan.model.train_state import TrainState
+
+    cfg = tiny_config(iterations=4, g_ema=0.7)
+
+    def run(state):
+        torch.manual_seed(0)
+        model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+        return fit_pairs(model, random_pairs(), 32, cfg, progress=False, state=state)
+
+    whole = run(None)
+    state = TrainState(tmp_path / "state.safetensors", every=2, fingerprint={"run": 1})
+    torch.manual_seed(0)
+    first = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    half = TrainConfig(**{**cfg.to_dict(), "iterations": 2})
+    fit_pairs(first, random_pairs(), 32, half, progress=False, state=state)  # saves at 2 (its end)
+    resumed = run(state)  # starts from the saved iteration 2, the average included
+    for (k, a), b in zip(whole.generator.state_dict().items(), resumed.generator.state_dict().values()):
+        assert torch.equal(a, b), k

@@ -12,10 +12,10 @@ from dataclasses import asdict, dataclass, fields
 
 from cigan.errors import CiganError
 from cigan.model.config_check import check
-from cigan.names import (IMAGE_GENERATORS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, ImageGenerator, Latent,
-                         Network, ObsScaling, Variant)
+from cigan.names import (IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, ImageGenerator,
+                         ImageOutput, Latent, Network, ObsScaling, Variant)
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "OBS_SCALINGS"]
+__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
 
 
 @dataclass
@@ -152,6 +152,14 @@ class TrainConfig:
     """Ours, images only: the coverage term's gradient also reaches Q through its mean code of the real frame, so
     that G and Q together are an autoencoder of the real frames (False: Q's code is a fixed target and the term
     trains G alone, as on the 2D domains)."""
+    image_output: ImageOutput = "tanh"
+    """DCGAN generator's output layer: "tanh" (DCGAN, the paper) or "clamped", clamp(1.05·tanh(x), -1, 1), which
+    reaches the data's exact -1 background (tanh never does: G drew a faint haze over the black table that the
+    rope check's unexplained-brightness gate counted, 42 px of a frame, docs/decisions.md)."""
+    g_ema: float = 0.0
+    """Ours, images only: decay of an exponential moving average of G's weights (Karras et al. 2018; e.g. 0.999);
+    the trained model's G is the average, its batch-norm statistics re-estimated (`cigan.model.ema`). 0: off (G's
+    last weights, the paper)."""
 
     # -- the run
     seed: int = 0

@@ -2,7 +2,7 @@
 
 * `DCGANGenerator`: G(z, s, s') → (o, o'). Transposed convolutions 8w (k4 s1 p0, 1→4 px) → 4w → 2w → w
   (k4 s2 p1: 8, 16, 32 px), each with batch norm and ReLU (the released code; the paper says leaky ReLU) → a
-  transposed convolution to the output channels (64 px) + tanh. `frame=True` (the default, ours): the input is
+  transposed convolution to the output channels (64 px) + tanh (or `ClampedTanh`, which reaches -1 exactly). `frame=True` (the default, ours): the input is
   [z, s] and the output one frame, g(z, s); G(z, s, s') = (g(z, s), g(z, s')) in one batched pass, so a pair of
   close codes is a near copy — as real pairs are (see TrainConfig.image_generator). `frame=False` (the released
   code): the input is [z, s, s'] and the output 2 channels, channel 0 = o, channel 1 = o'.
@@ -31,7 +31,7 @@ from torch import Tensor, nn
 
 from cigan.errors import CiganError
 
-__all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
+__all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "ClampedTanh", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
            "conv_trunk"]
 
 IMAGE_SIZE = 64
@@ -80,6 +80,19 @@ def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, fi
     return nn.Sequential(*layers)
 
 
+class ClampedTanh(nn.Module):
+    """clamp(scale·tanh(x), -1, 1): reaches the image range's ends at a finite input (|x| ≥ atanh(1/scale), 1.85 at
+    scale 1.05), so a generator can draw the background's exact -1 — tanh approaches it only as x → -∞ and leaves
+    a faint haze. Pixels at the clamp get no gradient, which is what they need once they sit at the target."""
+
+    def __init__(self, scale: float = 1.05) -> None:
+        super().__init__()
+        self.scale = scale
+
+    def forward(self, x: Tensor) -> Tensor:
+        return (self.scale * torch.tanh(x)).clamp(-1.0, 1.0)
+
+
 class DCGANGenerator(nn.Module):
     """G(z, s, s') → (o, o'), each (n, 1, 64, 64) in [-1, 1].
 
@@ -88,9 +101,11 @@ class DCGANGenerator(nn.Module):
         code_dim: size of one abstract state s (7 for the rope).
         width: channels of the last hidden layer (w; the others 2w, 4w, 8w). 64 in the paper.
         frame: one frame per code, g(z, s) (ours), or the released code's 2-channel pair from [z, s, s'].
+        output: "tanh" (DCGAN) or "clamped" (`ClampedTanh`, TrainConfig.image_output).
     """
 
-    def __init__(self, noise_dim: int, code_dim: int, width: int = 64, *, frame: bool = True) -> None:
+    def __init__(self, noise_dim: int, code_dim: int, width: int = 64, *, frame: bool = True,
+                 output: str = "tanh") -> None:
         super().__init__()
         self.noise_dim, self.code_dim, self.width, self.frame = noise_dim, code_dim, width, frame
         in_dim = noise_dim + (1 if frame else 2) * code_dim
@@ -99,7 +114,10 @@ class DCGANGenerator(nn.Module):
         for mult in (4, 2, 1):
             layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
-        layers += [nn.ConvTranspose2d(width, 1 if frame else 2, 4, 2, 1), nn.Tanh()]
+        if output not in ("tanh", "clamped"):
+            raise CiganError(f"output must be 'tanh' or 'clamped', got {output!r}")
+        layers += [nn.ConvTranspose2d(width, 1 if frame else 2, 4, 2, 1),
+                   nn.Tanh() if output == "tanh" else ClampedTanh()]
         self.net = nn.Sequential(*layers)
         init_dcgan(self)
 
@@ -110,7 +128,8 @@ class DCGANGenerator(nn.Module):
         hundreds of iterations to darken its background, D separated real from fake by brightness alone within 50
         (loss_d 0.004 by 150 iterations, fake mean -0.34 vs real -0.92 at 350) and G never recovered. With the
         bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
-        self.net[-2].bias.fill_(math.atanh(min(max(float(mean_pixel), -0.99), 0.99)))
+        scale = getattr(self.net[-1], "scale", 1.0)
+        self.net[-2].bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
 
     def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
         if z.dim() != 2 or z.shape[1] != self.noise_dim:

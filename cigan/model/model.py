@@ -40,7 +40,7 @@ class CausalInfoGANModel(nn.Module):
             from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior
 
             self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width,
-                                            frame=config.image_generator == "frame")
+                                            frame=config.image_generator == "frame", output=config.image_output)
             self.discriminator = DCGANDiscriminator(width=config.width)
             self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width)
         else:

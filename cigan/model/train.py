@@ -42,6 +42,7 @@ from cigan.model import step
 from cigan.model.config import TrainConfig
 from cigan.model.coverage import CoverageConfig, fit_coverage
 from cigan.model.critic import CriticConfig, fit_critic
+from cigan.model.ema import WeightAverage, recalibrate_batch_norm
 from cigan.model.model import CausalInfoGANModel
 from cigan.model.train_state import TrainState
 
@@ -161,6 +162,25 @@ def fit_pairs(model: CausalInfoGANModel, sample: Callable[[Tensor, torch.Generat
         torch.set_num_threads(old_threads)
 
 
+def use_weight_average(model: CausalInfoGANModel, average: WeightAverage, config: TrainConfig) -> None:
+    """Swap G's weight average in (G's last state kept as `model.last_generator_state`, for comparisons) and
+    re-estimate its batch-norm statistics on prior draws, as the training step draws them (a separate RNG stream)."""
+    model.last_generator_state = {k: v.detach().clone() for k, v in model.generator.state_dict().items()}
+    average.swap_in()
+    gen = torch.Generator().manual_seed(config.seed + 2)
+    tau = config.temperature_at(config.iterations - 1)
+
+    def draw() -> None:
+        s, s_next = model.sample_codes(config.batch, tau, gen)
+        z = model.noise(config.batch, gen)
+        if step.single_frame(config):
+            model.generator.frames(z, s)
+        else:
+            model.generator(z, s, s_next)
+
+    recalibrate_batch_norm(model.generator, draw)
+
+
 def non_finite(model: nn.Module, acc: Tensor, names: tuple[str, ...]) -> str | None:
     """What is NaN or inf, if anything: a loss summed since the last log point, or a weight."""
     for name, v in zip(names, acc.tolist()):
@@ -188,8 +208,10 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
     acc = torch.zeros(len(names))
     n_acc, start, elapsed = 0, 0, 0.0
     optimisers = {"opt_d": opt_d, "opt_g": opt_g}
+    average = WeightAverage(G, config.g_ema) if config.g_ema > 0 else None
+    extra = average.tensors() if average is not None else None
     if state is not None and state.exists():  # resume: everything the rest of the run depends on
-        start, n_acc, elapsed = state.restore(model, optimisers, gen, history, acc)
+        start, n_acc, elapsed = state.restore(model, optimisers, gen, history, acc, extra)
 
     writer = None
     if log_dir is not None:
@@ -222,6 +244,8 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
+        if average is not None:
+            average.update()
 
         # ---------------------------------------------------------------- divergence guard, logging, state
         acc += torch.cat([loss_d[None], terms]).detach()
@@ -254,10 +278,12 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
                 if keep_going is False:
                     break
         if at_save:
-            state.save(model, optimisers, gen, it + 1, history, acc, n_acc, time.perf_counter() - t0)
+            state.save(model, optimisers, gen, it + 1, history, acc, n_acc, time.perf_counter() - t0, extra)
     bar.close()
     if writer is not None:
         writer.close()
+    if average is not None and diverged is None:
+        use_weight_average(model, average, config)
     model.train_time_s = time.perf_counter() - t0
     model.eval()
     if diverged is not None:

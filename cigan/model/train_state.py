@@ -42,8 +42,11 @@ class TrainState:
         return self.path.is_file()
 
     def save(self, model: torch.nn.Module, optimisers: dict[str, torch.optim.Optimizer], gen: torch.Generator,
-             iteration: int, history: dict, acc: torch.Tensor, n_acc: int, elapsed_s: float) -> None:
+             iteration: int, history: dict, acc: torch.Tensor, n_acc: int, elapsed_s: float,
+             extra: dict[str, torch.Tensor] | None = None) -> None:
+        """`extra`: more tensors the loop's future depends on (G's weight average), restored by name."""
         tensors = {f"model.{k}": v.detach().contiguous().cpu().clone() for k, v in model.state_dict().items()}
+        tensors.update({f"extra.{k}": v.detach().contiguous().cpu().clone() for k, v in (extra or {}).items()})
         for name, opt in optimisers.items():
             for i, st in opt.state_dict()["state"].items():
                 for k, v in st.items():
@@ -59,9 +62,10 @@ class TrainState:
         write_atomic(self.path, st_save(tensors, metadata=meta))
 
     def restore(self, model: torch.nn.Module, optimisers: dict[str, torch.optim.Optimizer], gen: torch.Generator,
-                history: dict, acc: torch.Tensor) -> tuple[int, int, float]:
-        """Load the state into `model`, `optimisers`, `gen`, torch's RNG, `history` and `acc` (in place); returns
-        (iteration, n_acc, elapsed_s)."""
+                history: dict, acc: torch.Tensor, extra: dict[str, torch.Tensor] | None = None
+                ) -> tuple[int, int, float]:
+        """Load the state into `model`, `optimisers`, `gen`, torch's RNG, `history`, `acc` and the `extra` tensors
+        (in place); returns (iteration, n_acc, elapsed_s)."""
         where = str(self.path)
         data = read_capped(self.path, MAX_BYTES, "training state")
         try:
@@ -104,6 +108,8 @@ class TrainState:
             gen.set_state(tensors["rng.train"])
             torch.set_rng_state(tensors["rng.torch"])
             acc.copy_(tensors["acc"])
+            for k, v in (extra or {}).items():
+                v.copy_(tensors[f"extra.{k}"])
         except (KeyError, RuntimeError, ValueError) as e:
             raise CiganError(f"training state {where!r} does not fit this model ({type(e).__name__}: "
                              f"{str(e).splitlines()[0]})") from None

@@ -178,10 +178,14 @@ def train_rope(data: RopeData, config: TrainConfig | None = None, *, log_dir: st
             return callback(m, it, {**losses, **extra})
         return None
 
+    # channels-last convolutions: one rope iteration 0.83 → 0.62 s on one thread (no change on two); the trained
+    # weights go back to the standard layout (safetensors stores contiguous tensors)
+    model.to(memory_format=torch.channels_last)
     try:
         return fit_pairs(model, sampler, len(sampler), config, log_dir=log_dir, progress=progress, callback=hook,
                          desc=f"rope {config.variant} w{config.width}")
     finally:
+        model.to(memory_format=torch.contiguous_format)
         if writer is not None:
             writer.close()
 
