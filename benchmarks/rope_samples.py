@@ -52,6 +52,11 @@ class Args:
     """Generated samples, and held-out real frames, per model."""
     encoder: str = "hybrid"
     """search, amortised or hybrid (RopeAbstraction.encode_full)."""
+    checkpoint: str = "checkpoint"
+    """The checkpoint folder inside each run folder (checkpoint_last: G's last weights of a run with --g-ema)."""
+    ends: bool = True
+    """Also encode and redraw held-out real frames (needs the amortised encoder for hybrid / amortised encoding;
+    --no-ends: the prior samples alone)."""
     calibration: Path = Path("runs/rope-calibration.json")
     """Cache of the check's calibration (made on the first run: ~2.5 min); delete it to recalibrate."""
     calib_pairs: int = 200
@@ -104,8 +109,8 @@ def main(args: Args) -> dict:
     runs = {}
     for name in args.models:
         d = args.runs / name
-        if not (d / "checkpoint").is_dir():
-            raise SystemExit(f"error: {d}/checkpoint is not a rope checkpoint folder")
+        if not (d / args.checkpoint).is_dir():
+            raise SystemExit(f"error: {d}/{args.checkpoint} is not a rope checkpoint folder")
         runs[name] = d
     summary = _summary(next(iter(runs.values())))
     data, held, _ = load_data(args, summary)
@@ -126,7 +131,7 @@ def main(args: Args) -> dict:
            "calibration": cal.to_dict(), "models": {}}
     for name, d in runs.items():
         try:
-            ab = RopeAbstraction.load(d / "checkpoint")
+            ab = RopeAbstraction.load(d / args.checkpoint)
         except CiganError as e:
             raise SystemExit(f"error: {e}") from None
         model = ab.model_
@@ -139,6 +144,14 @@ def main(args: Args) -> dict:
         t0 = time.perf_counter()
         p_s, r_s, u_s, _ = gate(frames, reference, cal, area)
         t_s = time.perf_counter() - t0
+        row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
+               "gate_s": t_s, "n": int(args.n)}
+        if not args.ends:
+            out["models"][name] = row
+            print(f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
+                  f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
+                  f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px)", flush=True)
+            continue
         t0 = time.perf_counter()
         codes = ab.encode_full(x, args.encoder)
         t_enc = time.perf_counter() - t0
@@ -148,10 +161,9 @@ def main(args: Args) -> dict:
         p_e, r_e, u_e, st_e = gate(rec, reference, cal, area, init=x_true)
         err = np.where(np.isfinite(st_e[:, 0, 0]), curve_distance(np.nan_to_num(st_e), x_true), np.inf)
         near = err <= cal.one_poke
-        row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
-               "ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
-               "ends_match": float((p_e & near).mean()), "ends_error": q(err), "ends_rmse": q(codes["rmse"].numpy()),
-               "gate_s": t_s, "encode_s_per_image": t_enc / len(x), "n": int(args.n)}
+        row.update({"ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
+                    "ends_match": float((p_e & near).mean()), "ends_error": q(err),
+                    "ends_rmse": q(codes["rmse"].numpy()), "encode_s_per_image": t_enc / len(x)})
         out["models"][name] = row
         print(f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
               f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "

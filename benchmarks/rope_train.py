@@ -97,6 +97,8 @@ class Args:
     checkpoint_last/ (no encoder), to compare the two."""
     image_output: str | None = None
     """Override rope_config's output layer of G: tanh or clamped."""
+    net_resolution: int | None = None
+    """Override rope_config's resolution of the networks: 64 or 32 (frames stay 64×64)."""
     encoder_iterations: int = 1500
     """Iterations of the amortised encoder after training (0: none); not counted in --minutes."""
     classifier: bool = False
@@ -206,7 +208,8 @@ def main(args: Args) -> dict:
                                  None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
                              **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
                                                               "real_label", "coverage_weight", "coverage_samples",
-                                                              "coverage_trains_q", "g_ema", "image_output")
+                                                              "coverage_trains_q", "g_ema", "image_output",
+                                                              "net_resolution")
                                 if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()

@@ -268,3 +268,28 @@ def test_a_resumed_run_continues_the_weight_average(tmp_path):
     resumed = run(state)  # starts from the saved iteration 2, the average included
     for (k, a), b in zip(whole.generator.state_dict().items(), resumed.generator.state_dict().values()):
         assert torch.equal(a, b), k
+
+
+def test_networks_at_32_px_take_and_give_64_px_frames():
+    """TrainConfig.net_resolution = 32: G draws 32×32 and upsamples to 64×64; D and Q pool 64×64 inputs."""
+    cfg = tiny_config(net_resolution=32, iterations=2)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    with torch.no_grad():
+        o, o_next = model.generator(torch.randn(5, 2), torch.rand(5, 3) * 2 - 1, torch.rand(5, 3) * 2 - 1)
+        assert o.shape == o_next.shape == (5, 1, 64, 64) and float(o.abs().max()) <= 1.0
+        assert model.discriminator(o, o_next).shape == (5,)
+        assert model.posterior(o).shape == (5, model.latent.posterior_param_dim)
+    fit_pairs(model, random_pairs(), 32, cfg, progress=False)
+    assert all(torch.isfinite(torch.tensor(v)).all() for v in model.history.values())
+    # the 32-px drawing is smooth at 64 px: a frame is the bicubic upsampling of its own 2×2 average pooling
+    with torch.no_grad():
+        f = model.generator.frames(torch.randn(3, 2), torch.rand(3, 3) * 2 - 1)
+        from cigan.model.dcgan import Upsample64
+        again = Upsample64()(torch.nn.functional.avg_pool2d(f, 2))
+    assert float((again - f).abs().mean()) < 0.05
+    from cigan.model.config_check import ConfigError
+    with pytest.raises(ConfigError, match="net_resolution must be 32 or 64"):
+        tiny_config(net_resolution=48)
+    with pytest.raises(CiganError, match="resolution must be 32 or 64"):
+        DCGANDiscriminator(4, resolution=16)

@@ -156,6 +156,11 @@ class TrainConfig:
     """DCGAN generator's output layer: "tanh" (DCGAN, the paper) or "clamped", clamp(1.05·tanh(x), -1, 1), which
     reaches the data's exact -1 background (tanh never does: G drew a faint haze over the black table that the
     rope check's unexplained-brightness gate counted, 42 px of a frame, docs/decisions.md)."""
+    net_resolution: int = 64
+    """DCGAN networks: the resolution they draw and judge at, 64 (the paper) or 32 (ours, for CPUs): G draws 32×32
+    and a fixed bicubic upsampling gives its 64×64 frames; D and Q average-pool their 64×64 inputs to 32×32 first.
+    Frames in and out are 64×64 either way. Real rope frames pooled to 32 px and upsampled back pass the rope
+    check's gate (`cigan.model.dcgan.Upsample64`)."""
     g_ema: float = 0.0
     """Ours, images only: decay of an exponential moving average of G's weights (Karras et al. 2018; e.g. 0.999);
     the trained model's G is the average, its batch-norm statistics re-estimated (`cigan.model.ema`). 0: off (G's

@@ -27,11 +27,12 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
 
-__all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "ClampedTanh", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
+__all__ = ["IMAGE_SIZE", "RESOLUTIONS", "as_images", "init_dcgan", "ClampedTanh", "Upsample64", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
            "conv_trunk"]
 
 IMAGE_SIZE = 64
@@ -65,11 +66,14 @@ def init_dcgan(module: nn.Module) -> None:
             nn.init.zeros_(m.bias)
 
 
-def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, first_bn: bool = False) -> nn.Sequential:
-    """64 px → 4 px: convolutions w, 2w, 4w, 8w (k4 s2 p1), BN (not on the first unless `first_bn`), leaky ReLU."""
-    layers: list[nn.Module] = []
+def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, first_bn: bool = False,
+               resolution: int = IMAGE_SIZE) -> nn.Sequential:
+    """64 px → 4 px: convolutions w, 2w, 4w, 8w (k4 s2 p1), BN (not on the first unless `first_bn`), leaky ReLU.
+    `resolution` 32: a fixed 2×2 average pooling first (64 → 32 px), then convolutions 2w, 4w, 8w (32 → 4 px)."""
+    check_resolution(resolution)
+    layers: list[nn.Module] = [nn.AvgPool2d(2)] if resolution == 32 else []
     c_in = in_channels
-    for i, mult in enumerate((1, 2, 4, 8)):
+    for i, mult in enumerate((1, 2, 4, 8) if resolution == IMAGE_SIZE else (2, 4, 8)):
         c_out = width * mult
         bn = i > 0 or first_bn
         layers.append(nn.Conv2d(c_in, c_out, 4, 2, 1, bias=not bn))
@@ -78,6 +82,23 @@ def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, fi
         layers.append(nn.LeakyReLU(slope, inplace=True))
         c_in = c_out
     return nn.Sequential(*layers)
+
+
+RESOLUTIONS = (32, 64)
+
+
+def check_resolution(resolution: int) -> None:
+    if resolution not in RESOLUTIONS:
+        raise CiganError(f"resolution must be 32 or 64, got {resolution!r}")
+
+
+class Upsample64(nn.Module):
+    """32 → 64 px: bicubic interpolation (half-pixel centres, as OpenCV's INTER_CUBIC), clamped to [-1, 1]. A real
+    rope frame pooled to 32 px and brought back this way passes the rope check's gate (60 of 60 held-out frames;
+    bilinear: 1 of 60, too blurred: benchmarks/rope_resolution.py)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.interpolate(x, scale_factor=2, mode="bicubic", align_corners=False).clamp(-1.0, 1.0)
 
 
 class ClampedTanh(nn.Module):
@@ -102,22 +123,29 @@ class DCGANGenerator(nn.Module):
         width: channels of the last hidden layer (w; the others 2w, 4w, 8w). 64 in the paper.
         frame: one frame per code, g(z, s) (ours), or the released code's 2-channel pair from [z, s, s'].
         output: "tanh" (DCGAN) or "clamped" (`ClampedTanh`, TrainConfig.image_output).
+        resolution: 64, or 32: the layer at 64 px is dropped, and a fixed `Upsample64` brings the 32-px drawing to
+            64 × 64 (TrainConfig.net_resolution); the output is 64 × 64 either way.
     """
 
     def __init__(self, noise_dim: int, code_dim: int, width: int = 64, *, frame: bool = True,
-                 output: str = "tanh") -> None:
+                 output: str = "tanh", resolution: int = IMAGE_SIZE) -> None:
         super().__init__()
+        check_resolution(resolution)
         self.noise_dim, self.code_dim, self.width, self.frame = noise_dim, code_dim, width, frame
         in_dim = noise_dim + (1 if frame else 2) * code_dim
         layers: list[nn.Module] = [nn.ConvTranspose2d(in_dim, 8 * width, 4, 1, 0, bias=False),
                                    nn.BatchNorm2d(8 * width), nn.ReLU(inplace=True)]
-        for mult in (4, 2, 1):
+        mults = (4, 2, 1) if resolution == IMAGE_SIZE else (4, 2)
+        for mult in mults:
             layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
         if output not in ("tanh", "clamped"):
             raise CiganError(f"output must be 'tanh' or 'clamped', got {output!r}")
-        layers += [nn.ConvTranspose2d(width, 1 if frame else 2, 4, 2, 1),
+        self._output_conv = len(layers)  # its index (not an attribute: the state dict's names stay the paper model's)
+        layers += [nn.ConvTranspose2d(mults[-1] * width, 1 if frame else 2, 4, 2, 1),
                    nn.Tanh() if output == "tanh" else ClampedTanh()]
+        if resolution != IMAGE_SIZE:
+            layers.append(Upsample64())
         self.net = nn.Sequential(*layers)
         init_dcgan(self)
 
@@ -128,8 +156,8 @@ class DCGANGenerator(nn.Module):
         hundreds of iterations to darken its background, D separated real from fake by brightness alone within 50
         (loss_d 0.004 by 150 iterations, fake mean -0.34 vs real -0.92 at 350) and G never recovered. With the
         bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
-        scale = getattr(self.net[-1], "scale", 1.0)
-        self.net[-2].bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
+        scale = next((m.scale for m in self.net if isinstance(m, ClampedTanh)), 1.0)
+        self.net[self._output_conv].bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
 
     def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
         if z.dim() != 2 or z.shape[1] != self.noise_dim:
@@ -188,10 +216,10 @@ class DCGANGenerator(nn.Module):
 class DCGANDiscriminator(nn.Module):
     """D(o, o') → logits (n,) that the pair is a real one-step transition; o, o' as in `as_images`."""
 
-    def __init__(self, width: int = 64) -> None:
+    def __init__(self, width: int = 64, *, resolution: int = IMAGE_SIZE) -> None:
         super().__init__()
         self.width = width
-        self.trunk = conv_trunk(2, width)
+        self.trunk = conv_trunk(2, width, resolution=resolution)
         self.head = nn.Conv2d(8 * width, 1, 4, 1, 0)
         init_dcgan(self)
 
@@ -204,10 +232,10 @@ class DCGANPosterior(nn.Module):
     """Q(s|o) on one image (as in `as_images`) → (n, out_dim): for the continuous latent, the mean and the
     log-variance of a diagonal Gaussian (out_dim = 2·code_dim). No weights are shared with D."""
 
-    def __init__(self, out_dim: int, width: int = 64) -> None:
+    def __init__(self, out_dim: int, width: int = 64, *, resolution: int = IMAGE_SIZE) -> None:
         super().__init__()
         self.out_dim, self.width = out_dim, width
-        self.trunk = conv_trunk(1, width)
+        self.trunk = conv_trunk(1, width, resolution=resolution)
         self.head = nn.Conv2d(8 * width, out_dim, 4, 1, 0)
         init_dcgan(self)
 

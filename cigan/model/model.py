@@ -40,9 +40,11 @@ class CausalInfoGANModel(nn.Module):
             from cigan.model.dcgan import DCGANDiscriminator, DCGANGenerator, DCGANPosterior
 
             self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width,
-                                            frame=config.image_generator == "frame", output=config.image_output)
-            self.discriminator = DCGANDiscriminator(width=config.width)
-            self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width)
+                                            frame=config.image_generator == "frame", output=config.image_output,
+                                            resolution=config.net_resolution)
+            self.discriminator = DCGANDiscriminator(width=config.width, resolution=config.net_resolution)
+            self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width,
+                                            resolution=config.net_resolution)
         else:
             self.generator = Generator(obs_dim=obs_dim, noise_dim=config.noise_dim, code_dim=self.latent.dim,
                                        hidden=config.hidden, residual=config.residual)

@@ -69,7 +69,11 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
     InfoGAN: the coverage term at weight 0.3 with one z (`TrainConfig.coverage_weight`: G reconstructs each real
     frame at Q's code of it), which ties G's range to the real ropes — a generated start within one poke of the
     real one for 64% of held-out frames against 34% without, the worst frame of a plan at a median residual of
-    0.257 against 0.523 (docs/decisions.md "Rope: the judge and imagined plans"); +22% time per iteration."""
+    0.257 against 0.523 (docs/decisions.md "Rope: the judge and imagined plans"); +22% time per iteration.
+
+    Measured and left out of the preset (docs/decisions.md "Imagined plans: a weight average of G, ..."): g_ema
+    0.999 and image_output "clamped" (frames closer to one rope — median residual 0.207 against 0.257 — but fewer
+    generated starts within one poke, 47% against 64%), net_resolution 32 (worse on every number)."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
@@ -178,8 +182,9 @@ def train_rope(data: RopeData, config: TrainConfig | None = None, *, log_dir: st
             return callback(m, it, {**losses, **extra})
         return None
 
-    # channels-last convolutions: one rope iteration 0.83 → 0.62 s on one thread (no change on two); the trained
-    # weights go back to the standard layout (safetensors stores contiguous tensors)
+    # channels-last convolutions: one rope iteration 0.83 → 0.62 s on one thread, no change on two (the difference
+    # of 10- and 50-iteration runs, 2026-12-20, an ad-hoc script); the trained weights go back to the standard
+    # layout (safetensors stores contiguous tensors)
     model.to(memory_format=torch.channels_last)
     try:
         return fit_pairs(model, sampler, len(sampler), config, log_dir=log_dir, progress=progress, callback=hook,
