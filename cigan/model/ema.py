@@ -43,7 +43,7 @@ class WeightAverage:
 def recalibrate_batch_norm(module: nn.Module, draw: Callable[[], None], batches: int = 32) -> None:
     """Re-estimate every batch norm's running mean and variance of `module` as the plain average over `batches`
     calls of `draw()` (which runs the module on fresh inputs); the module is left in eval mode."""
-    bns = [m for m in module.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    bns = [m for m in module.modules() if isinstance(m, (nn.BatchNorm1d, nn.BatchNorm2d))]
     if not bns:
         return
     momenta = [m.momentum for m in bns]
