@@ -11,6 +11,7 @@ those runs). The model is trained by `cigan.rope.model.train_rope` (the project'
 `rope_config` preset. Writes, under `--out`/<variant>_w<width>_s<seed>/ (classifier_w<classifier width>_s<seed>/
 with --iterations 0):
   checkpoint/        model.safetensors + config.json (RopeAbstraction.save; the amortised encoder as extras)
+  checkpoint_last/   with --g-ema: the same for G's last weights (the average is in checkpoint/)
   classifier/        classifier.safetensors + classifier.json (with --classifier) and its report in summary.json
   grids/it_XXXXXX.png  every --grid-every iterations: one row per code dimension (s_d from -1 to 1, the others and
                      z fixed), then random generated pairs (o above o'), then real pairs
@@ -94,7 +95,8 @@ class Args:
     """Override the noise samples z per real pair of that term (the nearest one is pulled)."""
     g_ema: float | None = None
     """Override rope_config's decay of G's weight average (0: off); with it, G's last weights are saved too, as
-    checkpoint_last/ (no encoder), to compare the two."""
+    checkpoint_last/ with an encoder of their own (the same model as a run without the average: the average takes
+    nothing from the training's random stream), to compare the two."""
     image_output: str | None = None
     """Override rope_config's output layer of G: tanh or clamped."""
     net_resolution: int | None = None
@@ -235,12 +237,6 @@ def main(args: Args) -> dict:
                                "s_per_iteration_excluding_logging": (wall - t_cb[0]) / max(done, 1),
                                "final": {k: v[-1] for k, v in model.history.items() if v}}
         print(f"trained {done} iterations in {wall:.0f} s: {wall / max(done, 1):.3f} s/iteration", flush=True)
-        last = getattr(model, "last_generator_state", None)
-        if last is not None:  # G's last weights beside their average, for comparisons
-            averaged = {k: v.clone() for k, v in model.generator.state_dict().items()}
-            model.generator.load_state_dict(last)
-            RopeAbstraction.from_model(model, progress=False).save(run_dir / "checkpoint_last")
-            model.generator.load_state_dict(averaged)
         ab = RopeAbstraction.from_model(model, progress=False)
         ab.save(run_dir / "checkpoint")  # now, and again with the encoder: a slow tail never leaves nothing
         write_json(run_dir / "summary.json", jsonable({**summary, "partial": "GAN trained; encoder, classifier and "
@@ -251,6 +247,15 @@ def main(args: Args) -> dict:
             summary["encoder"] = {"train_s": time.perf_counter() - t0,
                                   "final": {k: v[-1] for k, v in ab.encoder_history_.items()}}
         ab.save(run_dir / "checkpoint")
+        last = getattr(model, "last_generator_state", None)
+        if last is not None:  # G's last weights beside their average, with an encoder of their own
+            averaged = {k: v.clone() for k, v in model.generator.state_dict().items()}
+            model.generator.load_state_dict(last)
+            ab_last = RopeAbstraction.from_model(model, progress=False)
+            if args.encoder_iterations > 0:
+                ab_last.fit_encoder(data.frames, iterations=args.encoder_iterations)
+            ab_last.save(run_dir / "checkpoint_last")
+            model.generator.load_state_dict(averaged)
 
     clf = None
     if args.classifier:
