@@ -146,11 +146,12 @@ def main(args: Args) -> dict:
         t_s = time.perf_counter() - t0
         row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
                "gate_s": t_s, "n": int(args.n)}
+        out["models"][name] = row
+        said = (f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
+                f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
+                f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px)")
         if not args.ends:
-            out["models"][name] = row
-            print(f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
-                  f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
-                  f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px)", flush=True)
+            print(said, flush=True)
             continue
         t0 = time.perf_counter()
         codes = ab.encode_full(x, args.encoder)
@@ -164,12 +165,8 @@ def main(args: Args) -> dict:
         row.update({"ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
                     "ends_match": float((p_e & near).mean()), "ends_error": q(err),
                     "ends_rmse": q(codes["rmse"].numpy()), "encode_s_per_image": t_enc / len(x)})
-        out["models"][name] = row
-        print(f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
-              f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
-              f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px); ends: one rope "
-              f"{100 * row['ends_pass_gate']:.0f}%, within one poke {100 * row['ends_within_one_poke']:.0f}%, both "
-              f"{100 * row['ends_match']:.0f}% (error median {row['ends_error'].get('p50', float('nan')):.3f}, "
+        print(f"{said}; ends: one rope {100 * row['ends_pass_gate']:.0f}%, within one poke "
+              f"{100 * row['ends_within_one_poke']:.0f}%, both {100 * row['ends_match']:.0f}% (error median {row['ends_error'].get('p50', float('nan')):.3f}, "
               f"encoding RMSE median {row['ends_rmse']['p50']:.3f})", flush=True)
     write_json(args.out / "samples.json", jsonable(out))
     return out

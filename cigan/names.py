@@ -14,7 +14,7 @@ from typing import Literal, get_args
 __all__ = [
     "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "ObsScaling", "Protocol", "Graph", "Decoder",
     "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
-    "IMAGE_OUTPUTS", "OBS_SCALINGS",
+    "IMAGE_OUTPUTS", "NET_RESOLUTIONS", "OBS_SCALINGS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",
     "CLUSTER_DECODER_BY_PROTOCOL", "LOSS_NAMES", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES",
     "REFERENCES", "CACHEABLE", "ASSETS_DIR",
@@ -33,6 +33,8 @@ VARIANTS: tuple[str, ...] = get_args(Variant)
 NETWORKS: tuple[str, ...] = get_args(Network)
 IMAGE_GENERATORS: tuple[str, ...] = get_args(ImageGenerator)
 IMAGE_OUTPUTS: tuple[str, ...] = get_args(ImageOutput)
+NET_RESOLUTIONS: tuple[int, ...] = (32, 64)
+"""The resolutions the DCGAN networks may draw and judge at (TrainConfig.net_resolution); frames are 64×64."""
 OBS_SCALINGS: tuple[str, ...] = get_args(ObsScaling)
 
 LOSS_NAMES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")

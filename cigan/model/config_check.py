@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from cigan.errors import CiganError
+from cigan.names import NET_RESOLUTIONS
 
 MAX_SEED = 2**31 - 1
 LIMITS: dict[str, tuple[int, int]] = {
@@ -116,7 +117,7 @@ def _rule_problem(c, name: Callable[[str], str]) -> str | None:
         return f"{name('real_label')} must be in (0.5, 1], got {c.real_label}"
     if not 0 <= c.beta1 < 1:
         return f"{name('beta1')} must be in [0, 1), got {c.beta1}"
-    if c.net_resolution not in (32, 64):
+    if c.net_resolution not in NET_RESOLUTIONS:
         return f"{name('net_resolution')} must be 32 or 64, got {c.net_resolution}"
     if not 0 <= c.g_ema < 1:
         return f"{name('g_ema')} must be in [0, 1), got {c.g_ema}"

@@ -31,9 +31,10 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
+from cigan.names import IMAGE_OUTPUTS, NET_RESOLUTIONS
 
-__all__ = ["IMAGE_SIZE", "RESOLUTIONS", "as_images", "init_dcgan", "ClampedTanh", "Upsample64", "DCGANGenerator", "DCGANDiscriminator", "DCGANPosterior",
-           "conv_trunk"]
+__all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "ClampedTanh", "Upsample64", "DCGANGenerator", "DCGANDiscriminator",
+           "DCGANPosterior", "conv_trunk"]
 
 IMAGE_SIZE = 64
 D_LEAKY_SLOPE = 0.2  # DCGAN / the released code
@@ -84,11 +85,8 @@ def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, fi
     return nn.Sequential(*layers)
 
 
-RESOLUTIONS = (32, 64)
-
-
 def check_resolution(resolution: int) -> None:
-    if resolution not in RESOLUTIONS:
+    if resolution not in NET_RESOLUTIONS:
         raise CiganError(f"resolution must be 32 or 64, got {resolution!r}")
 
 
@@ -139,8 +137,8 @@ class DCGANGenerator(nn.Module):
         for mult in mults:
             layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
-        if output not in ("tanh", "clamped"):
-            raise CiganError(f"output must be 'tanh' or 'clamped', got {output!r}")
+        if output not in IMAGE_OUTPUTS:
+            raise CiganError(f"output must be one of {', '.join(IMAGE_OUTPUTS)}, got {output!r}")
         self._output_conv = len(layers)  # its index (not an attribute: the state dict's names stay the paper model's)
         layers += [nn.ConvTranspose2d(mults[-1] * width, 1 if frame else 2, 4, 2, 1),
                    nn.Tanh() if output == "tanh" else ClampedTanh()]
@@ -156,7 +154,7 @@ class DCGANGenerator(nn.Module):
         hundreds of iterations to darken its background, D separated real from fake by brightness alone within 50
         (loss_d 0.004 by 150 iterations, fake mean -0.34 vs real -0.92 at 350) and G never recovered. With the
         bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
-        scale = next((m.scale for m in self.net if isinstance(m, ClampedTanh)), 1.0)
+        scale = getattr(self.net[self._output_conv + 1], "scale", 1.0)  # ClampedTanh's; tanh: 1
         self.net[self._output_conv].bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
 
     def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
