@@ -101,6 +101,10 @@ class Args:
     """Override rope_config's output layer of G: tanh or clamped."""
     net_resolution: int | None = None
     """Override rope_config's resolution of the networks: 64 or 32 (frames stay 64×64)."""
+    augment_translation: float | None = None
+    """Override rope_config's DiffAugment shift of D's inputs (share of the image; DiffAugment: 0.125)."""
+    augment_cutout: float | None = None
+    """Override rope_config's DiffAugment cutout of D's inputs (share of the side; DiffAugment: 0.5)."""
     encoder_iterations: int = 1500
     """Iterations of the amortised encoder after training (0: none); not counted in --minutes."""
     classifier: bool = False
@@ -211,7 +215,8 @@ def main(args: Args) -> dict:
                              **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
                                                               "real_label", "coverage_weight", "coverage_samples",
                                                               "coverage_trains_q", "g_ema", "image_output",
-                                                              "net_resolution")
+                                                              "net_resolution", "augment_translation",
+                                                              "augment_cutout")
                                 if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()

@@ -293,3 +293,55 @@ def test_networks_at_32_px_take_and_give_64_px_frames():
         tiny_config(net_resolution=48)
     with pytest.raises(CiganError, match="resolution must be 32 or 64"):
         DCGANDiscriminator(4, resolution=16)
+
+
+def test_augmentation_shifts_and_cuts_pairs_alike():
+    """cigan.model.augment: a shift moves the frame and fills the border with the background; a cutout sets a
+    square to the background; o and o' of a pair get the same transform; gradients pass through."""
+    from cigan.model import augment
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(2, 1, 64, 64, generator=g)
+    xs = augment._shift(x, torch.tensor([[2, -3], [0, 0]]), 3)  # (dx, dy) = (2, -3): out[i, j] = x[i + 3, j - 2]
+    assert torch.equal(xs[0, 0, :61, 2:], x[0, 0, 3:, :62])
+    assert bool((xs[0, 0, 61:] == -1).all()) and bool((xs[0, 0, :, :2] == -1).all()) and torch.equal(xs[1], x[1])
+    c = augment._cutout(x, torch.tensor([[10, 10], [63, 63]]), 6)
+    assert bool((c[0, 0, 7:13, 7:13] == -1).all()) and int((c[0] == -1).sum()) == 36  # whole square inside
+    assert int((c[1] == -1).sum()) == 16  # clipped at the corner: rows and columns 60-63 of 60-65
+    params = augment.draws(2, 64, 0.125, 0.5, g)
+    o = x.clone().requires_grad_()
+    a, b = augment.apply(o, o.detach().clone(), params, 1, 0.125, 0.5)
+    assert torch.equal(a, b)  # the pair moved and cut alike
+    a.sum().backward()
+    assert o.grad is not None and float(o.grad.abs().sum()) > 0
+
+
+def test_augmentation_reaches_d_in_both_steps_and_leaves_other_runs_unchanged():
+    """TrainConfig.augment_*: every input of D is augmented (real and generated, D and G step); a run without it
+    trains exactly as before (its draws come last in the training stream)."""
+    real = torch.full((32, 1, 64, 64), 0.25)
+    sample = lambda idx, gen: (real[idx], real[idx])  # noqa: E731
+    cfg = tiny_config(iterations=2, augment_translation=0.125, augment_cutout=0.5)
+    torch.manual_seed(0)
+    model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
+    backgrounds = []
+    model.discriminator.register_forward_pre_hook(lambda mod, args: backgrounds.append(float((args[0] == -1).float().mean())))
+    fit_pairs(model, sample, 32, cfg, progress=False)
+    assert len(backgrounds) == 6 and min(backgrounds[0::3]) > 0.2  # a cutout of a quarter of the real frame, or more
+    plain, augmented = tiny_config(iterations=3), tiny_config(iterations=3, augment_translation=0.125)
+    weights = []
+    for c in (plain, plain, augmented):
+        torch.manual_seed(0)
+        m = CausalInfoGANModel(c, domain_name="rope", obs_dim=64 * 64)
+        fit_pairs(m, random_pairs(), 32, c, progress=False)
+        weights.append(torch.cat([p.detach().flatten() for p in m.generator.parameters()]))
+    assert torch.equal(weights[0], weights[1]) and not torch.equal(weights[0], weights[2])
+
+
+def test_augmentation_is_for_the_image_networks():
+    from cigan.model.config_check import ConfigError
+
+    with pytest.raises(ConfigError, match="augment_cutout must be in"):
+        tiny_config(augment_cutout=0.7)
+    with pytest.raises(ConfigError, match="augment_translation is for the image networks"):
+        TrainConfig(augment_translation=0.1)

@@ -165,6 +165,15 @@ class TrainConfig:
     """Ours, images only: decay of an exponential moving average of G's weights (Karras et al. 2018; e.g. 0.999);
     the trained model's G is the average, its batch-norm statistics re-estimated (`cigan.model.ema`). 0: off (G's
     last weights, the paper)."""
+    augment_translation: float = 0.0
+    """Ours, images only: differentiable augmentation of every input of D (DiffAugment, Zhao et al. 2020), real
+    and generated alike, in both the D and the G step: each pair is shifted by up to this share of the image in x
+    and y (0.125 in DiffAugment: 8 px), the vacated border filled with the background (-1). D cannot then
+    memorise the few thousand training frames, and G is not pushed to draw shifted frames (the shift is applied
+    after G, differentiably). 0: off (`cigan.model.augment`)."""
+    augment_cutout: float = 0.0
+    """Ours, images only: DiffAugment's cutout, a square this share of the image's side (0.5 in DiffAugment)
+    set to the background at a random place in each pair D sees. 0: off."""
 
     # -- the run
     seed: int = 0

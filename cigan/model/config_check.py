@@ -123,4 +123,10 @@ def _rule_problem(c, name: Callable[[str], str]) -> str | None:
         return f"{name('g_ema')} must be in [0, 1), got {c.g_ema}"
     if c.g_ema > 0 and c.network != "dcgan":
         return f"{name('g_ema')} is for the image networks (network dcgan), got network {c.network!r}"
+    for f in ("augment_translation", "augment_cutout"):
+        v = getattr(c, f)
+        if not 0 <= v <= 0.5:
+            return f"{name(f)} must be in [0, 0.5], got {v}"
+        if v > 0 and c.network != "dcgan":
+            return f"{name(f)} is for the image networks (network dcgan), got network {c.network!r}"
     return None

@@ -191,7 +191,7 @@ def _fit_batched(models: list[CausalInfoGANModel], samples: list, n_pairs: list[
                                                                                    gens)])
         state = {**params, **buffers}
         pairs = run_generate(state, draws, tau)
-        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it))  # element-wise: no vmap needed
+        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it), config)  # element-wise: no vmap needed
 
         # ---------------------------------------------------------------- D step (every member at once)
         loss_d = run_loss_d(state, seen)

@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from cigan.model import augment
 from cigan.model.config import TrainConfig
 from cigan.names import LOSS_NAMES
 
@@ -78,7 +79,7 @@ def _covers(config: TrainConfig, latent) -> bool:
 def draw(model, sample: Sample, n_pairs: int, config: TrainConfig, it: int, tau: float,
          gen: torch.Generator) -> dict:
     """Iteration `it`'s random draws from `gen`, in this order: the batch's indices and augmentation, the codes'
-    noise, z, instance noise (4 tensors, when on), the coverage term's z (when on)."""
+    noise, z, instance noise (4 tensors, when on), the coverage term's z (when on), D's augmentation (when on)."""
     n = config.batch
     o_real, o_next_real = sample(torch.randint(n_pairs, (n,), generator=gen), gen)
     out = {"o_real": o_real, "o_next_real": o_next_real, **model.code_draws(n, tau, gen), "z": model.noise(n, gen)}
@@ -86,6 +87,8 @@ def draw(model, sample: Sample, n_pairs: int, config: TrainConfig, it: int, tau:
         out["d_noise"] = tuple(torch.randn(o_real.shape, generator=gen, dtype=o_real.dtype) for _ in range(4))
     if loss_weights(config, model.latent)["cover"] > 0:
         out["z_cover"] = model.noise(n * config.coverage_samples, gen)
+    if config.augment_translation > 0 or config.augment_cutout > 0:  # last, so runs without it draw as before
+        out["d_augment"] = augment.draws(n, o_real.shape[-1], config.augment_translation, config.augment_cutout, gen)
     return out
 
 
@@ -102,9 +105,13 @@ def generate(model, draws: dict, tau: float, config: TrainConfig) -> dict:
             "o_next_fake": o_next_fake}
 
 
-def what_d_sees(pairs: dict, draws: dict, std: float) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """(real o, real o', generated o, generated o') as D sees them: with the same instance noise level on each."""
+def what_d_sees(pairs: dict, draws: dict, std: float, config: TrainConfig) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """(real o, real o', generated o, generated o') as D sees them: augmented (`cigan.model.augment`, when the
+    config asks for it: each pair shifted and cut out alike), then with the same instance noise level on each."""
     x = (pairs["o_real"], pairs["o_next_real"], pairs["o_fake"], pairs["o_next_fake"])
+    if "d_augment" in draws:
+        t, c = config.augment_translation, config.augment_cutout
+        x = (*augment.apply(x[0], x[1], draws["d_augment"], 0, t, c), *augment.apply(x[2], x[3], draws["d_augment"], 1, t, c))
     if std > 0:
         return tuple(v + std * eps for v, eps in zip(x, draws["d_noise"]))
     return x

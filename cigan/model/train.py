@@ -230,7 +230,7 @@ def _fit_pairs(model, sample, n_pairs, config, log_dir, progress, callback, desc
         # ---------------------------------------------------------------- this iteration's randomness, then pairs
         draws = step.draw(model, sample, n_pairs, config, it, tau, gen)
         pairs = step.generate(model, draws, tau, config)
-        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it))
+        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it), config)
 
         # ---------------------------------------------------------------- D step: BCE, real → 1, generated → 0
         loss_d = step.loss_d(model, seen, config)
