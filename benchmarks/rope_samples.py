@@ -9,7 +9,8 @@ same training runs as rope_plans.py, its calibration cached in `--calibration`):
 
 * **samples**: codes s ~ U(-1, 1)ⁿ and noise z ~ N(0, 1) → G's frame → the check's gate (fitted from the nearest
   training frames, as the check's fallback is). The share that is one rope is the chance that a frame of an
-  imagined plan passes the gate.
+  imagined plan passes the gate. Its ceiling, printed first: the same share for held-out real frames fitted the
+  same way (a real frame that fails there fails on the fit alone; tracked from its true state, every one passes).
 * **ends**: held-out real frames x (the tasks' runs) → the model's encoder (`--encoder`) → G's frame of that code:
   does it pass the gate, and is its fitted rope within one poke of x's true state — the check's "ends match"
   condition for a plan's first and last frames.
@@ -129,6 +130,12 @@ def main(args: Args) -> dict:
 
     out = {"command": " ".join(sys.argv), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
            "calibration": cal.to_dict(), "models": {}}
+    # The ceiling of the samples' number: held-out real frames through the same gate, fitted the same way (from
+    # their nearest reference frames, no true state). A real frame that fails here fails on the fit alone.
+    p_r, r_r, u_r, _ = gate(x, reference, cal, area)
+    out["real_frames"] = {"pass_gate": float(p_r.mean()), "residual": q(r_r), "unexplained": q(u_r), "n": int(len(x))}
+    print(f"held-out real frames through the same gate (the ceiling): one rope {100 * p_r.mean():.0f}% (residual median "
+          f"{np.median(r_r):.3f}, unexplained median {np.median(u_r):.1f} px)", flush=True)
     for name, d in runs.items():
         try:
             ab = RopeAbstraction.load(d / args.checkpoint)
