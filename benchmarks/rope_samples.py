@@ -98,6 +98,23 @@ def gate(frames: np.ndarray, reference, cal: check.Calibration, area: int, init:
     return passes, res, unexp, states
 
 
+HAZE = 0.05
+"""Intensity (0 background, 1 rope) below which a pixel counts as haze, not rope, in `why_not_one_rope`."""
+
+
+def why_not_one_rope(frames: np.ndarray, states: np.ndarray) -> dict:
+    """What the gate's two numbers are made of, for frames (n, 64, 64) and their fitted ropes (n, L, 2) (NaN:
+    not fitted): the unexplained brightness split into extra (brightness no rope explains: haze, a second rope)
+    and missing (rope the frame lacks: a thin, dim or broken one); the brightness as a rope (pixels at or above
+    HAZE intensity, summed) and as haze (below it, summed over the background); quantiles of each."""
+    ok = np.isfinite(states[:, 0, 0])
+    extra, missing = check.unexplained(frames[ok], states[ok]) if ok.any() else (np.zeros(0), np.zeros(0))
+    i = (np.asarray(frames, np.float64) + 1.0) / 2.0
+    return {"samples_extra": q(extra), "samples_missing": q(missing),
+            "samples_rope_brightness": q(np.where(i >= HAZE, i, 0.0).sum(axis=(1, 2))),
+            "samples_haze_brightness": q(np.where(i < HAZE, i, 0.0).sum(axis=(1, 2)))}
+
+
 def q(a: np.ndarray) -> dict:
     a = np.asarray(a, np.float64)
     a = a[np.isfinite(a)]
@@ -132,10 +149,14 @@ def main(args: Args) -> dict:
            "calibration": cal.to_dict(), "models": {}}
     # The ceiling of the samples' number: held-out real frames through the same gate, fitted the same way (from
     # their nearest reference frames, no true state). A real frame that fails here fails on the fit alone.
-    p_r, r_r, u_r, _ = gate(x, reference, cal, area)
-    out["real_frames"] = {"pass_gate": float(p_r.mean()), "residual": q(r_r), "unexplained": q(u_r), "n": int(len(x))}
+    p_r, r_r, u_r, st_r = gate(x, reference, cal, area)
+    out["real_frames"] = {"pass_gate": float(p_r.mean()), "residual": q(r_r), "unexplained": q(u_r),
+                          **{k.replace("samples_", ""): v for k, v in why_not_one_rope(x, st_r).items()}, "n": int(len(x))}
+    rf = out["real_frames"]
     print(f"held-out real frames through the same gate (the ceiling): one rope {100 * p_r.mean():.0f}% (residual median "
-          f"{np.median(r_r):.3f}, unexplained median {np.median(u_r):.1f} px)", flush=True)
+          f"{np.median(r_r):.3f}, unexplained median {np.median(u_r):.1f} px = extra {rf['extra']['p50']:.1f} + missing "
+          f"{rf['missing']['p50']:.1f}; brightness as rope {rf['rope_brightness']['p50']:.0f} px, as haze "
+          f"{rf['haze_brightness']['p50']:.1f} px)", flush=True)
     for name, d in runs.items():
         try:
             ab = RopeAbstraction.load(d / args.checkpoint)
@@ -149,14 +170,16 @@ def main(args: Args) -> dict:
             model.generator.eval()
             frames = model.generator.first(z, s, s).numpy()[:, 0].astype(np.float32)
         t0 = time.perf_counter()
-        p_s, r_s, u_s, _ = gate(frames, reference, cal, area)
+        p_s, r_s, u_s, st_s = gate(frames, reference, cal, area)
         t_s = time.perf_counter() - t0
         row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
-               "gate_s": t_s, "n": int(args.n)}
+               **why_not_one_rope(frames, st_s), "gate_s": t_s, "n": int(args.n)}
         out["models"][name] = row
+        med = lambda k: row[k].get("p50", float("nan"))  # noqa: E731
         said = (f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
-                f"{row['samples_residual'].get('p50', float('nan')):.3f}, unexplained median "
-                f"{row['samples_unexplained'].get('p50', float('nan')):.1f} px)")
+                f"{med('samples_residual'):.3f}, unexplained median {med('samples_unexplained'):.1f} px = extra "
+                f"{med('samples_extra'):.1f} + missing {med('samples_missing'):.1f}; brightness as rope "
+                f"{med('samples_rope_brightness'):.0f} px, as haze {med('samples_haze_brightness'):.1f} px)")
         if not args.ends:
             print(said, flush=True)
             continue
