@@ -118,14 +118,15 @@ class PlannerCache:
         if model.FAMILY == "generative":
             if protocol == "data":
                 try:
-                    return _done(model if model.protocol == "data" else model.with_params(protocol="data"))
+                    data_model = model if model.protocol == "data" else model.with_params(protocol="data")
                 except CiganError as e:
                     return _failed(e)
+                return self._pool.submit(_routes_built, data_model) if start else None
             if not model.can_imagine:
                 return _failed(CiganError(NO_CRITIC))
             return self._pool.submit(self._imagined, model) if start else None
         decoder = CLUSTER_DECODER_BY_PROTOCOL[protocol]
-        if model.planning_decoder == decoder:
+        if model.planning_decoder == decoder and not _graphs_to_build(model):
             return _done(model)
         return self._pool.submit(self._with_decoder, domain_name, model, decoder) if start else None
 
@@ -139,8 +140,21 @@ class PlannerCache:
         """A clustering baseline decoding by `decoder`: for "routes", with the routes decoder over its labels of
         the domain's training walks (`ClusterAbstraction.with_routes`, as `fit(decoder="routes")` builds it)."""
         if decoder == "routes":
-            return model.with_routes(self._dataset(domain_name))
+            return _routes_built(model.with_routes(self._dataset(domain_name)))
         return model.with_params(decoder=decoder)
+
+
+def _routes_built(model: Abstraction) -> Abstraction:
+    """`model`, the graphs of its routes decoder (if it has one) built now, in the planner's background job, so
+    that no click builds one (`RoutesDecoder.build_graphs`)."""
+    if _graphs_to_build(model):
+        model.routes_.build_graphs()
+    return model
+
+
+def _graphs_to_build(model: Abstraction) -> bool:
+    routes = getattr(model, "routes_", None)
+    return routes is not None and not routes.graphs_built
 
 
 def _done(value) -> Future:

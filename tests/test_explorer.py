@@ -659,6 +659,7 @@ def test_each_protocol_gives_each_method_its_planner(registry, tunnels):
     kmeans = registry.get("tunnels", "kmeans")
     routes = registry.planner("tunnels", "kmeans", kmeans, "data").result(60)
     assert routes.decoder == "routes" and routes.routes_ is not None and routes is not kmeans
+    assert routes.routes_.graphs_built  # in the planner's background job: no click builds a route graph
     assert registry.planner("tunnels", "kmeans", kmeans, "data").result() is routes  # shared by every tab
     assert registry.planner("tunnels", "kmeans", kmeans, "imagined").result(60).decoder == "centroids"
     assert kmeans.decoder == "centroids" and getattr(kmeans, "routes_", None) is None  # the fitted model untouched

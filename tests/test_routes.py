@@ -146,3 +146,25 @@ def test_decoders_of_the_same_walks_share_the_graph_over_all_observations():
     assert a.graph(None, 0.005) is b.graph(None, 0.005) and a.search(None, 0.005) is b.search(None, 0.005)
     assert a.graph(None, 0.005) is not a.graph(None, 0.01) and other.graph(None, 0.005) is not a.graph(None, 0.005)
     assert a.graph(0, 0.005) is not b.graph(0, 0.005)
+
+
+def test_graphs_built_beforehand_decode_the_same_and_leave_a_plan_nothing_to_build(monkeypatch):
+    """RoutesDecoder.build_graphs (what the explorer runs when a data-protocol planner is made): afterwards
+    decoding builds no graph, and the waypoints are those of a decoder that built its graphs on the way."""
+    rng = np.random.default_rng(4)
+    walks = np.cumsum(rng.normal(0, 0.01, size=(20, 30, 2)), axis=1).astype(np.float32).astype(np.float64)
+    labels = (walks[..., 0] > 0).astype(int) + 2 * (walks[..., 1] > 0)
+    obs = walks.reshape(-1, 2)
+    starts, goals = obs[rng.integers(len(obs), size=20)], obs[rng.integers(len(obs), size=20)]
+    paths = [[int(x) for x in rng.integers(4, size=1 + i % 4)] for i in range(20)]
+    monkeypatch.setattr(routes_module, "_SHARED", OrderedDict())
+    lazy = RoutesDecoder.from_walks(labels, walks, 4)
+    want = [lazy.waypoints(p, s, g) for p, s, g in zip(paths, starts, goals)]
+    monkeypatch.setattr(routes_module, "_SHARED", OrderedDict())
+    built = RoutesDecoder.from_walks(labels, walks, 4)
+    assert not built.graphs_built
+    built.build_graphs()
+    assert built.graphs_built and len(built._graphs) == 4 + 2  # every state's, all the observations' at 2 radii
+    monkeypatch.setattr(routes_module, "route_graph", lambda *a, **k: pytest.fail("a plan built a graph"))
+    for p, s, g, w in zip(paths, starts, goals, want):
+        np.testing.assert_array_equal(built.waypoints(p, s, g), w)

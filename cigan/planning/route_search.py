@@ -174,14 +174,12 @@ class RouteSearch:
         one-way, such searches settled the whole no-key half several times over (rescaled door-key, K-means
         k=64: 256 of them took 8.4 s of the dev pairs' 15 s). A breadth-first search from src (once per source,
         kept as the strong components it reaches) tells it at the cost of one pass."""
-        from scipy.sparse.csgraph import breadth_first_order, connected_components
+        from scipy.sparse.csgraph import breadth_first_order
 
         g = self.g
         if g.components[src] != g.components[dst]:
             return False
-        if self._strong is None:
-            self._strong = connected_components(g.edges, directed=True, connection="strong")[1]
-        strong = self._strong
+        strong = self.strong_components()
         if strong[src] == strong[dst]:
             return True
         if src not in self._reached:
@@ -190,6 +188,14 @@ class RouteSearch:
         reached = self._reached[src]
         i = np.searchsorted(reached, strong[dst])
         return bool(i < len(reached) and reached[i] == strong[dst])
+
+    def strong_components(self) -> np.ndarray:
+        """The graph's strong component of each node (computed once)."""
+        from scipy.sparse.csgraph import connected_components
+
+        if self._strong is None:
+            self._strong = connected_components(self.g.edges, directed=True, connection="strong")[1]
+        return self._strong
 
     def _search_from(self, src: int, targets: np.ndarray) -> None:
         """Route src to every target (all reachable), one Dijkstra run for all of them, widened as

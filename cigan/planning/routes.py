@@ -159,6 +159,8 @@ class RoutesDecoder:
         self.one_way = one_way_dims(tables.walks)
         self._graphs: dict[tuple[int | None, float], RouteGraph | None] = {}
         self._searches: dict[tuple[int | None, float], RouteSearch] = {}
+        self.graphs_built = False
+        """Whether `build_graphs` ran."""
         order = np.argsort(tables.labels.reshape(-1), kind="stable")  # each state's observations, in order
         bounds = np.searchsorted(tables.labels.reshape(-1)[order], np.arange(tables.n_states + 1))
         self._members = [order[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:])]
@@ -276,6 +278,19 @@ class RoutesDecoder:
                 unrouted.append(idx[moved][np.array([p is None for p in found], dtype=bool)])
             pending = np.concatenate(unrouted) if unrouted else pending[:0]
         return out
+
+    def build_graphs(self) -> "RoutesDecoder":
+        """Build now every graph `route` can search (each state's and all the observations' at each radius of
+        `LEVELS`), with their strong components, which a route otherwise builds the first time it needs them: on
+        the explorer's four-rooms, the first data-protocol clicks built the all-observation graphs (up to 0.8 s
+        a click) and the states' ones (docs/decisions.md "The click path"). Returns self."""
+        for inside, scale in self.LEVELS:
+            radius = scale * self.route_radius
+            for s in (range(self.tables.n_states) if inside else [None]):
+                if self.graph(s, radius) is not None:
+                    self.search(s, radius).strong_components()
+        self.graphs_built = True
+        return self
 
     def search(self, state: int | None, radius: float) -> RouteSearch:
         """The searches in `graph(state, radius)` (which must exist), kept with the routes they found."""
