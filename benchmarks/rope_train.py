@@ -99,6 +99,8 @@ class Args:
     nothing from the training's random stream), to compare the two."""
     image_output: str | None = None
     """Override rope_config's output layer of G: tanh or clamped."""
+    g_upsample: str | None = None
+    """Override rope_config's upsampling layers of G: transposed or resize (nearest ×2, then a 3×3 convolution)."""
     net_resolution: int | None = None
     """Override rope_config's resolution of the networks: 64 or 32 (frames stay 64×64)."""
     augment_translation: float | None = None
@@ -214,7 +216,7 @@ def main(args: Args) -> dict:
                                  None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
                              **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
                                                               "real_label", "coverage_weight", "coverage_samples",
-                                                              "coverage_trains_q", "g_ema", "image_output",
+                                                              "coverage_trains_q", "g_ema", "image_output", "g_upsample",
                                                               "net_resolution", "augment_translation",
                                                               "augment_cutout")
                                 if getattr(args, k) is not None})

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 __all__ = [
-    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "ObsScaling", "Protocol", "Graph", "Decoder",
+    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "ObsScaling", "Protocol", "Graph", "Decoder",
     "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
-    "IMAGE_OUTPUTS", "NET_RESOLUTIONS", "OBS_SCALINGS",
+    "IMAGE_OUTPUTS", "G_UPSAMPLES", "NET_RESOLUTIONS", "OBS_SCALINGS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",
     "CLUSTER_DECODER_BY_PROTOCOL", "LOSS_NAMES", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES",
     "REFERENCES", "CACHEABLE", "ASSETS_DIR",
@@ -26,6 +26,7 @@ Variant = Literal["causal", "infogan", "gan"]
 Network = Literal["mlp", "dcgan"]
 ImageGenerator = Literal["frame", "two-channel"]
 ImageOutput = Literal["tanh", "clamped"]
+GUpsample = Literal["transposed", "resize"]
 ObsScaling = Literal["range", "std", "none"]
 
 LATENTS: tuple[str, ...] = get_args(Latent)
@@ -33,6 +34,7 @@ VARIANTS: tuple[str, ...] = get_args(Variant)
 NETWORKS: tuple[str, ...] = get_args(Network)
 IMAGE_GENERATORS: tuple[str, ...] = get_args(ImageGenerator)
 IMAGE_OUTPUTS: tuple[str, ...] = get_args(ImageOutput)
+G_UPSAMPLES: tuple[str, ...] = get_args(GUpsample)
 NET_RESOLUTIONS: tuple[int, ...] = (32, 64)
 """The resolutions the DCGAN networks may draw and judge at (TrainConfig.net_resolution); frames are 64×64."""
 OBS_SCALINGS: tuple[str, ...] = get_args(ObsScaling)

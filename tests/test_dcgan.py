@@ -345,3 +345,32 @@ def test_augmentation_is_for_the_image_networks():
         tiny_config(augment_cutout=0.7)
     with pytest.raises(ConfigError, match="augment_translation is for the image networks"):
         TrainConfig(augment_translation=0.1)
+
+
+def test_resize_upsampling_draws_no_checkerboard():
+    """TrainConfig.g_upsample "resize": G's stride-2 transposed convolutions become nearest ×2 + 3×3
+    convolutions. On a uniform input a transposed convolution's overlapping kernels give alternate pixels
+    different sums (the dotted pattern the rope check counted); the resize layer's interior is uniform."""
+    from cigan.model.dcgan import resize_conv
+
+    torch.manual_seed(0)
+    x = torch.ones(1, 4, 8, 8)
+    with torch.no_grad():
+        dotted = torch.nn.ConvTranspose2d(4, 1, 4, 2, 1, bias=False)(x)[0, 0, 2:-2, 2:-2]
+        flat = resize_conv(4, 1, bias=False)(x)[0, 0, 1:-1, 1:-1]
+    assert dotted.shape == (12, 12) and float(dotted.std()) > 1e-3  # a period-2 pattern
+    assert flat.shape == (14, 14) and float(flat.std()) < 1e-6
+    G = DCGANGenerator(2, 3, 8, output="clamped", upsample="resize")
+    assert not any(isinstance(m, torch.nn.ConvTranspose2d) and m.stride == (2, 2) for m in G.modules())
+    G.init_output_bias(-0.92)  # the output layer's bias, inside the resize layer
+    with torch.no_grad():
+        o = G.frames(torch.randn(64, 2), torch.rand(64, 3) * 2 - 1)
+    assert o.shape == (64, 1, 64, 64) and abs(float(o.mean()) + 0.92) < 0.05
+    with pytest.raises(CiganError, match="upsample must be"):
+        DCGANGenerator(2, 3, 8, upsample="bilinear")
+    with pytest.raises(CiganError, match="g_upsample is for the image networks"):
+        TrainConfig(g_upsample="resize").validate()
+    resized = TrainConfig(network="dcgan", latent="continuous", code_dim=3, noise_dim=2, width=4,
+                          g_upsample="resize").validate()
+    model = CausalInfoGANModel(resized, domain_name="rope", obs_dim=64 * 64)
+    assert isinstance(model.generator.net[3], torch.nn.Sequential)

@@ -12,8 +12,8 @@ from dataclasses import asdict, dataclass, fields
 
 from cigan.errors import CiganError
 from cigan.model.config_check import check
-from cigan.names import (IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, ImageGenerator,
-                         ImageOutput, Latent, Network, ObsScaling, Variant)
+from cigan.names import (IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, GUpsample,
+                         ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
 
 __all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
 
@@ -156,6 +156,11 @@ class TrainConfig:
     """DCGAN generator's output layer: "tanh" (DCGAN, the paper) or "clamped", clamp(1.05·tanh(x), -1, 1), which
     reaches the data's exact -1 background (tanh never does: G drew a faint haze over the black table that the
     rope check's unexplained-brightness gate counted, 42 px of a frame, docs/decisions.md)."""
+    g_upsample: GUpsample = "transposed"
+    """DCGAN generator's upsampling layers: "transposed" (DCGAN, the paper: 4×4 transposed convolutions of stride
+    2) or "resize" (ours: nearest-neighbour ×2, then a 3×3 convolution; Odena et al. 2016, "Deconvolution and
+    checkerboard artifacts"), which cannot draw the faint dotted pattern a stride-2 transposed convolution leaves
+    on the background (counted by the rope check's unexplained-brightness gate). 2.25× G's multiply-adds."""
     net_resolution: int = 64
     """DCGAN networks: the resolution they draw and judge at, 64 (the paper) or 32 (ours, for CPUs): G draws 32×32
     and a fixed bicubic upsampling gives its 64×64 frames; D and Q average-pool their 64×64 inputs to 32×32 first.

@@ -121,6 +121,8 @@ def _rule_problem(c, name: Callable[[str], str]) -> str | None:
         return f"{name('net_resolution')} must be 32 or 64, got {c.net_resolution}"
     if not 0 <= c.g_ema < 1:
         return f"{name('g_ema')} must be in [0, 1), got {c.g_ema}"
+    if c.g_upsample != "transposed" and c.network != "dcgan":
+        return f"{name('g_upsample')} is for the image networks (network dcgan), got network {c.network!r}"
     if c.g_ema > 0 and c.network != "dcgan":
         return f"{name('g_ema')} is for the image networks (network dcgan), got network {c.network!r}"
     for f in ("augment_translation", "augment_cutout"):

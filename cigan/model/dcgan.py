@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
-from cigan.names import IMAGE_OUTPUTS, NET_RESOLUTIONS
+from cigan.names import G_UPSAMPLES, IMAGE_OUTPUTS, NET_RESOLUTIONS
 
 __all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "ClampedTanh", "Upsample64", "DCGANGenerator", "DCGANDiscriminator",
            "DCGANPosterior", "conv_trunk"]
@@ -112,6 +112,16 @@ class ClampedTanh(nn.Module):
         return (self.scale * torch.tanh(x)).clamp(-1.0, 1.0)
 
 
+def resize_conv(in_ch: int, out_ch: int, kernel: int = 4, stride: int = 2, padding: int = 1, *, bias: bool = True
+                ) -> nn.Sequential:
+    """In place of ConvTranspose2d(in_ch, out_ch, 4, 2, 1): nearest-neighbour ×2, then a 3×3 convolution (the
+    same output size). Every output pixel sees the same number of input pixels, so no checkerboard can arise
+    (a stride-2 transposed convolution's overlapping kernels give alternate pixels different sums)."""
+    if (kernel, stride, padding) != (4, 2, 1):
+        raise CiganError(f"resize_conv replaces the 4×4 stride-2 layers only, got {(kernel, stride, padding)}")
+    return nn.Sequential(nn.Upsample(scale_factor=2, mode="nearest"), nn.Conv2d(in_ch, out_ch, 3, 1, 1, bias=bias))
+
+
 class DCGANGenerator(nn.Module):
     """G(z, s, s') → (o, o'), each (n, 1, 64, 64) in [-1, 1].
 
@@ -121,26 +131,30 @@ class DCGANGenerator(nn.Module):
         width: channels of the last hidden layer (w; the others 2w, 4w, 8w). 64 in the paper.
         frame: one frame per code, g(z, s) (ours), or the released code's 2-channel pair from [z, s, s'].
         output: "tanh" (DCGAN) or "clamped" (`ClampedTanh`, TrainConfig.image_output).
+        upsample: "transposed" (DCGAN) or "resize" (`resize_conv`, TrainConfig.g_upsample).
         resolution: 64, or 32: the layer at 64 px is dropped, and a fixed `Upsample64` brings the 32-px drawing to
             64 × 64 (TrainConfig.net_resolution); the output is 64 × 64 either way.
     """
 
     def __init__(self, noise_dim: int, code_dim: int, width: int = 64, *, frame: bool = True,
-                 output: str = "tanh", resolution: int = IMAGE_SIZE) -> None:
+                 output: str = "tanh", upsample: str = "transposed", resolution: int = IMAGE_SIZE) -> None:
         super().__init__()
         check_resolution(resolution)
+        if output not in IMAGE_OUTPUTS:
+            raise CiganError(f"output must be one of {', '.join(IMAGE_OUTPUTS)}, got {output!r}")
+        if upsample not in G_UPSAMPLES:
+            raise CiganError(f"upsample must be one of {', '.join(G_UPSAMPLES)}, got {upsample!r}")
         self.noise_dim, self.code_dim, self.width, self.frame = noise_dim, code_dim, width, frame
+        up = nn.ConvTranspose2d if upsample == "transposed" else resize_conv
         in_dim = noise_dim + (1 if frame else 2) * code_dim
         layers: list[nn.Module] = [nn.ConvTranspose2d(in_dim, 8 * width, 4, 1, 0, bias=False),
                                    nn.BatchNorm2d(8 * width), nn.ReLU(inplace=True)]
         mults = (4, 2, 1) if resolution == IMAGE_SIZE else (4, 2)
         for mult in mults:
-            layers += [nn.ConvTranspose2d(2 * mult * width, mult * width, 4, 2, 1, bias=False),
+            layers += [up(2 * mult * width, mult * width, 4, 2, 1, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
-        if output not in IMAGE_OUTPUTS:
-            raise CiganError(f"output must be one of {', '.join(IMAGE_OUTPUTS)}, got {output!r}")
         self._output_conv = len(layers)  # its index (not an attribute: the state dict's names stay the paper model's)
-        layers += [nn.ConvTranspose2d(mults[-1] * width, 1 if frame else 2, 4, 2, 1),
+        layers += [up(mults[-1] * width, 1 if frame else 2, 4, 2, 1),
                    nn.Tanh() if output == "tanh" else ClampedTanh()]
         if resolution != IMAGE_SIZE:
             layers.append(Upsample64())
@@ -155,7 +169,9 @@ class DCGANGenerator(nn.Module):
         (loss_d 0.004 by 150 iterations, fake mean -0.34 vs real -0.92 at 350) and G never recovered. With the
         bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
         scale = getattr(self.net[self._output_conv + 1], "scale", 1.0)  # ClampedTanh's; tanh: 1
-        self.net[self._output_conv].bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
+        conv = self.net[self._output_conv]
+        conv = conv if isinstance(conv, nn.ConvTranspose2d) else conv[1]  # resize_conv: (upsample, conv)
+        conv.bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
 
     def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
         if z.dim() != 2 or z.shape[1] != self.noise_dim:

@@ -41,7 +41,7 @@ class CausalInfoGANModel(nn.Module):
 
             self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width,
                                             frame=config.image_generator == "frame", output=config.image_output,
-                                            resolution=config.net_resolution)
+                                            upsample=config.g_upsample, resolution=config.net_resolution)
             self.discriminator = DCGANDiscriminator(width=config.width, resolution=config.net_resolution)
             self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width,
                                             resolution=config.net_resolution)
