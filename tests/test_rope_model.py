@@ -362,7 +362,7 @@ def test_coverage_term_reconstructs_real_frames_through_q(data, variant):
     gen = torch.Generator().manual_seed(0)
     draws = step.draw(model, sampler, len(sampler), cfg, 0, 1.0, gen)
     pairs = step.generate(model, draws, 1.0, cfg)
-    seen = step.what_d_sees(pairs, draws, 0.0)
+    seen = step.what_d_sees(pairs, draws, 0.0, cfg)
     loss, terms = step.losses_g(model, pairs, seen, draws, cfg)
     cover = terms[step.LOSS_NAMES.index("loss_cover") - 1]
 

@@ -73,7 +73,9 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
 
     Measured and left out of the preset (docs/decisions.md "Imagined plans: a weight average of G, ..."): g_ema
     0.999 and image_output "clamped" (frames closer to one rope — median residual 0.207 against 0.257 — but fewer
-    generated starts within one poke, 47% against 64%), net_resolution 32 (worse on every number)."""
+    generated starts within one poke, 47% against 64%), net_resolution 32 (worse on every number); and
+    (docs/decisions.md "Imagined plans: DiffAugment, ...") augment_translation / augment_cutout (DiffAugment),
+    a shorter instance noise, g_upsample "resize" — none made a generated frame one rope."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
