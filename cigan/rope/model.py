@@ -75,7 +75,9 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
     0.999 and image_output "clamped" (frames closer to one rope — median residual 0.207 against 0.257 — but fewer
     generated starts within one poke, 47% against 64%), net_resolution 32 (worse on every number); and
     (docs/decisions.md "Imagined plans: DiffAugment, ...") augment_translation / augment_cutout (DiffAugment),
-    a shorter instance noise, g_upsample "resize" — none made a generated frame one rope."""
+    a shorter instance noise (neither made a Causal InfoGAN frame one rope); g_upsample "resize", which made
+    47% of the DCGAN baseline's samples one rope at 1,500 iterations (4% with transposed convolutions at 4,000)
+    but is not yet measured on Causal InfoGAN, so the preset does not take it yet."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
