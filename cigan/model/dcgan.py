@@ -112,13 +112,15 @@ class ClampedTanh(nn.Module):
         return (self.scale * torch.tanh(x)).clamp(-1.0, 1.0)
 
 
-def resize_conv(in_ch: int, out_ch: int, kernel: int = 4, stride: int = 2, padding: int = 1, *, bias: bool = True
-                ) -> nn.Sequential:
-    """In place of ConvTranspose2d(in_ch, out_ch, 4, 2, 1): nearest-neighbour ×2, then a 3×3 convolution (the
-    same output size). Every output pixel sees the same number of input pixels, so no checkerboard can arise
-    (a stride-2 transposed convolution's overlapping kernels give alternate pixels different sums)."""
-    if (kernel, stride, padding) != (4, 2, 1):
-        raise CiganError(f"resize_conv replaces the 4×4 stride-2 layers only, got {(kernel, stride, padding)}")
+def transposed_conv(in_ch: int, out_ch: int, bias: bool = True) -> nn.ConvTranspose2d:
+    """DCGAN's ×2 upsampling layer: a 4×4 transposed convolution of stride 2."""
+    return nn.ConvTranspose2d(in_ch, out_ch, 4, 2, 1, bias=bias)
+
+
+def resize_conv(in_ch: int, out_ch: int, bias: bool = True) -> nn.Sequential:
+    """In place of `transposed_conv`: nearest-neighbour ×2, then a 3×3 convolution (the same output size). Every
+    output pixel sees the same number of input pixels, so no checkerboard can arise (a stride-2 transposed
+    convolution's overlapping kernels give alternate pixels different sums)."""
     return nn.Sequential(nn.Upsample(scale_factor=2, mode="nearest"), nn.Conv2d(in_ch, out_ch, 3, 1, 1, bias=bias))
 
 
@@ -145,16 +147,16 @@ class DCGANGenerator(nn.Module):
         if upsample not in G_UPSAMPLES:
             raise CiganError(f"upsample must be one of {', '.join(G_UPSAMPLES)}, got {upsample!r}")
         self.noise_dim, self.code_dim, self.width, self.frame = noise_dim, code_dim, width, frame
-        up = nn.ConvTranspose2d if upsample == "transposed" else resize_conv
+        up = transposed_conv if upsample == "transposed" else resize_conv
         in_dim = noise_dim + (1 if frame else 2) * code_dim
         layers: list[nn.Module] = [nn.ConvTranspose2d(in_dim, 8 * width, 4, 1, 0, bias=False),
                                    nn.BatchNorm2d(8 * width), nn.ReLU(inplace=True)]
         mults = (4, 2, 1) if resolution == IMAGE_SIZE else (4, 2)
         for mult in mults:
-            layers += [up(2 * mult * width, mult * width, 4, 2, 1, bias=False),
+            layers += [up(2 * mult * width, mult * width, bias=False),
                        nn.BatchNorm2d(mult * width), nn.ReLU(inplace=True)]
         self._output_conv = len(layers)  # its index (not an attribute: the state dict's names stay the paper model's)
-        layers += [up(mults[-1] * width, 1 if frame else 2, 4, 2, 1),
+        layers += [up(mults[-1] * width, 1 if frame else 2),
                    nn.Tanh() if output == "tanh" else ClampedTanh()]
         if resolution != IMAGE_SIZE:
             layers.append(Upsample64())
@@ -170,7 +172,7 @@ class DCGANGenerator(nn.Module):
         bias at atanh(-0.92), a plain DCGAN drew diverse rope-like strokes by 500 iterations (loss_d ≈ 0.05)."""
         scale = getattr(self.net[self._output_conv + 1], "scale", 1.0)  # ClampedTanh's; tanh: 1
         conv = self.net[self._output_conv]
-        conv = conv if isinstance(conv, nn.ConvTranspose2d) else conv[1]  # resize_conv: (upsample, conv)
+        conv = conv[-1] if isinstance(conv, nn.Sequential) else conv  # resize_conv: (upsample, conv)
         conv.bias.fill_(math.atanh(min(max(float(mean_pixel) / scale, -0.99), 0.99)))
 
     def _check(self, z: Tensor, *codes: tuple[str, Tensor]) -> None:
