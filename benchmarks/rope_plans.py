@@ -50,6 +50,7 @@ import numpy as np
 import torch
 import tyro
 
+from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
@@ -78,6 +79,11 @@ class Args:
     """Frames per plan, start and goal included (the paper: 10)."""
     encoder: str = "hybrid"
     """search (the paper's latent search), amortised or hybrid (the checkpoint's encoder + a short search)."""
+    noise: str = "sampled"
+    """A plan's noise z (`cigan.rope.model.NOISES`): sampled (the paper: one z per plan, best of --samples by the
+    classifier) or encoded (z runs from the encoded start's noise to the goal's; --samples is then unused)."""
+    checkpoint: str = "checkpoint"
+    """The checkpoint folder inside each run folder (checkpoint_last: G's last weights of a run with --g-ema)."""
     min_pokes: int = 5
     """Tasks: fewest hits between start and goal."""
     max_pokes: int = 9
@@ -126,12 +132,15 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
     found, missing = {}, []
     for name in args.models:
         run_dir = args.runs / name
-        if not (run_dir / "checkpoint").is_dir():
-            print(f"skipping {run_dir}: no checkpoint/", flush=True)
+        if not (run_dir / args.checkpoint).is_dir():
+            print(f"skipping {run_dir}: no {args.checkpoint}/", flush=True)
             missing.append(name)
             continue
-        ab = RopeAbstraction.load(run_dir / "checkpoint", classifier=clf, n_samples=args.samples,
-                                  n_frames=args.n_frames, encoder=args.encoder)
+        try:
+            ab = RopeAbstraction.load(run_dir / args.checkpoint, classifier=clf, n_samples=args.samples,
+                                      n_frames=args.n_frames, encoder=args.encoder, noise=args.noise)
+        except CiganError as e:
+            raise SystemExit(f"error: {e}") from None
         found[name] = (ab, _summary(run_dir))
     if not found:
         raise SystemExit(f"no checkpoint found among {', '.join(str(args.runs / m) for m in args.models)}")
@@ -368,7 +377,8 @@ def main(args: Args) -> dict:
                      seed=args.seed, **extra)
     i_start, i_goal = tk[:, 0], tk[:, 1]
     starts, goals = data.frames[i_start], data.frames[i_goal]
-    print(f"{len(tk)} tasks in held-out runs {held.tolist()}; K = {args.samples}; encoder {args.encoder}", flush=True)
+    print(f"{len(tk)} tasks in held-out runs {held.tolist()}; K = {args.samples}; encoder {args.encoder}; "
+          f"noise {args.noise}", flush=True)
     plans: dict[str, np.ndarray] = {
         "real path": np.stack([check.real_path(data, a, b, T)[0] for a, b in tk]),
         "crossfade": np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk]),
@@ -393,8 +403,12 @@ def main(args: Args) -> dict:
         codes = ab.encode_full(np.concatenate([starts, goals]), args.encoder)
         t_enc = time.perf_counter() - t0
         s = codes["s"].numpy().astype(np.float64)
+        ends = None
+        if ab.noise == "encoded":
+            z = codes["z"].numpy()
+            ends = (z[:len(tk)], z[len(tk):])
         t0 = time.perf_counter()
-        frames, best = ab.decode_scored(ab.plan(s[:len(tk)], s[len(tk):]))
+        frames, best = ab.decode_scored(ab.plan(s[:len(tk)], s[len(tk):]), ends)
         t_dec = time.perf_counter() - t0
         plans[label] = np.stack(frames)
         tr = summ.get("training", {})
@@ -408,9 +422,9 @@ def main(args: Args) -> dict:
                          "train_iterations": tr.get("iterations"), "train_s_per_iteration": tr.get("s_per_iteration"),
                          "train_wall_s": tr.get("wall_s"), "width": ab.model_.config.width,
                          "final_diversity_ratio": tr.get("final", {}).get("diversity_ratio")}
+        how = f"best of {args.samples}" if ends is None else "the encoded noise path"
         print(f"{label}: encode {t_enc / (2 * len(tk)):.3f} s/image (median RMSE "
-              f"{timing[label]['encode_rmse_median']:.3f}), decode best of {args.samples}: "
-              f"{t_dec / len(tk):.3f} s/plan", flush=True)
+              f"{timing[label]['encode_rmse_median']:.3f}), decode {how}: {t_dec / len(tk):.3f} s/plan", flush=True)
         if args.hallucinated > 0:
             from cigan.rope.hallucinated import HallucinatedRopeGraph
 
@@ -497,7 +511,8 @@ def main(args: Args) -> dict:
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
     passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None
-    title = f"rope: {len(tk)} tasks, best of K={args.samples}, {T} frames"
+    how = f"best of K={args.samples}" if args.noise == "sampled" else "encoded noise"
+    title = f"rope: {len(tk)} tasks, {how}, {T} frames"
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []
     for k in range(min(args.strips, len(tk))):
@@ -540,7 +555,9 @@ def _validity(scores: dict, verdicts: dict) -> dict:
 def table_md(r: dict, methods: list[str]) -> str:
     a = r["args"]
     exact = r["calibration"] is not None
-    lines = [f"# Rope plans: {len(r['tasks'])} tasks, best of K = {a['samples']} noise samples, {a['n_frames']} frames",
+    how = (f"best of K = {a['samples']} noise samples" if a.get("noise", "sampled") == "sampled"
+           else "the noise path between the encoded ends")
+    lines = [f"# Rope plans: {len(r['tasks'])} tasks, {how}, {a['n_frames']} frames",
              "", f"`{r['command']}` — {r['date']}, {r['machine']['torch_threads']} torch thread(s), "
              f"CUDA {'yes' if r['machine']['cuda'] else 'no'}.", "",
              f"Tasks: held-out runs {r['held_out_runs']}, {a['min_pokes']}–{a['max_pokes']} hits apart. Encoder: "

@@ -308,18 +308,25 @@ class RopeWorld:
 
     # ------------------------------------------------------------------ plan and judge
     def plan(self, i_start: int, i_goal: int, encode_with: str = ENCODE_WITH[0]) -> RopePlan:
-        """Encode the two data frames (`ENCODE_WITH`), interpolate the codes, decode the best of K."""
+        """Encode the two data frames (`ENCODE_WITH`), interpolate the codes, decode by the model's noise
+        (`cigan.rope.model.NOISES`: the best of K, or the path between the encoded ends' noises; the cloud's codes
+        keep no noise, so with them a plan always decodes the best of K)."""
         m = self.model
         t0 = time.perf_counter()
+        ends = None
         if encode_with == ENCODE_WITH[1]:
             codes = self.codes[np.searchsorted(self.index, [i_start, i_goal])]
         elif encode_with == ENCODE_WITH[0]:
-            codes = m.encode(self.data.frames[[i_start, i_goal]])
+            enc = m.encode_full(self.data.frames[[i_start, i_goal]])
+            codes = enc["s"].numpy().astype(np.float64)
+            if m.noise == "encoded":
+                z = enc["z"].numpy()
+                ends = (z[:1], z[1:])
         else:
             raise CiganError(f"encode_with must be one of {', '.join(ENCODE_WITH)}, got {encode_with!r}")
         path = m.plan(codes[:1], codes[1:])[0]
         t1 = time.perf_counter()
-        frames, scores = m.decode_scored([path])
+        frames, scores = m.decode_scored([path], ends)
         t2 = time.perf_counter()
         return RopePlan(int(i_start), int(i_goal), path, frames[0], self.project(path), float(scores[0]),
                         {"encode": t1 - t0, "decode": t2 - t1})

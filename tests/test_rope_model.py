@@ -15,8 +15,8 @@ from benchmark_modules import load_benchmark
 
 from cigan.errors import CiganError
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
-from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, frame_diversity, latent_search, rope_config,
-                              train_rope)
+from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, frame_diversity, latent_search, noise_path,
+                              rope_config, train_rope)
 
 
 @dataclass
@@ -232,6 +232,27 @@ def test_best_of_k_picks_the_highest_scoring_sample(fitted):
     # without a classifier: one sample and no score (never a silent fallback to D)
     _, none = RopeAbstraction.from_model(fitted.model_, n_samples=5).decode_scored([path])
     assert np.isnan(none[0])
+
+
+def test_encoded_noise_plans_start_and_end_at_the_reconstructions(fitted, data):
+    """noise="encoded": the plan's first and last frames are G(s, z) of the encoded start and goal, and the noise
+    path keeps unit variance midway (a straight line would halve it)."""
+    ab = RopeAbstraction.from_model(fitted.model_, fitted.encoder_, classifier=BrightnessScorer(), n_samples=5,
+                                    n_frames=5, noise="encoded", encoder="amortised")
+    start, goal = data.frames[:2], data.frames[20:22]
+    frames, scores, codes = ab.plan_scored(start, goal)
+    with torch.no_grad():
+        rec = ab.model_.generator.first(codes["z"], codes["s"], codes["s"])[:, 0].numpy()
+    assert np.allclose(frames[1][0], rec[1], atol=1e-5) and np.allclose(frames[1][-1], rec[3], atol=1e-5)
+    assert np.all(np.isfinite(scores))
+    a, b = torch.randn(2000, 2, generator=torch.Generator().manual_seed(0)), torch.randn(2000, 2)
+    mid = torch.stack([noise_path(x, y, 5)[2] for x, y in zip(a, b)])
+    assert abs(float(mid.var()) - 1.0) < 0.1
+    assert torch.allclose(noise_path(a[0], b[0], 5)[0], a[0]) and torch.allclose(noise_path(a[0], b[0], 5)[-1], b[0])
+    with pytest.raises(CiganError, match="noise"):
+        RopeAbstraction(noise="best")
+    with pytest.raises(CiganError, match="noise_ends"):
+        ab.decode_scored(ab.plan(np.zeros((2, 7)), np.zeros((2, 7))), (np.zeros((1, 2)), np.zeros((1, 2))))
 
 
 def test_save_load_gives_identical_plans(fitted, data, tmp_path):

@@ -212,19 +212,24 @@ class DCGANGenerator(nn.Module):
         return self.pair(z, s, s_next)[:, :1]
 
     def decode_path(self, z: Tensor, codes: Tensor) -> Tensor:
-        """Frames of latent paths: z (B, noise_dim), codes (B, T, code_dim), T ≥ 2 → (B, T, 64, 64).
+        """Frames of latent paths: z (B, noise_dim) or (B, T, noise_dim), codes (B, T, code_dim), T ≥ 2 →
+        (B, T, 64, 64).
 
-        One z per path, as the paper's planner. Frame generator: frame t = g(z, s_t). Two-channel: frame t < T-1
-        is o of the pair (s_t, s_{t+1}), the last frame o' of (s_{T-2}, s_{T-1}). One batch through G."""
+        z (B, noise_dim): one z per path, as the paper's planner; (B, T, noise_dim): a noise per frame (a path
+        in z too, e.g. from the encoded start's noise to the goal's). Frame generator: frame t = g(z_t, s_t).
+        Two-channel: frame t < T-1 is o of the pair (s_t, s_{t+1}) drawn with z_t, the last frame o' of
+        (s_{T-2}, s_{T-1}) drawn with z_{T-2}. One batch through G."""
         if codes.dim() != 3 or codes.shape[1] < 2 or codes.shape[2] != self.code_dim:
             raise CiganError(f"codes must be shaped (B, T ≥ 2, {self.code_dim}), got {tuple(codes.shape)}")
         b, t, d = codes.shape
-        if z.shape != (b, self.noise_dim):
-            raise CiganError(f"z must be shaped ({b}, {self.noise_dim}), got {tuple(z.shape)}")
+        if z.shape == (b, self.noise_dim):
+            z = z[:, None].expand(b, t, self.noise_dim)
+        elif z.shape != (b, t, self.noise_dim):
+            raise CiganError(f"z must be shaped ({b}, {self.noise_dim}) or ({b}, {t}, {self.noise_dim}), "
+                             f"got {tuple(z.shape)}")
         if self.frame:
-            zz = z[:, None].expand(b, t, self.noise_dim).reshape(-1, self.noise_dim)
-            return self.frames(zz, codes.reshape(-1, d)).reshape(b, t, 64, 64)
-        zz = z[:, None].expand(b, t - 1, self.noise_dim).reshape(-1, self.noise_dim)
+            return self.frames(z.reshape(-1, self.noise_dim), codes.reshape(-1, d)).reshape(b, t, 64, 64)
+        zz = z[:, :-1].reshape(-1, self.noise_dim)
         out = self.pair(zz, codes[:, :-1].reshape(-1, d), codes[:, 1:].reshape(-1, d)).reshape(b, t - 1, 2, 64, 64)
         return torch.cat([out[:, :, 0], out[:, -1:, 1]], dim=1)
 

@@ -34,10 +34,14 @@ from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import fit_pairs
 
 __all__ = ["STEP_SIGMA", "rope_config", "train_rope", "frame_diversity", "transition_sigma", "RopePairs",
-           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "DOMAIN"]
+           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "NOISES", "noise_path", "DOMAIN"]
 
 DOMAIN = "rope"
 ENCODERS = ("search", "amortised", "hybrid")
+NOISES = ("sampled", "encoded")
+"""How a plan's noise z is chosen: "sampled" — one z for the whole plan, the best of K noise samples by the causal
+classifier (the paper); "encoded" — a path in z from the encoded start's noise to the encoded goal's
+(`noise_path`), so that the plan's first and last frames are G's reconstructions of the real start and goal."""
 
 STEP_SIGMA = 0.1
 """σ of one poke in the code space, per dimension, FIXED (log σ² = min_log_var = max_log_var). Why: the prior is
@@ -364,6 +368,8 @@ class RopeAbstraction:
         n_frames: frames per plan, start and goal codes included (the paper: 10).
         n_samples: best of K noise samples z per plan, by `classifier` (the paper 400, the released code 100).
             Without a classifier only the first z is decoded: never a silent fallback to D.
+        noise: "sampled" (the paper: one z per plan, best of n_samples) or "encoded" (`NOISES`: z runs from the
+            start's encoded noise to the goal's; no choice of K; needs the ends' noises, `plan_observations`).
         classifier: a causal classifier (`cigan.rope.classifier.CausalClassifier`) or None.
         amortise: `fit` also trains the amortised encoder (encoder_iterations, on the data's frames too).
         progress, log_dir: for training. **config: TrainConfig overrides of `rope_config`.
@@ -372,17 +378,19 @@ class RopeAbstraction:
     def __init__(self, variant: str = "causal", *, seed: int = 0, encoder: str = "hybrid", restarts: int = 16,
                  steps: int = 200, lr: float = 0.05, hybrid_restarts: int = 4, hybrid_steps: int = 50,
                  n_frames: int = 10, n_samples: int = 32, classifier: TrajectoryScorer | None = None,
-                 amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
+                 noise: str = "sampled", amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
                  log_dir: str | Path | None = None, **config) -> None:
         if encoder not in ENCODERS:
             raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {encoder!r}")
+        if noise not in NOISES:
+            raise CiganError(f"noise must be one of {', '.join(NOISES)}, got {noise!r}")
         if n_frames < 2 or n_samples < 1 or restarts < 1:
             raise CiganError(f"n_frames must be ≥ 2, n_samples and restarts ≥ 1; got {n_frames}, {n_samples}, "
                              f"{restarts}")
         self.variant, self.seed, self.encoder = variant, seed, encoder
         self.restarts, self.steps, self.lr = restarts, steps, lr
         self.hybrid_restarts, self.hybrid_steps = hybrid_restarts, hybrid_steps
-        self.n_frames, self.n_samples, self.classifier = n_frames, n_samples, classifier
+        self.n_frames, self.n_samples, self.classifier, self.noise = n_frames, n_samples, classifier, noise
         self.amortise, self.encoder_iterations = amortise, encoder_iterations
         self.progress, self.log_dir, self.config = progress, log_dir, config
         self.train_config = rope_config(variant, seed=seed, **config)
@@ -427,7 +435,7 @@ class RopeAbstraction:
         meta = {"rope_abstraction": {"encoder_spec": spec, "encoder": self.encoder, "restarts": self.restarts,
                                      "steps": self.steps, "lr": self.lr, "hybrid_restarts": self.hybrid_restarts,
                                      "hybrid_steps": self.hybrid_steps, "n_frames": self.n_frames,
-                                     "n_samples": self.n_samples}}
+                                     "n_samples": self.n_samples, "noise": self.noise}}
         return checkpoint.save(model, directory, extras=extras, meta=meta)
 
     @classmethod
@@ -494,22 +502,33 @@ class RopeAbstraction:
         return [(1 - w) * sa + w * sb for sa, sb in zip(a, b)]
 
     @torch.no_grad()
-    def decode_scored(self, paths: Sequence[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+    def decode_scored(self, paths: Sequence[np.ndarray], noise_ends: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> tuple[list[np.ndarray], np.ndarray]:
         """Frames (T, 64, 64) float32 per code path (T, code_dim), and the classifier score of each chosen plan
-        (NaN without a classifier). Best of n_samples z per path (one z per plan), reproducible (self.seed)."""
+        (NaN without a classifier). Without `noise_ends`: the best of n_samples z per path (one z per plan),
+        reproducible (self.seed). With `noise_ends` = (z of the starts, z of the goals), each (n, noise_dim): path
+        i decodes `noise_path` between its two noises instead (one candidate; the classifier only scores it)."""
         model = self._check_fitted()
         G = model.generator
         was_training = G.training
         G.eval()
-        k = self.n_samples if self.classifier is not None else 1
+        k = self.n_samples if self.classifier is not None and noise_ends is None else 1
+        if noise_ends is not None:
+            z_a, z_b = (torch.as_tensor(np.asarray(z), dtype=torch.float32) for z in noise_ends)
+            if z_a.shape != (len(paths), model.config.noise_dim) or z_b.shape != z_a.shape:
+                raise CiganError(f"noise_ends must be two arrays shaped ({len(paths)}, {model.config.noise_dim}), got "
+                                 f"{tuple(z_a.shape)} and {tuple(z_b.shape)}")
         out, scores = [], []
         try:
             for i, path in enumerate(paths):
                 codes = torch.as_tensor(np.asarray(path), dtype=torch.float32)
                 if codes.dim() != 2 or codes.shape[0] < 2 or codes.shape[1] != model.latent.dim:
                     raise CiganError(f"a path must be shaped (T ≥ 2, {model.latent.dim}), got {tuple(codes.shape)}")
-                gen = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
-                z = model.noise(k, gen)
+                if noise_ends is None:
+                    gen = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+                    z = model.noise(k, gen)
+                else:
+                    z = noise_path(z_a[i], z_b[i], codes.shape[0])[None]
                 frames = G.decode_path(z, codes[None].expand(k, -1, -1))  # (k, T, 64, 64)
                 if self.classifier is not None:
                     sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
@@ -525,15 +544,37 @@ class RopeAbstraction:
 
     def decode(self, paths: Sequence[np.ndarray], starts: np.ndarray | None = None, goals: np.ndarray | None = None
                ) -> list[np.ndarray]:
-        """Generated frames (n_frames, 64, 64) per plan (the generated start and goal, not the real ones)."""
+        """Generated frames (n_frames, 64, 64) per plan (the generated start and goal, not the real ones), one z
+        per plan (noise "sampled"; "encoded" needs the ends' noises: `plan_observations`)."""
         return self.decode_scored(paths)[0]
+
+    def plan_scored(self, starts: np.ndarray, goals: np.ndarray) -> tuple[list[np.ndarray], np.ndarray, dict]:
+        """encode → plan → decode for start / goal images (n, 64, 64), by self.noise: (frames per plan, classifier
+        scores, the ends' encodings `encode_full` of starts then goals)."""
+        n = len(starts)
+        codes = self.encode_full(np.concatenate([np.asarray(starts), np.asarray(goals)]))
+        s = codes["s"].numpy().astype(np.float64)
+        ends = None
+        if self.noise == "encoded":
+            z = codes["z"].numpy()
+            ends = (z[:n], z[n:])
+        frames, scores = self.decode_scored(self.plan(s[:n], s[n:]), ends)
+        return frames, scores, codes
 
     def plan_observations(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray]:
         """encode → plan → decode for start / goal images (n, 64, 64)."""
-        return self.decode(self.plan(self.encode(starts), self.encode(goals)), starts, goals)
+        return self.plan_scored(starts, goals)[0]
 
     def timed_encode(self, obs: np.ndarray, method: str | None = None) -> tuple[np.ndarray, float]:
         """(codes, seconds per image) — for benchmarks."""
         t0 = time.perf_counter()
         codes = self.encode_full(obs, method)["s"].numpy()
         return codes, (time.perf_counter() - t0) / max(len(codes), 1)
+
+
+def noise_path(z_start: Tensor, z_goal: Tensor, n_frames: int) -> Tensor:
+    """(n_frames, noise_dim) noises from z_start to z_goal: (1-w)·a + w·b, divided by √((1-w)² + w²) so that the
+    path keeps N(0, 1)'s per-coordinate variance for independent a and b (a straight line halves it midway, and G
+    only saw z of unit variance)."""
+    w = torch.linspace(0.0, 1.0, n_frames, dtype=z_start.dtype)[:, None]
+    return ((1 - w) * z_start + w * z_goal) / ((1 - w) ** 2 + w ** 2).sqrt()
