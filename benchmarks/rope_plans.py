@@ -9,8 +9,9 @@
 
 For `--n-tasks` (the paper: 57) start/goal pairs of the HELD-OUT runs (`cigan.rope.check.tasks`: 5–9 hits apart and
 far apart as rope states), every model encodes the start and the goal (latent search, amortised or hybrid), plans by
-linear interpolation in `--n-frames` codes and decodes the best of `--samples` noise samples z by the causal
-classifier (the paper's procedure). The plans are scored two ways:
+linear interpolation in `--n-frames` codes and decodes them with the model's noise (`--noise`): the best of
+`--samples` noise samples z by the causal classifier (the paper's procedure, "sampled"), or the noise path between
+the encoded start's and goal's noises ("encoded", the library's default). The plans are scored two ways:
 
 * the paper's **trajectory score**: the causal classifier's mean over consecutive pairs (the same classifier also
   picks the best of K, as in the paper — so it is an optimistic score for the generated plans);
@@ -79,9 +80,11 @@ class Args:
     """Frames per plan, start and goal included (the paper: 10)."""
     encoder: str = "hybrid"
     """search (the paper's latent search), amortised or hybrid (the checkpoint's encoder + a short search)."""
-    noise: str = "sampled"
+    noise: str | None = None
     """A plan's noise z (`cigan.rope.model.NOISES`): sampled (the paper: one z per plan, best of --samples by the
-    classifier) or encoded (z runs from the encoded start's noise to the goal's; --samples is then unused)."""
+    classifier) or encoded (z runs from the encoded start's noise to the goal's; --samples is then unused); None:
+    each checkpoint's own (saved with it; else RopeAbstraction's default, "encoded" since 2026-12-22 — results
+    before that date are "sampled", as their tables say)."""
     checkpoint: str = "checkpoint"
     """The checkpoint folder inside each run folder (checkpoint_last: G's last weights of a run with --g-ema)."""
     min_pokes: int = 5
@@ -138,7 +141,8 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
             continue
         try:
             ab = RopeAbstraction.load(run_dir / args.checkpoint, classifier=clf, n_samples=args.samples,
-                                      n_frames=args.n_frames, encoder=args.encoder, noise=args.noise)
+                                      n_frames=args.n_frames, encoder=args.encoder,
+                                      **({} if args.noise is None else {"noise": args.noise}))
         except CiganError as e:
             raise SystemExit(f"error: {e}") from None
         found[name] = (ab, _summary(run_dir))
@@ -378,7 +382,7 @@ def main(args: Args) -> dict:
     i_start, i_goal = tk[:, 0], tk[:, 1]
     starts, goals = data.frames[i_start], data.frames[i_goal]
     print(f"{len(tk)} tasks in held-out runs {held.tolist()}; K = {args.samples}; encoder {args.encoder}; "
-          f"noise {args.noise}", flush=True)
+          f"noise {args.noise or 'each model its own'}", flush=True)
     plans: dict[str, np.ndarray] = {
         "real path": np.stack([check.real_path(data, a, b, T)[0] for a, b in tk]),
         "crossfade": np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk]),
@@ -416,7 +420,8 @@ def main(args: Args) -> dict:
         if used != args.encoder:
             notes.append(f"{label}: the checkpoint has no amortised encoder, so 'hybrid' encoding fell back to the "
                          f"latent search")
-        timing[label] = {"encoder": used, "encode_s_per_image": t_enc / (2 * len(tk)), "decode_s_per_plan": t_dec / len(tk),
+        timing[label] = {"encoder": used, "noise": ab.noise, "encode_s_per_image": t_enc / (2 * len(tk)),
+                         "decode_s_per_plan": t_dec / len(tk),
                          "plan_s_per_task": (t_enc + t_dec) / len(tk),
                          "encode_rmse_median": float(codes["rmse"].median()),
                          "train_iterations": tr.get("iterations"), "train_s_per_iteration": tr.get("s_per_iteration"),
@@ -503,6 +508,7 @@ def main(args: Args) -> dict:
               "classifier": str(clf_dir), "classifier_held_out": getattr(clf, "meta", {}).get("held_out"),
               "models": {labels[n]: str(args.runs / n) for n in models}, "missing": missing, "notes": notes,
               "held_out_runs": held.tolist(), "tasks": tk.tolist(),
+              "noises": sorted({ab.noise for ab, _ in models.values()}),
               "calibration": None if cal is None else cal.to_dict(), "gate_report": gate, "replay": replay_info,
               "hallucinated": hallucinated_info, "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
@@ -511,7 +517,8 @@ def main(args: Args) -> dict:
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
     passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None
-    how = f"best of K={args.samples}" if args.noise == "sampled" else "encoded noise"
+    noises = sorted({ab.noise for ab, _ in models.values()})
+    how = "; ".join(f"best of K={args.samples}" if n == "sampled" else "encoded noise" for n in noises)
     title = f"rope: {len(tk)} tasks, {how}, {T} frames"
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []
@@ -555,8 +562,8 @@ def _validity(scores: dict, verdicts: dict) -> dict:
 def table_md(r: dict, methods: list[str]) -> str:
     a = r["args"]
     exact = r["calibration"] is not None
-    how = (f"best of K = {a['samples']} noise samples" if a.get("noise", "sampled") == "sampled"
-           else "the noise path between the encoded ends")
+    how = "; ".join(f"best of K = {a['samples']} noise samples" if n == "sampled" else "the noise path between the "
+                    "encoded ends" for n in r.get("noises", ["sampled"]))
     lines = [f"# Rope plans: {len(r['tasks'])} tasks, {how}, {a['n_frames']} frames",
              "", f"`{r['command']}` — {r['date']}, {r['machine']['torch_threads']} torch thread(s), "
              f"CUDA {'yes' if r['machine']['cuda'] else 'no'}.", "",

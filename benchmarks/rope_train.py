@@ -1,6 +1,6 @@
 """Train a rope image model (Causal InfoGAN / InfoGAN / DCGAN, Appendix B.2) and, optionally, the causal classifier.
 
-    .venv/bin/python benchmarks/rope_train.py                                # the small default (4,000 iterations)
+    .venv/bin/python benchmarks/rope_train.py                                # the small default (1,500 iterations)
     .venv/bin/python benchmarks/rope_train.py --variant infogan --iterations 300 --n-runs 40
     .venv/bin/python benchmarks/rope_train.py --classifier --iterations 0                    # classifier only
     .venv/bin/python benchmarks/rope_train.py --data runs/rope-data --width 32 --seed 1 --out runs/rope
@@ -45,7 +45,7 @@ class Args:
     width: int = 16
     """DCGAN width w (the paper: 64)."""
     iterations: int | None = None
-    """Training iterations (an upper bound when --minutes is given); None: rope_config's (4,000). 0: no GAN
+    """Training iterations (an upper bound when --minutes is given); None: rope_config's (1,500). 0: no GAN
     training."""
     minutes: float | None = None
     """Stop the GAN training after this many minutes of wall time (checked every --log-every iterations; the

@@ -108,16 +108,21 @@ def test_a_pick_pair_plans_and_is_judged(world):
     np.testing.assert_allclose(p2.points[[0, -1]], w.points[[0, -1]], atol=1e-5)
     with pytest.raises(CiganError, match="encode_with"):
         w.plan(a, b, "pixels")
-    # a model whose noise is "encoded": the plan starts at G's redraw of the start frame's encoding
-    w.model.noise = "encoded"
+    # a model whose noise is "encoded" (the default): the plan starts and ends at G's redraws of the two frames'
+    # encodings (encoded together, as the world does); "sampled": the best of K, not those redraws
+    assert w.model.noise == "encoded"
+    p3 = w.plan(a, b)
+    enc = w.model.encode_full(w.data.frames[[a, b]])
+    with torch.no_grad():
+        rec = w.model.model_.generator.first(enc["z"], enc["s"], enc["s"])[:, 0].numpy()
+    np.testing.assert_allclose(p3.frames[[0, -1]], rec, atol=1e-5)
+    w.model.noise = "sampled"
     try:
-        p3 = w.plan(a, b)
-        enc = w.model.encode_full(w.data.frames[[a]])
-        with torch.no_grad():
-            rec = w.model.model_.generator.first(enc["z"], enc["s"], enc["s"])[0, 0].numpy()
+        p4 = w.plan(a, b)
     finally:
-        w.model.noise = "sampled"
-    np.testing.assert_allclose(p3.frames[0], rec, atol=1e-5)
+        w.model.noise = "encoded"
+    np.testing.assert_allclose(p4.codes, p3.codes)
+    assert not np.allclose(p4.frames[0], rec[0], atol=1e-5)
 
 
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")

@@ -92,6 +92,9 @@ def test_preset():
     cfg = rope_config()
     assert (cfg.network, cfg.latent, cfg.code_dim, cfg.noise_dim, cfg.width) == ("dcgan", "continuous", 7, 2, 16)
     assert cfg.lr_g == cfg.lr_d == 2e-4 and cfg.mi_weight == 0.1 and cfg.batch == 64
+    assert (cfg.g_upsample, cfg.image_output, cfg.iterations, cfg.instance_noise_iterations, cfg.g_ema) == (
+        "resize", "clamped", 1500, 1125, 0.0)
+    assert RopeAbstraction().noise == "encoded"
     assert np.isclose(np.exp(0.5 * cfg.min_log_var), STEP_SIGMA) and cfg.min_log_var == cfg.max_log_var
     assert rope_config("gan", width=8).width == 8
     with pytest.raises(CiganError, match="variant"):
@@ -133,7 +136,8 @@ def sharp_model(code_dim: int = 3, **config) -> "CausalInfoGANModel":
     model = CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64)
     G = model.generator
     with torch.no_grad():
-        G.net[-2].weight.mul_(30)
+        last = [m for m in G.net.modules() if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))][-1]
+        last.weight.mul_(30)  # G's output layer (a transposed or a resize convolution)
         for m in G.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
                 m.momentum = None

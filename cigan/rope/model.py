@@ -66,22 +66,27 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
 
     Ours, each measured on 300 runs at w = 16 on a shared CPU (train_rope also starts G at the data's brightness,
     `DCGANGenerator.init_output_bias`): image_generator "frame" (see TrainConfig.image_generator); instance noise
-    0.3 on D's inputs, annealed to 0 over 3,000 iterations — without it the Causal InfoGAN's D won at once (loss_d
-    0.006 and sample diversity 0.23 of the real frames' at 500 iterations, < 0.001 and 0.22 at 1,500), with it
-    loss_d 0.16 and diversity 0.70 at 500 (label smoothing to 0.9 instead: diversity 0.50); 4,000 iterations,
-    the last 1,000 without noise (about 20 minutes alone on one core, 0.3 s / iteration). Causal InfoGAN and
-    InfoGAN: the coverage term at weight 0.3 with one z (`TrainConfig.coverage_weight`: G reconstructs each real
-    frame at Q's code of it), which ties G's range to the real ropes — a generated start within one poke of the
-    real one for 64% of held-out frames against 34% without, the worst frame of a plan at a median residual of
-    0.257 against 0.523 (docs/decisions.md "Rope: the judge and imagined plans"); +22% time per iteration.
+    0.3 on D's inputs, annealed to 0 — without it the Causal InfoGAN's D won at once (loss_d 0.006 and sample
+    diversity 0.23 of the real frames' at 500 iterations, < 0.001 and 0.22 at 1,500), with it loss_d 0.16 and
+    diversity 0.70 at 500 (label smoothing to 0.9 instead: diversity 0.50). Causal InfoGAN and InfoGAN: the
+    coverage term at weight 0.3 with one z (`TrainConfig.coverage_weight`: G reconstructs each real frame at Q's
+    code of it), which ties G's range to the real ropes — a generated start within one poke of the real one for 64%
+    of held-out frames against 34% without, the worst frame of a plan at a median residual of 0.257 against 0.523
+    (docs/decisions.md "Rope: the judge and imagined plans"); +22% time per iteration.
 
-    Measured and left out of the preset (docs/decisions.md "Imagined plans: a weight average of G, ..."): g_ema
-    0.999 and image_output "clamped" (frames closer to one rope — median residual 0.207 against 0.257 — but fewer
-    generated starts within one poke, 47% against 64%), net_resolution 32 (worse on every number); and
-    (docs/decisions.md "Imagined plans: DiffAugment, ...") augment_translation / augment_cutout (DiffAugment),
-    a shorter instance noise (neither made a Causal InfoGAN frame one rope); g_upsample "resize", which made
-    47% of the DCGAN baseline's samples one rope at 1,500 iterations (4% with transposed convolutions at 4,000)
-    but is not yet measured on Causal InfoGAN, so the preset does not take it yet."""
+    Since 2026-12-22 (docs/decisions.md "Rope: resize convolutions and the encoded noise"): g_upsample "resize"
+    (G without stride-2 transposed convolutions, whose dotted background pattern kept every earlier generated frame
+    off the rope check's gate), image_output "clamped", 1,500 iterations with the noise annealed over the first
+    1,125 (the earlier preset: transposed convolutions, tanh, 4,000 iterations with the noise over 3,000). Causal
+    InfoGAN, seed 0: 18% of prior samples one rope against 0% for the earlier preset (real frames through the same
+    fit: 81%), 5% of the 57 tasks' plans pass the exact check against 0%; 1.35 s / iteration with other jobs on
+    the 2 cores (34 minutes), about 0.9 s alone.
+
+    Measured and left out of the preset (docs/decisions.md "Imagined plans: a weight average of G, ..." and
+    "Imagined plans: DiffAugment, ..."): g_ema 0.999 (over 1,500 iterations its average still holds the early
+    weights: 0% of samples one rope against the last weights' 18%), net_resolution 32 (worse on every number),
+    augment_translation / augment_cutout (DiffAugment: a D blind to shifts stops tying the rope's position to the
+    code)."""
     if variant not in VARIANTS:
         raise CiganError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     log_var = 2.0 * math.log(STEP_SIGMA)
@@ -89,8 +94,9 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
                 transition_hidden=64, lr_g=2e-4, lr_d=2e-4, beta1=0.5, batch=64, mi_weight=0.1, cont_weight=0.1,
                 cont_squared=True, min_log_var=log_var, max_log_var=log_var, self_consistency_weight=0.0,
                 real_mi_weight=0.0, temperature_final=None, instance_noise=0.3,
-                instance_noise_iterations=3000, iterations=4000, log_every=50, num_threads=1,
-                coverage_weight=0.3 if variant != "gan" else 0.0, coverage_samples=1)
+                instance_noise_iterations=1125, iterations=1500, log_every=50, num_threads=1,
+                coverage_weight=0.3 if variant != "gan" else 0.0, coverage_samples=1, g_upsample="resize",
+                image_output="clamped")
     base.update(overrides)
     return TrainConfig(**base).validate()
 
@@ -368,8 +374,10 @@ class RopeAbstraction:
         n_frames: frames per plan, start and goal codes included (the paper: 10).
         n_samples: best of K noise samples z per plan, by `classifier` (the paper 400, the released code 100).
             Without a classifier only the first z is decoded: never a silent fallback to D.
-        noise: "sampled" (the paper: one z per plan, best of n_samples) or "encoded" (`NOISES`: z runs from the
-            start's encoded noise to the goal's; no choice of K; needs the ends' noises, `plan_observations`).
+        noise: "encoded" (ours, the default: z runs from the start's encoded noise to the goal's, `NOISES`; no
+            choice of K; needs the ends' noises, `plan_scored`) or "sampled" (the paper: one z per plan, the best
+            of n_samples). Measured on the 57 rope tasks, seed 0: 5% of plans pass the exact check against 0%
+            sampled (docs/decisions.md "Rope: resize convolutions and the encoded noise").
         classifier: a causal classifier (`cigan.rope.classifier.CausalClassifier`) or None.
         amortise: `fit` also trains the amortised encoder (encoder_iterations, on the data's frames too).
         progress, log_dir: for training. **config: TrainConfig overrides of `rope_config`.
@@ -378,7 +386,7 @@ class RopeAbstraction:
     def __init__(self, variant: str = "causal", *, seed: int = 0, encoder: str = "hybrid", restarts: int = 16,
                  steps: int = 200, lr: float = 0.05, hybrid_restarts: int = 4, hybrid_steps: int = 50,
                  n_frames: int = 10, n_samples: int = 32, classifier: TrajectoryScorer | None = None,
-                 noise: str = "sampled", amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
+                 noise: str = "encoded", amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
                  log_dir: str | Path | None = None, **config) -> None:
         if encoder not in ENCODERS:
             raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {encoder!r}")
