@@ -78,9 +78,9 @@ def rope_config(variant: str = "causal", **overrides) -> TrainConfig:
     (G without stride-2 transposed convolutions, whose dotted background pattern kept every earlier generated frame
     off the rope check's gate), image_output "clamped", 1,500 iterations with the noise annealed over the first
     1,125 (the earlier preset: transposed convolutions, tanh, 4,000 iterations with the noise over 3,000). Causal
-    InfoGAN, seed 0: 18% of prior samples one rope against 0% for the earlier preset (real frames through the same
-    fit: 81%), 5% of the 57 tasks' plans pass the exact check against 0%; 1.35 s / iteration with other jobs on
-    the 2 cores (34 minutes), about 0.9 s alone.
+    InfoGAN, seeds 0 / 1: 18% / 6% of prior samples one rope against 0% for the earlier preset (real frames
+    through the same fit: 81%), 5% / 2% of the 57 tasks' plans pass the exact check against 0%; 1.35 s /
+    iteration with one other job on the 2 cores (34 minutes), 2.38 s with three.
 
     Measured and left out of the preset (docs/decisions.md "Imagined plans: a weight average of G, ..." and
     "Imagined plans: DiffAugment, ..."): g_ema 0.999 (over 1,500 iterations its average still holds the early
