@@ -14,7 +14,7 @@ What every tab shares is a `RopeWorld`:
 
 Each tab owns a `RopeTab` (start and goal frame, the plan, its verdict): the first pick is the start, the second
 the goal, which plans (`RopeWorld.plan`: encode both frames with the model's own encoder, interpolate the codes,
-decode the best of K noise samples) and is judged (`RopeWorld.judge`). Every phase is timed.
+decode with the model's noise) and is judged (`RopeWorld.judge`). Every phase is timed.
 """
 
 from __future__ import annotations

@@ -115,7 +115,7 @@ class RopeTabView:
         self.judged = threading.Event()
         """Set when the verdict of the drawn plan is in the panel."""
         self.last_plan_ms: float | None = None
-        """Server time from the goal pick to the drawn strip (encode, interpolate, decode best of K, draw)."""
+        """Server time from the goal pick to the drawn strip (encode, interpolate, decode, draw)."""
         self._drawn = False
         self._draw_lock = threading.Lock()
         self._scene_lock = threading.RLock()
@@ -165,9 +165,11 @@ class RopeTabView:
         m = w.model
         cfg = m.model_.config
         ev = ", ".join(f"{100 * v:.0f}%" for v in w.explained)
+        noise = ("the noise path between the encoded start and goal" if m.noise == "encoded" else
+                 f"best of {m.n_samples if m.classifier is not None else 1} noise samples")
         return "  \n".join([
             f"**Rope model**: {cfg.variant}, DCGAN width {cfg.width}, {cfg.code_dim}-d code; plans of {m.n_frames} "
-            f"frames, encoder {m.encoder}, best of {m.n_samples if m.classifier is not None else 1} noise samples",
+            f"frames, encoder {m.encoder}, {noise}",
             f"**Data**: {w.sources.data}; {len(w.index)} frames of {len(np.unique(w.data.run[w.index]))} runs shown",
             f"**Latent view**: PCA of the codes ({w.encoding} encoding, {w.encode_seconds:.1f} s), variance kept {ev}",
             f"**Classifier**: {w.sources.classifier}",
