@@ -407,10 +407,7 @@ def main(args: Args) -> dict:
         codes = ab.encode_full(np.concatenate([starts, goals]), args.encoder)
         t_enc = time.perf_counter() - t0
         s = codes["s"].numpy().astype(np.float64)
-        ends = None
-        if ab.noise == "encoded":
-            z = codes["z"].numpy()
-            ends = (z[:len(tk)], z[len(tk):])
+        ends = ab.noise_ends(codes, len(tk))
         t0 = time.perf_counter()
         frames, best = ab.decode_scored(ab.plan(s[:len(tk)], s[len(tk):]), ends)
         t_dec = time.perf_counter() - t0
@@ -517,8 +514,7 @@ def main(args: Args) -> dict:
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
     passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None
-    noises = sorted({ab.noise for ab, _ in models.values()})
-    how = "; ".join(f"best of K={args.samples}" if n == "sampled" else "encoded noise" for n in noises)
+    how = "; ".join(f"best of K={args.samples}" if n == "sampled" else "encoded noise" for n in result["noises"])
     title = f"rope: {len(tk)} tasks, {how}, {T} frames"
     cv2.imwrite(str(args.out / "boxplot.png"), draw_boxplot(scores, passes, title))
     strip_rows = []

@@ -319,9 +319,7 @@ class RopeWorld:
         elif encode_with == ENCODE_WITH[0]:
             enc = m.encode_full(self.data.frames[[i_start, i_goal]])
             codes = enc["s"].numpy().astype(np.float64)
-            if m.noise == "encoded":
-                z = enc["z"].numpy()
-                ends = (z[:1], z[1:])
+            ends = m.noise_ends(enc, 1)
         else:
             raise CiganError(f"encode_with must be one of {', '.join(ENCODE_WITH)}, got {encode_with!r}")
         path = m.plan(codes[:1], codes[1:])[0]

@@ -562,12 +562,16 @@ class RopeAbstraction:
         n = len(starts)
         codes = self.encode_full(np.concatenate([np.asarray(starts), np.asarray(goals)]))
         s = codes["s"].numpy().astype(np.float64)
-        ends = None
-        if self.noise == "encoded":
-            z = codes["z"].numpy()
-            ends = (z[:n], z[n:])
-        frames, scores = self.decode_scored(self.plan(s[:n], s[n:]), ends)
+        frames, scores = self.decode_scored(self.plan(s[:n], s[n:]), self.noise_ends(codes, n))
         return frames, scores, codes
+
+    def noise_ends(self, codes: dict[str, Tensor], n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """`decode_scored`'s noise_ends for `encode_full` codes of n starts followed by n goals: their noises when
+        self.noise is "encoded", else None (the best of K)."""
+        if self.noise != "encoded":
+            return None
+        z = codes["z"].numpy()
+        return z[:n], z[n:]
 
     def plan_observations(self, starts: np.ndarray, goals: np.ndarray) -> list[np.ndarray]:
         """encode → plan → decode for start / goal images (n, 64, 64)."""
