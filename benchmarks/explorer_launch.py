@@ -15,8 +15,13 @@ and records, from just before the process is spawned:
     soon as http answers has received both maps' cluster images and both latent views' clickable nodes: the
     moment a click would be answered with two plans.
 
-"ready to click" is `drawn`; the oracle's caches (`ready`) may finish just after it (they only speed up the first
-goal click). The median of the repeats is printed, with `uptime`'s load average beside it, since timings on a
+  * planned — that tab, once drawn, clicks the first dev start and goal of the domain on the left map (real click
+    messages) and waits for both maps' plans to be drawn: the first answer to a click, which needs the models
+    loaded (torch for a Causal InfoGAN) and their planners made.
+
+"ready to click" is `drawn`: since 2026-12-23 the shipped models' maps are drawn from saved views
+(`explorer.saved_views`) before the models load, and a click made then is answered once they have (`planned`).
+The oracle's caches (`ready`) may finish after it (they only speed up the first goal click). The median of the repeats is printed, with `uptime`'s load average beside it, since timings on a
 shared machine are noisy, and the explorer process's CPU time (user + system) at `drawn`, which compares two
 versions more fairly when the machine is busy.
 """
@@ -37,6 +42,7 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import tyro
 
 from explorer.testing import FakeClient, camera_message
@@ -88,7 +94,31 @@ def drawn_names(domain: str) -> set[str]:
     return names | {f"/latent{i}/nodes" for i in range(2)}
 
 
-def launch_once(args: Args, cache: Path) -> dict:
+def first_clicks(domain_name: str) -> list:
+    """Click messages on the left map for the domain's first dev start and goal (as explorer_latency.ray_to)."""
+    from cigan.evaluation import evaluation_set
+    from explorer.layout import MapLayout
+    from explorer.registry import ModelRegistry
+    from explorer.testing import click_message
+
+    registry = ModelRegistry(cache_dir=None, extra_domains=[domain_name])
+    domain = registry.domain(domain_name)
+    layout = MapLayout(domain)
+    dev = evaluation_set(domain, "dev")
+    msgs = []
+    for obs in (dev.starts[0], dev.goals[0]):
+        world = layout.to_world(0, obs)[0]
+        top = layout.layer_of(obs)[0] == len(layout.layers) - 1
+        msgs.append(click_message(world + np.array([0.0, 0.0, 3.0 if top else -3.0]), world))
+    registry.close()
+    return msgs
+
+
+PLANNED = {"/map0/plan/path", "/map1/plan/path"}
+"""The scene nodes of both maps' drawn plans (explorer.scene.draw_plan)."""
+
+
+def launch_once(args: Args, cache: Path, clicks: list) -> dict:
     port = free_port()
     env = dict(os.environ, CIGAN_CACHE=str(cache), PYTHONUNBUFFERED="1")
     t0 = time.perf_counter()
@@ -135,6 +165,19 @@ def launch_once(args: Args, cache: Path) -> dict:
             time.sleep(0.01)
         times["drawn"] = time.perf_counter() - t0
         times["cpu_at_drawn"] = cpu_seconds(proc.pid)
+        for c in clicks:
+            client.send(c)
+        seen = set()
+        while not PLANNED <= seen:
+            if proc.poll() is not None or time.perf_counter() > deadline:
+                raise RuntimeError(f"the first click was not planned: missing {sorted(PLANNED - seen)}; {lines[-5:]}")
+            msgs = client.received
+            for m in msgs[n:]:
+                if m.get("name") in PLANNED:
+                    seen.add(m.get("name"))
+            n = len(msgs)
+            time.sleep(0.01)
+        times["planned"] = time.perf_counter() - t0
         while "ready" not in times and time.perf_counter() < deadline:
             time.sleep(0.01)
         times["lines"] = [l for l in lines if l.strip()][:6]
@@ -151,20 +194,23 @@ def launch_once(args: Args, cache: Path) -> dict:
 
 def main(args: Args) -> dict:
     runs = []
+    clicks = first_clicks(args.domain)  # before any launch: the benchmark's own imports stay out of the timing
     with tempfile.TemporaryDirectory(prefix="cigan-launch-") as tmp:
         for r in range(args.repeats):
             cache = Path(tmp) / ("cache" if args.warm_cache else f"cache{r}")
-            t = launch_once(args, cache)
+            t = launch_once(args, cache, clicks)
             runs.append(t)
             print(f"launch {r + 1}: http {t['http']:.2f} s, ready {t.get('ready', float('nan')):.2f} s, "
-                  f"drawn {t['drawn']:.2f} s (CPU {t['cpu_at_drawn']:.2f} s)", flush=True)
-    med = {k: statistics.median(t[k] for t in runs if k in t) for k in ("http", "ready", "drawn", "cpu_at_drawn")}
+                  f"drawn {t['drawn']:.2f} s (CPU {t['cpu_at_drawn']:.2f} s), first click planned "
+                  f"{t['planned']:.2f} s", flush=True)
+    med = {k: statistics.median(t[k] for t in runs if k in t)
+           for k in ("http", "ready", "drawn", "cpu_at_drawn", "planned")}
     result = {"domain": args.domain, "repeats": args.repeats, "warm_cache": args.warm_cache, "median_s": med,
               "runs": [{k: v for k, v in t.items() if k != "lines"} for t in runs], "load": load(),
               "output": runs[-1].get("lines", [])}
     print(f"{args.domain}: median of {args.repeats} — http {med['http']:.2f} s, ready {med['ready']:.2f} s, "
           f"ready to click (both maps drawn in a tab) {med['drawn']:.2f} s, explorer CPU time by then "
-          f"{med['cpu_at_drawn']:.2f} s   [{result['load']}]")
+          f"{med['cpu_at_drawn']:.2f} s, first click planned {med['planned']:.2f} s   [{result['load']}]")
     if args.out is not None:
         args.out.write_text(json.dumps(result, indent=2) + "\n")
     return result

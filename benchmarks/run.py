@@ -222,12 +222,14 @@ def launch(args: Args) -> dict:
     import explorer_launch
 
     la = explorer_launch.Args(domain="tunnels", repeats=args.launches)
+    clicks = explorer_launch.first_clicks(la.domain)
     runs = []
     with tempfile.TemporaryDirectory(prefix="cigan-bench-") as tmp:
         for r in range(args.launches):
-            runs.append(explorer_launch.launch_once(la, Path(tmp) / f"cache{r}"))
+            runs.append(explorer_launch.launch_once(la, Path(tmp) / f"cache{r}", clicks))
     return {"domain": "tunnels", "launches": len(runs),
             "ready_to_click_s_median": statistics.median(t["drawn"] for t in runs),
+            "first_click_planned_s_median": statistics.median(t["planned"] for t in runs),
             "http_s_median": statistics.median(t["http"] for t in runs)}
 
 
@@ -289,6 +291,9 @@ def markdown(r: dict) -> str:
                      f"{x['judge_ms_median']:.0f} ms, p95 {x['judge_ms_p95']:.0f} ms |")
     lines.append(f"| explorer launch to ready to click (tunnels, empty fit cache, median of {r['launch']['launches']}) | "
                  f"{r['launch']['ready_to_click_s_median']:.2f} s |")
+    if "first_click_planned_s_median" in r["launch"]:
+        lines.append(f"| explorer launch to its first click's plans drawn (models loaded, planners made) | "
+                     f"{r['launch']['first_click_planned_s_median']:.2f} s |")
     for d in r["data"]:
         lines.append(f"| data generation, {d['domain']} | {d['transitions_per_s'] / 1e3:.0f}k transitions/s |")
     lines.append(f"| peak memory (resident) of the benchmark process: training, 2 explorers per domain, planning | "

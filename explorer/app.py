@@ -35,6 +35,10 @@ from explorer.tabs import TabHost
 from explorer.view import ClientView
 
 
+FIRST_TAB_WAIT_S = 1.5
+"""How long the default models' load waits for a first tab to draw the saved views before it starts anyway."""
+
+
 class Explorer(TabHost):
     """The server and what all tabs share (models, derived views); one `ClientView` per tab."""
 
@@ -55,8 +59,10 @@ class Explorer(TabHost):
             if m not in methods:
                 raise CiganError(f"method {m!r} is not available for {domain!r}; expected one of {', '.join(methods)}")
         self.domain_name = domain
-        self.views = ViewCache()
+        self.views = ViewCache(cache_dir)
         self._prep = ThreadPoolExecutor(max_workers=2, thread_name_prefix="explorer-prepare")
+        self._first_drawn = threading.Event()
+        """Set when the first tab has drawn its maps: the models load after it (see `_prepare`)."""
         prepared = [self._prep.submit(self._prepare, m) for m in self.methods]
 
         def warm_after() -> None:  # the oracle's caches only speed up the first goal click: after the maps
@@ -84,10 +90,17 @@ class Explorer(TabHost):
         return time.perf_counter() - self.t_launch
 
     def _prepare(self, method: str) -> None:
-        """Load or fit a default model and compute its cluster maps and latent view (shared by every tab)."""
+        """Load or fit a default model and compute its cluster maps and latent view (shared by every tab).
+
+        Where the model's views are saved (`explorer.saved_views`) a tab draws them without it, so the load
+        waits for the first tab to be drawn (or FIRST_TAB_WAIT_S): importing torch for a checkpoint holds the
+        interpreter's lock for ~1.4 s, and run beside the first tab it delayed that tab's maps by as much
+        (drawn 2.5 s from launch with it, 1.7 s without, in-process on the loaded 2-core machine)."""
+        if self.registry.views_key(self.domain_name, method) is not None:
+            self._first_drawn.wait(FIRST_TAB_WAIT_S)
         model = self.registry.get(self.domain_name, method)
         self.views.get(self.registry.domain(self.domain_name), method, model,
-                       self.registry.sample(self.domain_name))
+                       self.registry.sample(self.domain_name), self.registry.views_key(self.domain_name, method))
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         guard = security.guard_gui(client)  # before any control exists: no value slips past it
@@ -97,6 +110,7 @@ class Explorer(TabHost):
         view.gui_guard = guard
         with self._lock:
             self.tabs[client.client_id] = view
+        self._first_drawn.set()
 
     def stop(self) -> None:
         self._close_tabs()

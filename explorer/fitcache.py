@@ -14,6 +14,7 @@ import dataclasses
 import hashlib
 import io
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,7 @@ def load(cache_dir: Path | None, domain: PlanarDomain, method: str, k: int, seed
     try:
         with np.load(path, allow_pickle=False) as f:
             centroids, transition, epsilon = f["centroids"], f["transition"], float(f["epsilon"])
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):  # a truncated or foreign file
         return None
     template = make(domain, method, k, seed)
     return template.from_fitted_state(domain, {"centroids": centroids, "transition": transition,
@@ -111,7 +112,7 @@ def load_sample(cache_dir: Path | None, domain: PlanarDomain, seed: int, n: int)
     try:
         with np.load(_sample_path(cache_dir, domain, seed, n), allow_pickle=False) as f:
             obs = f["observations"].astype(np.float64)
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):  # a truncated or foreign file
         return None
     return obs if obs.ndim == 2 and obs.shape[1] == domain.obs_dim else None
 

@@ -61,7 +61,7 @@ class MapPlanner:
         pane = self.pane
         s, v = pane.tab.state, pane.views
         self.forget()
-        if v is None:
+        if v is None or v.model is None:  # nothing to plan with yet (saved views drawn while the model loads)
             return
         method = pane.method
         if method.startswith(LIVE_PREFIX):  # a training snapshot: its critic is trained after the GAN
@@ -82,7 +82,7 @@ class MapPlanner:
     def start_deferred(self) -> None:
         """Start the planner if it waits for a click."""
         pane = self.pane
-        if self.deferred and pane.views is not None:
+        if self.deferred and pane.views is not None and pane.views.model is not None:
             s = pane.tab.state
             self.deferred = False
             self._take(pane.tab.registry.planner(s.domain_name, pane.method, pane.views.model, s.protocol),

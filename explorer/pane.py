@@ -52,8 +52,22 @@ class MapPane:
             tab.training.show(self)
             return
         self.note = f"loading {tab.registry.label(method, domain_name)} …"
+        reg = tab.registry
+        known = reg.requested(domain_name, method)
+        if known is None or not known.done():
+            # drawn at once from disk while the model loads (explorer.saved_views), and planned with once loaded;
+            # drawn before the load is asked for, which holds the interpreter's lock for a second (torch)
+            try:
+                saved = tab.app.views.saved(reg.domain(domain_name), reg.views_key(domain_name, method),
+                                            reg.sample(domain_name))
+            except CiganError:
+                saved = None
+            if saved is not None:
+                self.show(saved)
+                self.note = f"loading {reg.label(method, domain_name)} to plan …"
+                self.drawing.update_title()
         try:
-            fut = tab.registry.request(domain_name, method)
+            fut = reg.request(domain_name, method)
         except RuntimeError:  # the server is shutting down
             return
         args = (method, domain_name, tab.generation, fut)
@@ -66,11 +80,14 @@ class MapPane:
         tab, reg = self.tab, self.tab.registry
         try:
             model = fut.result()
-            views = tab.app.views.get(reg.domain(domain_name), method, model, reg.sample(domain_name))
+            views = tab.app.views.get(reg.domain(domain_name), method, model, reg.sample(domain_name),
+                                      reg.views_key(domain_name, method))
         except Exception as e:  # noqa: BLE001 -- any failure to load is shown on the map, never a dead tab
             why = str(e) if isinstance(e, CiganError) else f"{type(e).__name__}: {e}"
             with tab.state.lock:
                 if gen == tab.generation and self.method == method:
+                    if self.views is not None and self.views.model is None:
+                        self.unload()  # the saved views stood for a model that did not load
                     self.note = f"could not load: {why}"
                     tab.panel_view.update()
             return
@@ -80,7 +97,8 @@ class MapPane:
             self.show(views)
 
     def show(self, views: ModelViews) -> None:
-        """Draw `views` on this map, with its planner for the tab's protocol (and plan, when a goal is set)."""
+        """Draw `views` on this map, with its planner for the tab's protocol (and plan, when a goal is set); views
+        without a model (saved ones, while it loads) are drawn and not planned with."""
         self.views, self.note = views, ""
         self.planner.request()
         if self.tab.state.goal is not None:
@@ -106,7 +124,7 @@ class MapPane:
 
     @property
     def generative(self) -> bool:
-        return self.views is not None and self.views.model.FAMILY == "generative"
+        return self.views is not None and self.views.family == "generative"
 
     @property
     def imagines(self) -> bool:

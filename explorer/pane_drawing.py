@@ -76,6 +76,8 @@ class PaneDrawing:
         if v is None or not v.abstract or pane.imagines:
             return None
         model = pane.planning_model()
+        if model is None and v.model is None:  # saved views, the model still loading: its saved graph
+            return v.fitted_graph(s.epsilon)
         if model is None:  # the planner is still being made: the fitted model's graph, at the tab's ε
             model = pane.tab.registry.with_planning(v.model, s.domain_name, pane.method, epsilon=s.epsilon)
         return transition_graph(model)
@@ -110,7 +112,7 @@ class PaneDrawing:
         s, p, v, sc = tab.state, pane.plan, pane.views, tab.client.scene
         wps = None if p is None else p.waypoints
         scene.draw_plan(sc, tab.layout, i, s.start, s.goal, wps, p is not None and p.verdict.feasible)
-        if v is not None:
+        if v is not None and v.latent.model is not None:  # saved views cannot project a click (no encoder yet)
             pts = [q for q in (s.start, s.goal) if q is not None]
             ends = v.latent.project(np.stack(pts)) if pts else None
             if ends is not None and len(ends) == 1:

@@ -13,6 +13,7 @@ import viser
 from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
 from cigan.names import CLUSTER_DECODER_BY_PROTOCOL, DATA_REFERENCES, DECODERS, LATENTS, PROTOCOLS, SAMPLING_DECODERS
+from explorer import icons
 from explorer.colouring import COLOUR_BY
 from explorer.layout import CLICK_LAYERS
 from explorer.scores import Score
@@ -65,9 +66,15 @@ PROTOCOL_HINT = ("imagined: the trained model alone (Causal InfoGAN through obse
                  "training data (Causal InfoGAN's Q-label graph and routes, the baselines' routes, the replay graph).")
 
 
+PANEL_ICONS = (viser.Icon.MAP, viser.Icon.STACK_2, viser.Icon.CHART_DOTS_3, viser.Icon.ERASER,
+               viser.Icon.FILE_DOWNLOAD, viser.Icon.PHOTO, viser.Icon.PLAYER_PLAY, viser.Icon.PLAYER_STOP)
+"""The buttons' icons, read in one pass (`explorer.icons`)."""
+
+
 def build_panel(gui, *, domains: list[str], domain: str, methods: list[str], labels: dict[str, str],
                 chosen: list[str], epsilon: float, protocol: str = "data") -> Panel:
     """Create every control. `labels` maps method ids to what the dropdowns show."""
+    icons.preload(PANEL_ICONS)
     status = gui.add_markdown("**Click a start on either map**, then a goal: both methods plan at once.")
     notice = gui.add_markdown("", visible=False)
     results = gui.add_markdown("")

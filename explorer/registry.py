@@ -177,6 +177,11 @@ class ModelRegistry:
                 self._models[key] = self._pool.submit(self._build, domain_name, method)
             return self._models[key]
 
+    def requested(self, domain_name: str, method: str) -> Future | None:
+        """The model's future if it was requested already (`request`), without starting anything."""
+        with self._lock:
+            return self._models.get((domain_name, method))
+
     def get(self, domain_name: str, method: str, timeout: float | None = None) -> Abstraction:
         return self.request(domain_name, method).result(timeout)
 
@@ -210,6 +215,21 @@ class ModelRegistry:
             return CausalInfoGAN.load(checkpoint.path, domain, protocol="data")
         except CiganError:
             return CausalInfoGAN.load(checkpoint.path, domain)
+
+    def views_key(self, domain_name: str, method: str) -> str | None:
+        """The file `method`'s views on `domain_name` are saved as (`explorer.saved_views.key`), or None."""
+        from explorer import saved_views
+
+        domain = self.domain(domain_name)
+        if method.startswith(CIGAN_PREFIX):
+            try:
+                path = self.catalogue.checkpoint(method[len(CIGAN_PREFIX):]).path
+            except CiganError:
+                return None
+            return saved_views.key(domain, method, checkpoint=path)
+        if method in fitcache.CACHEABLE:
+            return saved_views.key(domain, method, k=self.clusters(domain_name, method), seed=self.seed)
+        return None
 
     def opened(self) -> list:
         """The keys of everything made so far: domain names, the data's and samples' domain names, (domain,

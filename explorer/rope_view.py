@@ -23,7 +23,7 @@ import numpy as np
 import viser
 
 from cigan.errors import CiganError
-from explorer import pointer, security
+from explorer import icons, pointer, security
 from explorer.rope_scene import THUMB, RopeScene
 from explorer.rope_state import COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data, strip
 from explorer.session import SessionStore
@@ -138,6 +138,7 @@ class RopeTabView:
                 "Encode start/goal", options=ENCODE_WITH, initial_value=state.encode_with,
                 hint="model's own: the checkpoint's encoder (hybrid: the amortised encoder refined by latent "
                      "search; the paper: latent search); cloud codes: the codes of the points shown (instant).")
+            icons.preload((viser.Icon.ERASER, viser.Icon.CHART_DOTS_3))  # one pass over viser's archive
             self.clear_button = gui.add_button("Clear start and goal", icon=viser.Icon.ERASER)
             self.camera_button = gui.add_button("Reset camera", icon=viser.Icon.CHART_DOTS_3)
         self.colour_by.on_update(lambda _: self._recolour())

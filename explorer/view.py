@@ -126,8 +126,8 @@ class ClientView:
 
     @property
     def loaded(self) -> bool:
-        """Every map shows its model."""
-        return all(p.views is not None for p in self.panes)
+        """Every map shows its model (not only its saved views: `explorer.saved_views`)."""
+        return all(p.views is not None and p.views.model is not None for p in self.panes)
 
     def label(self, method: str) -> str:
         """What the panel calls a method: the registry's label, or the live model of this tab's training run."""

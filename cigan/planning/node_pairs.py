@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import cKDTree
 
+from cigan.arrays import member_of, sorted_unique
+
 if TYPE_CHECKING:
     from cigan.planning.imagined import ImaginedConfig
 
@@ -64,12 +66,12 @@ class NodePairs:
     def among(self, pairs: np.ndarray, of: np.ndarray) -> np.ndarray:
         """Whether each (i, j) of `pairs` is one of `of`."""
         n = len(self.nodes)
-        return np.isin(pair_keys(pairs[:, 0], pairs[:, 1], n), pair_keys(of[:, 0], of[:, 1], n))
+        return member_of(pair_keys(pairs[:, 0], pairs[:, 1], n), pair_keys(of[:, 0], of[:, 1], n))
 
     def both_ways(self, pairs: np.ndarray) -> np.ndarray:
         """The (i, j) node pairs and their reverses, each once, sorted (as np.unique(axis=0) gives them, through
         one int64 key per pair: several times faster on 10⁶ pairs)."""
         n = len(self.nodes)
-        keys = np.unique(np.concatenate([pair_keys(pairs[:, 0], pairs[:, 1], n),
-                                         pair_keys(pairs[:, 1], pairs[:, 0], n)]))
+        keys = sorted_unique(np.concatenate([pair_keys(pairs[:, 0], pairs[:, 1], n),
+                                             pair_keys(pairs[:, 1], pairs[:, 0], n)]))
         return np.stack([keys // n, keys % n], 1).astype(pairs.dtype)

@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cigan.arrays import sorted_unique
+
 __all__ = ["LINK_PENALTY", "ROUTE_SEARCH_BALL", "RouteGraph", "RouteSearch", "one_way_dims", "route_graph",
            "shortest_route"]
 
@@ -183,8 +185,8 @@ class RouteSearch:
         if strong[src] == strong[dst]:
             return True
         if src not in self._reached:
-            self._reached[src] = np.unique(strong[breadth_first_order(g.edges, src, directed=True,
-                                                                      return_predecessors=False)])
+            self._reached[src] = sorted_unique(strong[breadth_first_order(g.edges, src, directed=True,
+                                                                          return_predecessors=False)])
         reached = self._reached[src]
         i = np.searchsorted(reached, strong[dst])
         return bool(i < len(reached) and reached[i] == strong[dst])
