@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/rope_latency.py                     # the shipped rope model, 12 random pairs
     .venv/bin/python benchmarks/rope_latency.py --pairs 30 --out benchmarks/results/rope_latency.json
 
-What a goal click in the rope explorer runs, on the shared `RopeWorld` (explorer.rope_state): "plan" is encode the
-two frames, interpolate the codes and decode the best of K by the classifier (`RopeWorld.plan`: the tab draws the
-strip then); "judge" is the exact check of the plan's frames (`RopeWorld.judge`, shown when it finishes). The exact
+What a goal click in the rope explorer runs, on the shared `RopeWorld` (explorer.rope_state), for pairs of the frames
+the view shows (what a click can pick): "plan" is encode the two frames (looked up where their encodings are saved
+beside the checkpoint, `explorer.rope_encodings`; `--no-saved-encodings` encodes every one), interpolate the codes
+and decode by the model's noise (`RopeWorld.plan`: the tab draws the strip then); "judge" is the exact check of the plan's frames (`RopeWorld.judge`, shown when it finishes). The exact
 check's calibration runs once before the pairs and is not counted.
 """
 
@@ -33,6 +34,9 @@ class Args:
     pairs: int = 12
     """Random start/goal pairs of data frames."""
     seed: int = 0
+    saved_encodings: bool = True
+    """Use the encodings saved beside the checkpoint (`explorer.rope_encodings`); --no-saved-encodings: every
+    frame is encoded at its click (the path of a checkpoint without the file)."""
     out: Path | None = None
     """Write the results as JSON here."""
 
@@ -42,12 +46,15 @@ def measure(args: Args) -> dict:
     t0 = time.perf_counter()
     world = load_world(args.checkpoint)
     load_s = time.perf_counter() - t0
+    saved = len(world.own)
+    if not args.saved_encodings:
+        world.own.clear()
     if world.calibration is not None:
         world.calibration.result(1800)
     rng = np.random.default_rng(args.seed)
     plan_ms, judge_ms = [], []
     for _ in range(args.pairs):
-        i, j = (int(k) for k in rng.integers(0, len(world.data.frames), 2))
+        i, j = (int(k) for k in rng.choice(world.index, 2, replace=False))  # frames a click can pick
         t1 = time.perf_counter()
         plan = world.plan(i, j)
         t2 = time.perf_counter()
@@ -57,6 +64,7 @@ def measure(args: Args) -> dict:
     world.close()
     p, q = np.array(plan_ms), np.array(judge_ms)
     result = {"checkpoint": str(args.checkpoint), "pairs": args.pairs, "load_s": load_s,
+              "saved_encodings": saved if args.saved_encodings else 0, "shown_frames": len(world.index),
               "plan_ms_median": float(np.median(p)), "plan_ms_p95": float(np.percentile(p, 95)),
               "judge_ms_median": float(np.median(q)), "judge_ms_p95": float(np.percentile(q, 95)),
               "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
@@ -67,7 +75,8 @@ def main(args: Args) -> None:
     result = measure(args)
     print(f"rope: plan median {result['plan_ms_median']:.0f} ms, p95 "
           f"{result['plan_ms_p95']:.0f} ms; exact check median {result['judge_ms_median']:.0f} ms, p95 "
-          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs (loaded in {result['load_s']:.1f} s)")
+          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs (loaded in {result['load_s']:.1f} s; "
+          f"{result['saved_encodings']} of the {result['shown_frames']} shown frames' encodings saved)")
     if args.out is not None:
         write_atomic(args.out, (json.dumps(result, indent=1) + "\n").encode())
 

@@ -114,6 +114,15 @@ class Args:
     hallucinated: int = 0
     """Also plan each model through a graph of this many imagined frames (`cigan.rope.hallucinated`, HTM; the
     replay graph's neighbours and least score; the straight line where it finds no path); 0: not."""
+    trellis: int = 0
+    """Also decode each model's line by the trellis of this many candidates per step, chosen by its discriminator
+    (`cigan.rope.trellis`; needs the encoded noise); 0: not."""
+    trellis_judge: str = "discriminator"
+    """Trellis: what scores consecutive candidates — the model's discriminator, or the causal classifier."""
+    trellis_sigma_s: float = 0.15
+    """Trellis: spread of the candidates' codes around the line."""
+    trellis_sigma_z: float = 0.5
+    """Trellis: spread of the candidates' noises around the noise path."""
     strips: int = 4
     """Tasks drawn in strips.png."""
     seed: int = 0
@@ -427,6 +436,35 @@ def main(args: Args) -> dict:
         how = f"best of {args.samples}" if ends is None else "the encoded noise path"
         print(f"{label}: encode {t_enc / (2 * len(tk)):.3f} s/image (median RMSE "
               f"{timing[label]['encode_rmse_median']:.3f}), decode {how}: {t_dec / len(tk):.3f} s/plan", flush=True)
+        if args.trellis > 0:
+            if ends is None:
+                raise CiganError("--trellis decodes around the encoded noise path: use --noise encoded")
+            from cigan.rope.model import noise_path
+            from cigan.rope.trellis import trellis_decode
+
+            if args.trellis_judge not in ("discriminator", "classifier"):
+                raise CiganError(f"--trellis-judge must be discriminator or classifier, got {args.trellis_judge!r}")
+            tl = f"{label}, {'D' if args.trellis_judge == 'discriminator' else 'classifier'} trellis"
+            t0 = time.perf_counter()
+            out, dsc = [], []
+            for k, path in enumerate(ab.plan(s[:len(tk)], s[len(tk):])):
+                c = torch.as_tensor(path, dtype=torch.float32)
+                zp = noise_path(torch.as_tensor(ends[0][k]), torch.as_tensor(ends[1][k]), c.shape[0])
+                fr, sc = trellis_decode(ab.model_, c, zp, k=args.trellis, sigma_s=args.trellis_sigma_s,
+                                        sigma_z=args.trellis_sigma_z, seed=args.seed + k,
+                                        judge=None if args.trellis_judge == "discriminator" else clf)
+                out.append(fr)
+                dsc.append(sc)
+            plans[tl] = np.stack(out)
+            dt = time.perf_counter() - t0
+            extra_generated.append((name, tl))
+            timing[tl] = {"plan_s_per_task": timing[label]["plan_s_per_task"] + dt / len(tk),
+                          "trellis": {"k": args.trellis, "judge": args.trellis_judge, "sigma_s": args.trellis_sigma_s,
+                                      "sigma_z": args.trellis_sigma_z, "mean_log_judge_median": float(np.median(dsc))},
+                          **{key: timing[label][key] for key in ("train_iterations", "train_s_per_iteration",
+                                                                 "train_wall_s", "width")}}
+            print(f"{tl}: K = {args.trellis}, median mean log σ(judge) {np.median(dsc):.3f} "
+                  f"({dt / len(tk):.2f} s/plan)", flush=True)
         if args.hallucinated > 0:
             from cigan.rope.hallucinated import HallucinatedRopeGraph
 

@@ -7,7 +7,8 @@ For each domain, of the seeds saved in DIR, the one whose WORSE dev feasibility 
 data; results/imagined/{domain}_seed{N}.json) is highest, ties broken by the imagined one: the explorer shows
 both protocols, so the shipped model should plan well in both. Test pairs play no part. The chosen folder is
 copied, given its hallucinated graph (`python -m cigan.planning.add_graph`, so the explorer plans at once) and
-put in place of the old one only when complete; the choice is written to assets/models/shipped.json.
+put in place of the old one only when complete; the choice is written to assets/models/shipped.json, and the
+explorer's saved views of the new models to assets/views (`python -m explorer.saved_views`).
 """
 
 from __future__ import annotations
@@ -88,6 +89,10 @@ def main(args: Args) -> None:
         print(f"{domain}: seed {choice['seed']} of {choice['seeds_saved']}, dev imagined "
               f"{100 * choice['dev']['imagined']:.1f}% / data {100 * choice['dev']['data']:.1f}% "
               f"(graph {choice['graph_build_s']:.0f} s)", flush=True)
+    if args.out == ASSETS / "models":  # the explorer draws the shipped models' maps from their saved views
+        from explorer import saved_views
+
+        saved_views.main(domains=list(args.domains))
 
 
 if __name__ == "__main__":

@@ -66,6 +66,14 @@ def strip(frames: np.ndarray, *, per_row: int = 5, scale: int = 2, gap: int = 2,
     return out
 
 
+def own_encoding(model, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(s, z) of one frame (64, 64) by the model's own encoder, encoded alone: the latent search draws its random
+    restarts for the whole batch at once, so a frame's encoding would otherwise depend on the frames beside it (and
+    on its row); a batch buys no speed here (0.84 s a frame alone or among 64, measured on the shipped model)."""
+    enc = model.encode_full(np.asarray(frame)[None])
+    return enc["s"][0].numpy(), enc["z"][0].numpy()
+
+
 # ----------------------------------------------------------------------------------------------- sources
 @dataclass
 class Sources:
@@ -205,7 +213,8 @@ class RopeWorld:
     """What every tab shares: the model, the data, the encoded sample and its PCA, the check's calibration."""
 
     def __init__(self, model, data, *, sources: Sources | None = None, max_points: int = 600, n_thumbs: int = 30,
-                 calib_pairs: int = 100, seed: int = 0, calibrate: bool = True, fit: dict | None = None) -> None:
+                 calib_pairs: int = 100, seed: int = 0, calibrate: bool = True, fit: dict | None = None,
+                 checkpoint: Path | None = None) -> None:
         self.model, self.data = model, data
         self.sources = sources or Sources("data given in code", "classifier given in code"
                                           if model.classifier is not None else "no causal classifier")
@@ -231,6 +240,13 @@ class RopeWorld:
         self.thumb_rows = spread(self.points, n_thumbs, seed)
         """Rows of the sample shown as thumbnails in the latent view."""
         self.encode_seconds = time.perf_counter() - t0
+        self.own: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        """{data index: (s, z)} the model's own encodings known so far: those saved beside the checkpoint for this
+        sample (`explorer.rope_encodings`), then every frame a click encoded."""
+        if checkpoint is not None:
+            from explorer import rope_encodings
+
+            self.own.update(rope_encodings.load(checkpoint, model, data.frames[self.index], self.index))
         self.lock = threading.Lock()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rope-calibrate")
         self.calibration: Future | None = None
@@ -317,7 +333,7 @@ class RopeWorld:
         if encode_with == ENCODE_WITH[1]:
             codes = self.codes[np.searchsorted(self.index, [i_start, i_goal])]
         elif encode_with == ENCODE_WITH[0]:
-            enc = m.encode_full(self.data.frames[[i_start, i_goal]])
+            enc = self.own_encodings([i_start, i_goal])
             codes = enc["s"].numpy().astype(np.float64)
             ends = m.noise_ends(enc, 1)
         else:
@@ -328,6 +344,24 @@ class RopeWorld:
         t2 = time.perf_counter()
         return RopePlan(int(i_start), int(i_goal), path, frames[0], self.project(path), float(scores[0]),
                         {"encode": t1 - t0, "decode": t2 - t1})
+
+    def own_encodings(self, indices) -> dict:
+        """`encode_full`'s {"s", "z"} of data frames by the model's own encoder: known ones from `own`, the rest
+        encoded now and remembered. Each frame is encoded alone (`own_encoding`), so that its encoding is the same
+        whichever frames it is clicked with, and the same as the saved one."""
+        import torch
+
+        indices = [int(i) for i in indices]
+        with self.lock:
+            todo = sorted({i for i in indices if i not in self.own})
+        for i in todo:
+            row = own_encoding(self.model, self.data.frames[i])
+            with self.lock:
+                self.own[i] = row
+        with self.lock:
+            rows = [self.own[i] for i in indices]
+        return {"s": torch.from_numpy(np.stack([r[0] for r in rows])),
+                "z": torch.from_numpy(np.stack([r[1] for r in rows]))}
 
     def _calibrate(self, n_pairs: int):
         from cigan.rope.check import calibrate

@@ -41,7 +41,7 @@ def load_world(checkpoint: Path, data_dir: Path | None = None, **world) -> RopeW
     classifier, clf_note = find_classifier(checkpoint)
     model = RopeAbstraction.load(checkpoint, classifier=classifier)
     data, data_note = find_data(checkpoint, data_dir)
-    return RopeWorld(model, data, sources=Sources(data_note, clf_note), **world)
+    return RopeWorld(model, data, sources=Sources(data_note, clf_note), checkpoint=checkpoint, **world)
 
 
 class RopeExplorer(TabHost):

@@ -17,7 +17,8 @@ import torch
 from cigan.errors import CiganError
 from cigan.rope import dataset
 from cigan.rope.model import RopeAbstraction
-from explorer.rope_state import (BILLBOARD_WXYZ, RopeTab, find_data, hit_thumbnail, strip, to_uint8, upright)
+from explorer.rope_state import (BILLBOARD_WXYZ, RopeTab, find_data, hit_thumbnail, own_encoding, strip, to_uint8,
+                                 upright)
 
 N_FRAMES = 6
 
@@ -109,10 +110,11 @@ def test_a_pick_pair_plans_and_is_judged(world):
     with pytest.raises(CiganError, match="encode_with"):
         w.plan(a, b, "pixels")
     # a model whose noise is "encoded" (the default): the plan starts and ends at G's redraws of the two frames'
-    # encodings (encoded together, as the world does); "sampled": the best of K, not those redraws
+    # encodings (each encoded alone, as the world does); "sampled": the best of K, not those redraws
     assert w.model.noise == "encoded"
     p3 = w.plan(a, b)
-    enc = w.model.encode_full(w.data.frames[[a, b]])
+    rows = [own_encoding(w.model, w.data.frames[i]) for i in (a, b)]
+    enc = {k: torch.from_numpy(np.stack([r[j] for r in rows])) for j, k in enumerate(("s", "z"))}
     with torch.no_grad():
         rec = w.model.model_.generator.first(enc["z"], enc["s"], enc["s"])[:, 0].numpy()
     np.testing.assert_allclose(p3.frames[[0, -1]], rec, atol=1e-5)
@@ -161,3 +163,40 @@ def test_server_draws_the_strip_and_billboards_per_tab(world):
         b.close()
     finally:
         app.stop()
+
+
+def test_own_encodings_are_saved_beside_the_checkpoint_and_match_a_click(world, run_dir, tmp_path):
+    """The view's sample encoded once and saved (explorer.rope_encodings) gives a click the same encodings as
+    encoding at the click (each frame alone); the file is used only for the model, frames and encoder it was made
+    with."""
+    from explorer import rope_encodings
+    from explorer.rope_view import load_world
+
+    w = world
+    a, b = (int(i) for i in w.index[:2])
+    ck = tmp_path / "checkpoint"
+    shutil.copytree(run_dir / "checkpoint", ck)
+    frames = w.data.frames[w.index]
+    rows = [own_encoding(w.model, f) for f in frames]
+    s, z = np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+    rope_encodings.save(ck, w.model, frames, w.index, s, z)
+    got = rope_encodings.load(ck, w.model, frames, w.index)
+    assert sorted(got) == sorted(int(i) for i in w.index)
+    np.testing.assert_allclose(got[a][0], s[0], atol=1e-6)
+    assert rope_encodings.load(ck, w.model, frames + 0.01, w.index) == {}  # other frames
+    w.model.hybrid_steps += 1
+    try:
+        assert rope_encodings.load(ck, w.model, frames, w.index) == {}  # another encoder setting
+    finally:
+        w.model.hybrid_steps -= 1
+    (ck / rope_encodings.FILE).write_bytes(b"not a zip")
+    assert rope_encodings.load(ck, w.model, frames, w.index) == {}  # a broken file is ignored
+    rope_encodings.save(ck, w.model, frames, w.index, s, z)
+    w2 = load_world(ck, run_dir / "data", max_points=30, n_thumbs=5, calibrate=False)
+    try:
+        assert len(w2.own) == len(w2.index)  # every shown frame known: a click encodes nothing
+        w.own.clear()  # the fixture's world encodes at the click
+        np.testing.assert_allclose(w2.plan(a, b).frames, w.plan(a, b).frames, atol=1e-5)
+        np.testing.assert_allclose(w2.plan(b, a).frames, w.plan(b, a).frames, atol=1e-5)  # order does not matter
+    finally:
+        w2.close()

@@ -410,3 +410,27 @@ def test_coverage_term_reconstructs_real_frames_through_q(data, variant):
     assert any(g is not None and float(g.abs().max()) > 0 for g in q_grads)
     # the plain GAN has no trained Q to encode with: no such term
     assert step.loss_weights(rope_config("gan", coverage_weight=0.5), model.latent)["cover"] == 0.0
+
+
+def test_the_trellis_keeps_the_ends_and_scores_at_least_the_line(fitted, data):
+    """cigan.rope.trellis: with one candidate it is the line's own decode; with more, the ends stay the encoded
+    start and goal, and the chosen chain's log D is at least the line's (the line is one of the chains)."""
+    from cigan.rope.model import noise_path
+    from cigan.rope.trellis import trellis_decode
+
+    m = fitted.model_
+    enc = fitted.encode_full(data.frames[[0, 5]])
+    codes = torch.as_tensor(fitted.plan(enc["s"][:1].numpy(), enc["s"][1:].numpy())[0], dtype=torch.float32)
+    z = noise_path(enc["z"][0], enc["z"][1], codes.shape[0])
+    with torch.no_grad():
+        line = m.generator.decode_path(z[None], codes[None])[0].numpy()
+    one, line_score = trellis_decode(m, codes, z, k=1)
+    np.testing.assert_allclose(one, line, atol=1e-6)
+    many, score = trellis_decode(m, codes, z, k=8, seed=3)
+    assert many.shape == line.shape and np.isfinite(many).all()
+    np.testing.assert_allclose(many[[0, -1]], line[[0, -1]], atol=1e-6)
+    assert score >= line_score - 1e-6
+    again, _ = trellis_decode(m, codes, z, k=8, seed=3)
+    np.testing.assert_array_equal(again, many)  # reproducible by its seed
+    with pytest.raises(CiganError, match="k ≥ 1"):
+        trellis_decode(m, codes, z, k=0)
