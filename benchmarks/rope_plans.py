@@ -118,7 +118,11 @@ class Args:
     """Also decode each model's line by the trellis of this many candidates per step, chosen by its discriminator
     (`cigan.rope.trellis`; needs the encoded noise); 0: not."""
     trellis_judge: str = "discriminator"
-    """Trellis: what scores consecutive candidates — the model's discriminator, or the causal classifier."""
+    """Trellis: what scores consecutive candidates — the model's discriminator, the causal classifier, a frame
+    critic trained here on the training runs' frames against G's (`cigan.rope.frame_critic`), or
+    critic+classifier (their log-scores summed)."""
+    critic_iterations: int = 600
+    """Trellis with a critic: its training iterations."""
     trellis_sigma_s: float = 0.15
     """Trellis: spread of the candidates' codes around the line."""
     trellis_sigma_z: float = 0.5
@@ -442,9 +446,23 @@ def main(args: Args) -> dict:
             from cigan.rope.model import noise_path
             from cigan.rope.trellis import trellis_decode
 
-            if args.trellis_judge not in ("discriminator", "classifier"):
-                raise CiganError(f"--trellis-judge must be discriminator or classifier, got {args.trellis_judge!r}")
-            tl = f"{label}, {'D' if args.trellis_judge == 'discriminator' else 'classifier'} trellis"
+            judges = {"discriminator": "D", "classifier": "classifier", "critic": "frame critic",
+                      "critic+classifier": "frame critic + classifier"}
+            if args.trellis_judge not in judges:
+                raise CiganError(f"--trellis-judge must be one of {', '.join(judges)}, got {args.trellis_judge!r}")
+            judge = None if args.trellis_judge == "discriminator" else clf
+            if args.trellis_judge.startswith("critic"):
+                from cigan.rope.frame_critic import train_frame_critic
+
+                t0 = time.perf_counter()
+                critic, chist = train_frame_critic(ab.model_, reference.frames, iterations=args.critic_iterations,
+                                                   width=ab.model_.config.width, seed=args.seed)
+                chist["train_s"] = time.perf_counter() - t0
+                print(f"{label}: frame critic trained in {chist['train_s']:.0f} s (last 50 steps: real "
+                      f"{100 * chist['accuracy_real_last50']:.0f}% / G's {100 * chist['accuracy_fake_last50']:.0f}% "
+                      f"right)", flush=True)
+                judge = [critic.pair(), clf] if args.trellis_judge == "critic+classifier" else critic.pair()
+            tl = f"{label}, {judges[args.trellis_judge]} trellis"
             t0 = time.perf_counter()
             out, dsc = [], []
             for k, path in enumerate(ab.plan(s[:len(tk)], s[len(tk):])):
@@ -452,7 +470,7 @@ def main(args: Args) -> dict:
                 zp = noise_path(torch.as_tensor(ends[0][k]), torch.as_tensor(ends[1][k]), c.shape[0])
                 fr, sc = trellis_decode(ab.model_, c, zp, k=args.trellis, sigma_s=args.trellis_sigma_s,
                                         sigma_z=args.trellis_sigma_z, seed=args.seed + k,
-                                        judge=None if args.trellis_judge == "discriminator" else clf)
+                                        judge=judge)
                 out.append(fr)
                 dsc.append(sc)
             plans[tl] = np.stack(out)
@@ -463,6 +481,8 @@ def main(args: Args) -> dict:
                                       "sigma_z": args.trellis_sigma_z, "mean_log_judge_median": float(np.median(dsc))},
                           **{key: timing[label][key] for key in ("train_iterations", "train_s_per_iteration",
                                                                  "train_wall_s", "width")}}
+            if args.trellis_judge.startswith("critic"):
+                timing[tl]["critic"] = chist
             print(f"{tl}: K = {args.trellis}, median mean log σ(judge) {np.median(dsc):.3f} "
                   f"({dt / len(tk):.2f} s/plan)", flush=True)
         if args.hallucinated > 0:

@@ -434,3 +434,27 @@ def test_the_trellis_keeps_the_ends_and_scores_at_least_the_line(fitted, data):
     np.testing.assert_array_equal(again, many)  # reproducible by its seed
     with pytest.raises(CiganError, match="k ≥ 1"):
         trellis_decode(m, codes, z, k=0)
+
+
+def test_a_frame_critic_trains_and_judges_the_trellis(fitted, data):
+    """cigan.rope.frame_critic: trained on real frames against G's (G untouched), it scores frames, and as a pair
+    judge (alone or beside the classifier) it drives the trellis, whose ends stay the encoded ones."""
+    from cigan.rope.frame_critic import train_frame_critic
+    from cigan.rope.model import noise_path
+    from cigan.rope.trellis import trellis_decode
+
+    m = fitted.model_
+    before = {k: v.clone() for k, v in m.generator.state_dict().items()}
+    critic, hist = train_frame_critic(m, data.frames, iterations=5, batch=8, width=4)
+    assert all(torch.equal(before[k], v) for k, v in m.generator.state_dict().items())
+    assert 0.0 <= hist["accuracy_real_last50"] <= 1.0 and not critic.training
+    logits = critic(torch.as_tensor(data.frames[:3]))
+    assert logits.shape == (3,) and torch.isfinite(logits).all()
+    enc = fitted.encode_full(data.frames[[0, 5]])
+    codes = torch.as_tensor(fitted.plan(enc["s"][:1].numpy(), enc["s"][1:].numpy())[0], dtype=torch.float32)
+    z = noise_path(enc["z"][0], enc["z"][1], codes.shape[0])
+    line, _ = trellis_decode(m, codes, z, k=1)
+    for judge in (critic.pair(), [critic.pair(), critic.pair()]):
+        frames, score = trellis_decode(m, codes, z, k=4, judge=judge)
+        np.testing.assert_allclose(frames[[0, -1]], line[[0, -1]], atol=1e-6)
+        assert np.isfinite(score)

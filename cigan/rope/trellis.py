@@ -27,17 +27,20 @@ def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s
                    sigma_z: float = 0.5, seed: int = 0, judge=None) -> tuple[np.ndarray, float]:
     """(frames (T, 64, 64) float32, the chain's mean log σ(judge) per transition) for one plan: `codes`
     (T, code_dim) and `z_path` (T, noise_dim), the line and its noise path; `model` a fitted CausalInfoGANModel.
-    `judge`: a module scoring pairs (o, o_next) by a logit — None: the model's discriminator; the causal
-    classifier (`cigan.rope.classifier.CausalClassifier`) judges one-poke pairs instead."""
+    `judge`: a module scoring pairs (o, o_next) by a logit, or a sequence of them (their log σ summed) — None: the
+    model's discriminator; the causal classifier (`cigan.rope.classifier.CausalClassifier`) judges one-poke pairs
+    instead, a `cigan.rope.frame_critic.FrameCritic`'s `pair()` each next frame alone."""
     if k < 1:
         raise CiganError(f"the trellis needs k ≥ 1 candidates per step, got {k}")
     T = codes.shape[0]
     if T < 2 or z_path.shape[0] != T:
         raise CiganError(f"codes and noises must both have T ≥ 2 rows, got {tuple(codes.shape)}, {tuple(z_path.shape)}")
-    G, D = model.generator, model.discriminator if judge is None else judge
-    modes = G.training, D.training
+    G = model.generator
+    judges = [model.discriminator] if judge is None else list(judge) if isinstance(judge, (list, tuple)) else [judge]
+    modes = G.training, [j.training for j in judges]
     G.eval()
-    D.eval()
+    for j in judges:
+        j.eval()
     try:
         gen = torch.Generator().manual_seed(seed)
         s = codes[None].repeat(k, 1, 1)
@@ -52,7 +55,7 @@ def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s
         for t in range(T - 1):
             a = x[:, t].repeat_interleave(k, 0)
             b = x[:, t + 1].repeat(k, 1, 1, 1)
-            logp.append(F.logsigmoid(D(a, b)).view(k, k))
+            logp.append(sum(F.logsigmoid(j(a, b)) for j in judges).view(k, k))
         # Viterbi from candidate 0 at step 0 to candidate 0 at step T - 1 (the encoded ends): value[j] is the
         # best sum of log D over a chain ending at candidate j of the current step
         value = logp[0][0].clone()
@@ -71,4 +74,5 @@ def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s
         return out, total / (T - 1)
     finally:
         G.train(modes[0])
-        D.train(modes[1])
+        for j, m in zip(judges, modes[1]):
+            j.train(m)
