@@ -110,6 +110,7 @@ class Explorer(TabHost):
         view.gui_guard = guard
         with self._lock:
             self.tabs[client.client_id] = view
+        view.open()  # after registering: the saved views are drawn at once, and a click on them must find its tab
         self._first_drawn.set()
 
     def stop(self) -> None:

@@ -56,6 +56,10 @@ class ClientView:
                                  chosen=s.methods, epsilon=0.05 if s.epsilon is None else s.epsilon,
                                  protocol=s.protocol)
         controls.wire(self)
+
+    def open(self) -> None:
+        """Lay out and draw the tab (its maps, from saved views where there are some: `explorer.saved_views`).
+        Called once the app has registered the tab, so that a click on what is drawn finds it."""
         self.refresh("opened")
 
     # ------------------------------------------------------------------ the one redraw entry

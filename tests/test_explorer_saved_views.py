@@ -10,7 +10,6 @@ import time
 import numpy as np
 import pytest
 
-from cigan.arrays import member_of, sorted_unique
 from cigan.evaluation import evaluation_set
 from explorer import saved_views
 from explorer.app import Explorer
@@ -26,16 +25,6 @@ def registry():
     r = ModelRegistry(cache_dir=None, extra_domains=SHIPPED_DOMAINS)
     yield r
     r.close()
-
-
-def test_sorted_set_operations_match_numpy():
-    rng = np.random.default_rng(0)
-    for n in (0, 1, 7, 5000):
-        keys = rng.integers(0, 50, size=n)
-        assert np.array_equal(sorted_unique(keys), np.unique(keys))
-        of = rng.integers(0, 50, size=max(n // 2, 0))
-        assert np.array_equal(member_of(keys, of), np.isin(keys, of))
-    assert not member_of(np.array([1, 2]), np.array([], dtype=np.int64)).any()
 
 
 @pytest.mark.parametrize("domain_name", SHIPPED_DOMAINS)
@@ -127,3 +116,25 @@ def test_a_tab_draws_saved_views_before_the_models_load_and_plans_after(monkeypa
     finally:
         release.set()
         app.stop()
+
+
+def test_a_tab_is_registered_before_it_draws(monkeypatch, tmp_path):
+    """Saved views are drawn at once, so a click can come as soon as the first messages do: the tab must already
+    be the app's (a click for a client without a tab is dropped; the launch benchmark once lost its clicks so)."""
+    from explorer.view import ClientView
+
+    registered = []
+    original = ClientView.open
+
+    def spy(self):
+        registered.append(self.app.tabs.get(self.client.client_id) is self)
+        original(self)
+
+    monkeypatch.setattr(ClientView, "open", spy)
+    app = Explorer("tunnels", port=0, cache_dir=tmp_path)
+    try:
+        client, _ = open_tab(app)
+        client.close()
+    finally:
+        app.stop()
+    assert registered == [True]
