@@ -7,7 +7,7 @@ cluster images, the latent view (points, nodes, PCA), the state centres and the 
 (numpy arrays, no pickle) under `assets/views` for the shipped models (written by `python -m explorer.saved_views`)
 and in the user's fit cache for any other, and a tab draws them at once. They are only a placeholder: when the
 model has loaded its views are computed afresh (`explorer.derived.model_views`) and drawn over them, and the map
-plans only from then on, so a stale file can delay nothing but cannot mislead for long either;
+plans only from then on, so a stale file could mislead only until the model is in;
 tests/test_explorer_saved_views.py checks that the shipped ones equal a fresh computation.
 
 A file's key holds everything the views depend on: the domain's fingerprint (`explorer.fitcache.fingerprint`), the
