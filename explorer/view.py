@@ -130,8 +130,10 @@ class ClientView:
 
     @property
     def loaded(self) -> bool:
-        """Every map shows its model (not only its saved views: `explorer.saved_views`)."""
-        return all(p.views is not None and p.views.model is not None for p in self.panes)
+        """Every map shows its model (not only its saved views: `explorer.saved_views`), drawn: read under the
+        tab's lock, which a map holds from taking its views until it has drawn them (`MapPane.show`)."""
+        with self.state.lock:
+            return all(p.views is not None and p.views.model is not None for p in self.panes)
 
     def label(self, method: str) -> str:
         """What the panel calls a method: the registry's label, or the live model of this tab's training run."""
