@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 import pytest
 from benchmark_modules import load_benchmark
@@ -22,8 +23,21 @@ pytestmark = pytest.mark.filterwarnings("ignore:Queued a .* on a closed connecti
 CLIENTS = 20
 
 
-def test_twenty_tabs_clicking_with_slow_work_and_drops(caplog, capfd, one_torch_thread):
+def test_twenty_tabs_clicking_with_slow_work_and_drops(caplog, capfd, one_torch_thread, monkeypatch):
     bench = load_benchmark("explorer_load")
+    # The slow tab's planner (temporal K-means' routes refit) takes 1–16 s by the machine's load; at 1.3 s on a
+    # quiet machine too few of the other tabs' clicks fell inside its window for the check below to mean anything.
+    # At least 4 s more (sleeping, so the refit's own CPU work still competes with the other tabs) makes the window
+    # long enough on any machine.
+    from explorer import planners
+
+    built = planners._routes_built
+
+    def slow_routes_built(model):
+        time.sleep(4.0)
+        return built(model)
+
+    monkeypatch.setattr(planners, "_routes_built", slow_routes_built)
     caplog.set_level(logging.WARNING, logger="explorer")
     r = bench.run(bench.Args(clients=CLIENTS, seconds=20.0, max_clicks=200, think=0.5, answer_timeout=30.0,
                              impatient=34, drop=3, imagined_nodes=600))
