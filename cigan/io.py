@@ -117,6 +117,21 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+CHECKPOINT_FILES = ("config.json", "model.safetensors")
+"""The files of a saved model (`cigan.model.checkpoint`, `RopeAbstraction.save`) that what is derived from it
+depends on."""
+
+
+def hash_checkpoint(folder: str | Path, h=None):
+    """`h` (a new SHA-256 when None) updated with the bytes of a checkpoint folder's CHECKPOINT_FILES, returned
+    (OSError where one is missing): names what was derived from exactly this model (the explorer's saved views and
+    encodings). Checkpoints from before `weights_sha256` have no hash in their config, so the files are hashed."""
+    h = hashlib.sha256() if h is None else h
+    for name in CHECKPOINT_FILES:
+        h.update((Path(folder) / name).read_bytes())
+    return h
+
+
 class PendingFile:
     """An output file reserved before a long run: a temporary beside `path` is created at once (so a missing,
     read-only or full folder fails before the run, not after it), `commit` writes and renames it into place, and

@@ -96,11 +96,12 @@ class Explorer(TabHost):
         waits for the first tab to be drawn (or FIRST_TAB_WAIT_S): importing torch for a checkpoint holds the
         interpreter's lock for ~1.4 s, and run beside the first tab it delayed that tab's maps by as much
         (drawn 2.5 s from launch with it, 1.7 s without, in-process on the loaded 2-core machine)."""
-        if self.registry.views_key(self.domain_name, method) is not None:
+        saved_as = self.registry.views_key(self.domain_name, method)
+        if saved_as is not None:
             self._first_drawn.wait(FIRST_TAB_WAIT_S)
         model = self.registry.get(self.domain_name, method)
         self.views.get(self.registry.domain(self.domain_name), method, model,
-                       self.registry.sample(self.domain_name), self.registry.views_key(self.domain_name, method))
+                       self.registry.sample(self.domain_name), saved_as)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         guard = security.guard_gui(client)  # before any control exists: no value slips past it

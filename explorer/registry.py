@@ -55,6 +55,7 @@ class ModelRegistry:
         self._data_locks: dict[str, threading.Lock] = {}
         self._samples: dict[str, np.ndarray] = {}
         self._models: dict[tuple[str, str], Future] = {}
+        self._views_keys: dict[tuple[str, str], str | None] = {}
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="explorer-fit")
         self.planners = PlannerCache(self._pool, self.dataset)
         """The models the tabs plan with, derived from the fitted ones."""
@@ -217,19 +218,26 @@ class ModelRegistry:
             return CausalInfoGAN.load(checkpoint.path, domain)
 
     def views_key(self, domain_name: str, method: str) -> str | None:
-        """The file `method`'s views on `domain_name` are saved as (`explorer.saved_views.key`), or None."""
+        """The file `method`'s views on `domain_name` are saved as (`explorer.saved_views.key`), or None; worked
+        out once per run (a checkpoint's key hashes its files: ~2 MB, asked for at each map's load)."""
+        with self._lock:
+            if (domain_name, method) in self._views_keys:
+                return self._views_keys[(domain_name, method)]
         from explorer import saved_views
 
         domain = self.domain(domain_name)
+        name = None
         if method.startswith(CIGAN_PREFIX):
             try:
                 path = self.catalogue.checkpoint(method[len(CIGAN_PREFIX):]).path
             except CiganError:
-                return None
-            return saved_views.key(domain, method, checkpoint=path)
-        if method in fitcache.CACHEABLE:
-            return saved_views.key(domain, method, k=self.clusters(domain_name, method), seed=self.seed)
-        return None
+                path = None
+            if path is not None:
+                name = saved_views.key(domain, method, checkpoint=path)
+        elif method in fitcache.CACHEABLE:
+            name = saved_views.key(domain, method, k=self.clusters(domain_name, method), seed=self.seed)
+        with self._lock:
+            return self._views_keys.setdefault((domain_name, method), name)
 
     def opened(self) -> list:
         """The keys of everything made so far: domain names, the data's and samples' domain names, (domain,

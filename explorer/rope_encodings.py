@@ -14,7 +14,6 @@ the encoder's settings — and is used only where that digest matches (`key`).
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import zipfile
@@ -22,19 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from cigan.io import write_atomic
+from cigan.errors import CiganError
+from cigan.io import hash_checkpoint, write_atomic
 
 FILE = "encodings.npz"
-CHECKPOINT_FILES = ("config.json", "model.safetensors")
 ENCODER_FIELDS = ("encoder", "restarts", "steps", "hybrid_restarts", "hybrid_steps", "lr", "seed")
 """`RopeAbstraction` attributes the model's own encoding depends on."""
 
 
 def key(checkpoint: Path, model, frames: np.ndarray) -> str:
     """Digest of the checkpoint's files, the frames and the encoder's settings."""
-    h = hashlib.sha256()
-    for name in CHECKPOINT_FILES:
-        h.update((Path(checkpoint) / name).read_bytes())
+    h = hash_checkpoint(checkpoint)
     h.update(np.ascontiguousarray(frames, np.float32).tobytes())
     h.update(json.dumps({f: getattr(model, f, None) for f in ENCODER_FIELDS}, sort_keys=True, default=str).encode())
     return h.hexdigest()
@@ -82,6 +79,8 @@ def main(checkpoint: Path | None = None, data: Path | None = None, threads: int 
 
     torch.set_num_threads(threads)
     checkpoint = Path(checkpoint or ASSETS / "models" / "rope-cigan" / "checkpoint")
+    if not (checkpoint / "config.json").is_file():
+        raise CiganError(f"--checkpoint {str(checkpoint)!r} is not a rope checkpoint folder (no config.json)")
     world = load_world(checkpoint, data, calibrate=False)
     frames = world.data.frames[world.index]
     t0 = time.perf_counter()
@@ -93,6 +92,11 @@ def main(checkpoint: Path | None = None, data: Path | None = None, threads: int 
 
 
 if __name__ == "__main__":
+    import sys
+
     import tyro
 
-    tyro.cli(main)
+    try:
+        tyro.cli(main)
+    except CiganError as e:
+        sys.exit(f"error: {e}")

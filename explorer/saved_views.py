@@ -5,8 +5,8 @@ with `python benchmarks/explorer_launch.py`), and nothing of its map can be draw
 the latent view are its encoder's answers. The answers do not change between launches, so they are kept here — the
 cluster images, the latent view (points, nodes, PCA), the state centres and the fitted transition graph — as `.npz`
 (numpy arrays, no pickle) under `assets/views` for the shipped models (written by `python -m explorer.saved_views`)
-and in the user's fit cache for any other, and a tab draws them at once. They are only a placeholder: when the
-model has loaded its views are computed afresh (`explorer.derived.model_views`) and drawn over them, and the map
+and in the user's fit cache for any other, and a tab draws them at once. They stand in only until the model has
+loaded: then its views are computed afresh (`explorer.derived.model_views`) and drawn over them, and the map
 plans only from then on, so a stale file could mislead only until the model is in;
 tests/test_explorer_saved_views.py checks that the shipped ones equal a fresh computation.
 
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from cigan.domains import ASSETS, PlanarDomain
-from cigan.io import write_atomic
+from cigan.io import hash_checkpoint, write_atomic
 from cigan.names import CACHEABLE
 from explorer import fitcache
 from explorer.derived import DATA_POINTS, RASTER, ModelViews
@@ -39,8 +39,6 @@ VERSION = 1
 """Bump when what `explorer.derived.model_views` computes changes: older files are then ignored."""
 SHIPPED = ASSETS / "views"
 """Read-only views of the shipped default models (`main`), tried after the user's cache."""
-CHECKPOINT_FILES = ("config.json", "model.safetensors")
-"""The files of a checkpoint whose bytes its views depend on."""
 
 
 def key(domain: PlanarDomain, method: str, *, checkpoint: Path | None = None, k: int | None = None,
@@ -48,13 +46,10 @@ def key(domain: PlanarDomain, method: str, *, checkpoint: Path | None = None, k:
     """The file name of `method`'s views on `domain`, or None where nothing identifies its fit (see the module
     docstring). `checkpoint`: a Causal InfoGAN's folder; `k`, `seed`: a cached baseline's."""
     if checkpoint is not None:
-        h = hashlib.sha256()
-        for name in CHECKPOINT_FILES:
-            try:
-                h.update((Path(checkpoint) / name).read_bytes())
-            except OSError:
-                return None
-        fit = "ckpt-" + h.hexdigest()[:16]
+        try:
+            fit = "ckpt-" + hash_checkpoint(checkpoint).hexdigest()[:16]
+        except OSError:
+            return None
     elif method in CACHEABLE and k is not None:
         fit = f"k{k}-s{seed}"
     else:

@@ -200,3 +200,10 @@ def test_own_encodings_are_saved_beside_the_checkpoint_and_match_a_click(world, 
         np.testing.assert_allclose(w2.plan(b, a).frames, w.plan(b, a).frames, atol=1e-5)  # order does not matter
     finally:
         w2.close()
+
+
+def test_rope_encodings_refuses_a_folder_that_is_not_a_checkpoint(tmp_path):
+    from explorer import rope_encodings
+
+    with pytest.raises(CiganError, match="not a rope checkpoint folder"):
+        rope_encodings.main(tmp_path)
