@@ -282,6 +282,15 @@ def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: i
     return out, int(bad.sum())
 
 
+def verdict_numbers(verdicts: list) -> dict:
+    """Per plan, the numbers the check's thresholds are applied to (NaN where a plan was failed without a fit), so
+    a table can be re-thresholded without re-fitting (`benchmarks/rope_check_dev.py` does so on dev tasks)."""
+    f = lambda a: float(np.nanmax(a)) if np.isfinite(a).any() else float("nan")
+    return {"max_step": [f(x.steps) for x in verdicts], "start_error": [x.start_error for x in verdicts],
+            "goal_error": [x.goal_error for x in verdicts], "max_residual": [f(x.residual) for x in verdicts],
+            "max_unexplained": [f(x.unexplained) if x.unexplained is not None else float("nan") for x in verdicts]}
+
+
 # ---------------------------------------------------------------------------------------------- drawing
 def to_u8(f: np.ndarray) -> np.ndarray:
     return np.clip((np.asarray(f) + 1) * 127.5, 0, 255).astype(np.uint8)
@@ -568,7 +577,8 @@ def main(args: Args) -> dict:
               "hallucinated": hallucinated_info, "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
                                **({"feasible": [x.feasible for x in verdicts[m]],
-                                   "reason": [x.reason for x in verdicts[m]]} if m in verdicts else {})}
+                                   "reason": [x.reason for x in verdicts[m]],
+                                   **verdict_numbers(verdicts[m])} if m in verdicts else {})}
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
     passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None

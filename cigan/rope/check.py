@@ -606,5 +606,9 @@ def shuffled_path(data, i_start: int, i_goal: int, T: int = 10, seed: int = 0) -
     """The real path (`real_path`) with its inner frames in random order and its first and last frames kept, (T, 64,
     64): every frame is a real rope and the ends match, so only the steps between frames can fail it."""
     frames, _ = real_path(data, i_start, i_goal, T)
-    order = np.r_[0, 1 + np.random.default_rng(seed).permutation(T - 2), T - 1] if T > 2 else np.arange(T)
-    return frames[order]
+    return frames[shuffled_order(T, seed)]
+
+
+def shuffled_order(T: int, seed: int = 0) -> np.ndarray:
+    """The order (T,) in which `shuffled_path` puts the real path's frames: first and last kept, the rest permuted."""
+    return np.r_[0, 1 + np.random.default_rng(seed).permutation(T - 2), T - 1] if T > 2 else np.arange(T)

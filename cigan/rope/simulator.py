@@ -192,6 +192,17 @@ def poke(nodes: np.ndarray, rng: np.random.Generator, params: RopeParams) -> tup
     mag = rng.uniform(params.poke_min, params.poke_max, R)
     hit = rng.random(R) >= params.miss_rate
     d = mag[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    moved, d = apply_poke(nodes, grasp, d, params)
+    new = np.where(hit[:, None, None], moved, nodes)
+    actions = np.concatenate([grasp[:, None], d, hit[:, None]], axis=1).astype(np.float64)
+    return new, actions
+
+
+def apply_poke(nodes: np.ndarray, grasp: np.ndarray, d: np.ndarray, params: RopeParams) -> tuple[np.ndarray, np.ndarray]:
+    """The hit of a given poke on every rope: node `grasp[r]` of rope r (R, L, 2) dragged by `d[r]` (R, 2) (its
+    component that would leave the table reflected). Returns (new nodes, the displacement applied (R, 2)). `poke`
+    draws the pokes; the exact check replays candidate pokes through this to ask whether a step is one poke."""
+    R = len(nodes)
     target = nodes[np.arange(R), grasp] + d
     out = (target < params.margin) | (target > 1 - params.margin)
     d = np.where(out, -d, d)  # reflect the component that would push the grasped node off the table
@@ -200,10 +211,7 @@ def poke(nodes: np.ndarray, rng: np.random.Generator, params: RopeParams) -> tup
     moved = nodes
     for _ in range(n_sub):
         moved = _fit_in_table(_drag(moved, grasp, step, params), params.margin)
-    moved = _relax(moved, grasp, params)
-    new = np.where(hit[:, None, None], moved, nodes)
-    actions = np.concatenate([grasp[:, None], d, hit[:, None]], axis=1).astype(np.float64)
-    return new, actions
+    return _relax(moved, grasp, params), d
 
 
 def simulate(n_runs: int, pokes_per_run: int, rng: np.random.Generator, params: RopeParams,
