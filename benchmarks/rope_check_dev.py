@@ -33,6 +33,7 @@ from rope_samples import calibration  # noqa: E402
 from cigan.errors import CiganError  # noqa: E402
 from cigan.io import jsonable, write_json  # noqa: E402
 from cigan.rope import check, dataset  # noqa: E402
+from cigan.rope.simulator import curve_distance  # noqa: E402
 
 
 @dataclass
@@ -87,6 +88,9 @@ def passes(rec: list[dict], cal: check.Calibration, one_poke: float, gate: float
 def main(args: Args) -> dict:
     if args.figure_only:
         result = json.loads((args.out / "results.json").read_text())
+        if "truth" not in result:  # results written before the truth was recorded: add it from the data
+            result["truth"] = truth(dataset.load(args.data), np.asarray(result["tasks"]), args.n_frames, args.seed)
+            write_json(args.out / "results.json", jsonable(result))
         figure(result, args.out / "sweep.png")
         return result
     torch.set_num_threads(args.threads)
@@ -130,6 +134,7 @@ def main(args: Args) -> dict:
     result = {"command": " ".join(sys.argv), "dev_runs": dev.tolist(), "tasks": tk.tolist(),
               "calibration": cal.to_dict(), "pokes": list(args.pokes), "gates": list(args.gates), "sweep": sweep,
               "check_s": t_check, "plans": records}
+    result["truth"] = truth(data, tk, T, args.seed)
     if args.replay:
         result["replay"] = replay(args, data, cal, records, states, shown)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -140,6 +145,22 @@ def main(args: Args) -> dict:
                                        for g in args.gates))
     figure(result, args.out / "sweep.png")
     return result
+
+
+def truth(data, tasks: np.ndarray, T: int, seed: int) -> dict:
+    """Per real / shuffled plan, from the true rope states of the frames it shows: its largest step (curve
+    distance), the most hits a step spans, and the task's run — what a failing real path's recovered steps are
+    read against, and which tasks share a run (tasks of one run overlap, so their verdicts are not independent)."""
+    hits = np.cumsum(np.nan_to_num(data.actions[:, 3]) == 1)
+    nodes = data.nodes.astype(np.float64)
+    real = np.stack([check.real_path(data, a, b, T)[1] for a, b in tasks])
+    out = {"run": data.run[tasks[:, 0]].tolist()}
+    for name, idx in (("real path", real),
+                      ("shuffled", np.stack([row[check.shuffled_order(T, seed + k)] for k, row in enumerate(real)]))):
+        n = nodes[idx]
+        out[name] = {"true_max_step": curve_distance(n[:, 1:], n[:, :-1]).max(1).tolist(),
+                     "max_hits_per_step": np.abs(np.diff(hits[idx], axis=1)).max(1).tolist()}
+    return out
 
 
 def replay(args: Args, data, cal: check.Calibration, records: dict, states: dict, shown: dict) -> dict:
