@@ -373,6 +373,25 @@ def test_gate_lower_bound_never_exceeds_the_true_residual():
     assert rp.gate_lower_bound(np.zeros((1, 64, 64), np.float32), area)[0] > 0.9  # a grey frame is no rope
 
 
+def test_verdict_numbers_are_what_the_thresholds_see():
+    """rope_plans.py saves, per plan, the numbers the check thresholds (so a table can be re-thresholded), NaN for
+    a plan failed without a fit."""
+    from cigan.rope import check
+
+    rp = load_benchmark("rope_plans")
+    nan = float("nan")
+    fitted = check.PlanVerdict(True, "feasible", residual=np.array([0.1, 0.2, 0.15]), states=np.zeros((3, 4, 2)),
+                               steps=np.array([0.05, 0.12]), to_goal=np.zeros(3), start_error=0.01, goal_error=0.02,
+                               n_off=0, n_jumps=0, n_stays=0, n_moves=2, n_away=0, unexplained=np.array([1.0, 3.0, 2.0]))
+    pregated = check.PlanVerdict(False, "frame 0 is not a rope", residual=np.array([0.5, 0.4, 0.3]),
+                                 states=np.full((3, 4, 2), nan), steps=np.full(2, nan), to_goal=np.full(3, nan),
+                                 start_error=nan, goal_error=nan, n_off=3, n_jumps=0, n_stays=0, n_moves=0, n_away=0)
+    out = rp.verdict_numbers([fitted, pregated])
+    assert out["max_step"][0] == 0.12 and out["max_residual"] == [0.2, 0.5] and out["max_unexplained"][0] == 3.0
+    assert out["start_error"][0] == 0.01 and out["goal_error"][0] == 0.02
+    assert np.isnan(out["max_step"][1]) and np.isnan(out["max_unexplained"][1]) and np.isnan(out["start_error"][1])
+
+
 @pytest.mark.parametrize("variant", ["causal", "infogan"])
 def test_coverage_term_reconstructs_real_frames_through_q(data, variant):
     """Images: the coverage term is the mean over the real pairs' first frames of the nearest of K frames G draws at
