@@ -1,0 +1,42 @@
+"""benchmarks/rope_intervals.py: intervals over runs, seeds resampled together, and clear errors on bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from benchmark_modules import load_benchmark
+
+from cigan.errors import CiganError
+
+ri = load_benchmark("rope_intervals")
+
+
+def test_bootstrap_over_runs():
+    runs = np.repeat(np.arange(10), 4)  # 10 runs of 4 tasks
+    all_or_none = np.repeat(np.arange(10) < 3, 4)  # runs 0-2 pass every task, the rest none: 30%
+    spread = np.tile([True, False, False, False], 10)  # every run passes one task in four: 25%
+    r = ri.bootstrap(runs, {"clustered": [all_or_none], "spread": [spread], "two seeds": [all_or_none, spread]},
+                     2000, 0)
+    c, s, two = r["rows"]["clustered"], r["rows"]["spread"], r["rows"]["two seeds"]
+    assert c["mean"] == pytest.approx(0.3) and s["mean"] == pytest.approx(0.25)
+    assert c["low"] < 0.15 and c["high"] > 0.5  # whole runs pass or fail together: a wide interval
+    assert s["low"] == s["high"] == pytest.approx(0.25)  # every resample of runs has the same rate
+    assert two["seeds"] == 2 and two["mean"] == pytest.approx(0.275) and two["per_seed"] == [0.3, 0.25]
+    assert r["n_runs"] == 10 and r["tasks_per_run_max"] == 4
+
+
+def test_missing_or_mismatched_results_are_clear_errors(tmp_path, monkeypatch):
+    monkeypatch.setattr(ri, "SOURCES", {("a", 0): ("x", "m"), ("b", 0): ("y", "m")})
+    with pytest.raises(CiganError, match="x/results.json: not found"):
+        ri.load(ri.Args(results=tmp_path))
+    for folder, tasks in (("x", [[0, 5]]), ("y", [[31, 40]])):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "results.json").write_text(json.dumps(
+            {"tasks": tasks, "per_task": {"m": {"feasible": [True]}}}))
+    with pytest.raises(CiganError, match="tasks differ"):
+        ri.load(ri.Args(results=tmp_path))
+    (tmp_path / "y" / "results.json").write_text(json.dumps({"tasks": [[0, 5]], "per_task": {"m": {}}}))
+    with pytest.raises(CiganError, match="no per-task exact-check verdicts"):
+        ri.load(ri.Args(results=tmp_path))
