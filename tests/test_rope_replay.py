@@ -139,7 +139,8 @@ def test_hallucinated_graph_plans_through_imagined_frames_only(data):
     plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, min_score=1 - 1e-9).plan_frames(
         starts, goals, n_frames=5)
     assert info["found"] == [False, False] and info["edges"] == 0
-    line = ab.decode(ab.plan(ends["s"][:2].numpy(), ends["s"][2:].numpy()))
-    np.testing.assert_allclose(plans, np.stack(line), atol=1e-6)
+    # the stand-in is the model's own plan, decoded as it decodes (its encoded noise path, not the best of K)
+    assert ab.noise == "encoded"
+    np.testing.assert_allclose(plans, np.stack(ab.plan_observations(starts, goals)), atol=1e-6)
     with pytest.raises(CiganError, match="goal"):
         HallucinatedRopeGraph(ab, DistanceScorer()).plan_frames(starts, goals[:1])

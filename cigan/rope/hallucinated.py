@@ -87,7 +87,10 @@ class HallucinatedRopeGraph:
         starts = self.n_nodes + np.arange(n)
         goals = self.n_nodes + n + np.arange(n)
         paths = graph.plan(starts, goals, max_hops=max(n_frames - 1, 1))
-        line = self.abstraction.decode(self.abstraction.plan(ends_s[:n].numpy(), ends_s[n:].numpy()))
+        # the stand-in is the model's own straight line, decoded as its plans are (the encoded noise path when the
+        # model plans with it: decode() alone would draw the best of K noise samples, another plan)
+        line = self.abstraction.decode_scored(self.abstraction.plan(ends_s[:n].numpy(), ends_s[n:].numpy()),
+                                              self.abstraction.noise_ends(codes, n))[0]
         plans, found, hops = [], [], []
         for k, p in enumerate(paths):
             if p is None:
