@@ -9,9 +9,14 @@ as no test frame is. On them the control plans — real paths, shuffled real pat
 checked once; the fits do not depend on the one-poke or the RMS threshold (only on the unexplained-brightness gate,
 which is kept), so every threshold is then applied to the same recovered states without re-fitting.
 
-Writes `--out`/results.json (per plan: its steps, end errors, worst residual / unexplained / area; the calibration's
-step distributions; the sweep) and sweep.png (share of plans that pass against the one-poke threshold, per control,
-at the calibrated RMS gate and at the relaxed ones), and prints the sweep.
+With --replay (the default) every moving step of the real and shuffled plans that pass everything else is also
+replayed through the simulator (`cigan.rope.poke_replay`: is it one poke?), on the recovered states and, for the
+shuffled plans, on the true ones.
+
+Writes `--out`/results.json (per plan: its steps, end errors, worst residual / unexplained / area; the true states'
+largest steps and each task's run; the replay; the sweeps) and sweep.png (left: share of plans that pass against
+the one-poke threshold, per control and RMS gate; right: real against shuffled plans passed, by the step size
+alone and with the replay at each residual), and prints the sweeps. `--figure-only` redraws the figure.
 """
 
 from __future__ import annotations
