@@ -94,7 +94,8 @@ def main(args: Args) -> dict:
     if args.figure_only:
         result = json.loads((args.out / "results.json").read_text())
         if "truth" not in result:  # results written before the truth was recorded: add it from the data
-            result["truth"] = truth(dataset.load(args.data), np.asarray(result["tasks"]), args.n_frames, args.seed)
+            data, tk = dataset.load(args.data), np.asarray(result["tasks"])
+            result["truth"] = truth(data, tk, shown_frames(data, tk, args.n_frames, args.seed))
             write_json(args.out / "results.json", jsonable(result))
         figure(result, args.out / "sweep.png")
         return result
@@ -113,17 +114,15 @@ def main(args: Args) -> dict:
         except CiganError:
             n -= 1
     T = args.n_frames
+    shown = shown_frames(data, tk, T, args.seed)
     plans = {
-        "real path": np.stack([check.real_path(data, a, b, T)[0] for a, b in tk]),
-        "shuffled": np.stack([check.shuffled_path(data, a, b, T, seed=args.seed + k) for k, (a, b) in enumerate(tk)]),
+        "real path": data.frames[shown["real path"]],
+        "shuffled": data.frames[shown["shuffled"]],
         "crossfade": np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk]),
         "stay then jump": np.stack([check.stay_then_jump(data.frames[a], data.frames[b], T) for a, b in tk]),
     }
     print(f"{len(tk)} dev tasks in training runs {dev[0]}-{dev[-1]}; reference {len(reference)} frames; calibrated "
           f"one poke {cal.one_poke:.3f}, RMS gate {cal.gate:.3f}", flush=True)
-    # the frames each real / shuffled plan shows, for their true states and the hits between them
-    shown = {"real path": np.stack([check.real_path(data, a, b, T)[1] for a, b in tk])}
-    shown["shuffled"] = np.stack([row[check.shuffled_order(T, args.seed + k)] for k, row in enumerate(shown["real path"])])
     nodes = data.nodes.astype(np.float64)
     records, t_check, states = {}, {}, {}
     for name, p in plans.items():
@@ -139,7 +138,7 @@ def main(args: Args) -> dict:
     result = {"command": " ".join(sys.argv), "dev_runs": dev.tolist(), "tasks": tk.tolist(),
               "calibration": cal.to_dict(), "pokes": list(args.pokes), "gates": list(args.gates), "sweep": sweep,
               "check_s": t_check, "plans": records}
-    result["truth"] = truth(data, tk, T, args.seed)
+    result["truth"] = truth(data, tk, shown)
     if args.replay:
         result["replay"] = replay(args, data, cal, records, states, shown)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -152,19 +151,30 @@ def main(args: Args) -> dict:
     return result
 
 
-def truth(data, tasks: np.ndarray, T: int, seed: int) -> dict:
+def shown_frames(data, tasks: np.ndarray, T: int, seed: int) -> dict[str, np.ndarray]:
+    """The data frames (n, T) the real and the shuffled plan of each task show: `check.real_path`'s, and the same
+    in `check.shuffled_order` (so data.frames of them are `real_path` and `shuffled_path`)."""
+    real = np.stack([check.real_path(data, a, b, T)[1] for a, b in tasks])
+    return {"real path": real,
+            "shuffled": np.stack([row[check.shuffled_order(T, seed + k)] for k, row in enumerate(real)])}
+
+
+def hit_spans(data, idx: np.ndarray) -> np.ndarray:
+    """(n, T-1) hits between consecutive shown frames idx (n, T) of one run (any order)."""
+    hits = np.cumsum(np.nan_to_num(data.actions[:, 3]) == 1)
+    return np.abs(np.diff(hits[idx], axis=1))
+
+
+def truth(data, tasks: np.ndarray, shown: dict[str, np.ndarray]) -> dict:
     """Per real / shuffled plan, from the true rope states of the frames it shows: its largest step (curve
     distance), the most hits a step spans, and the task's run — what a failing real path's recovered steps are
     read against, and which tasks share a run (tasks of one run overlap, so their verdicts are not independent)."""
-    hits = np.cumsum(np.nan_to_num(data.actions[:, 3]) == 1)
     nodes = data.nodes.astype(np.float64)
-    real = np.stack([check.real_path(data, a, b, T)[1] for a, b in tasks])
     out = {"run": data.run[tasks[:, 0]].tolist()}
-    for name, idx in (("real path", real),
-                      ("shuffled", np.stack([row[check.shuffled_order(T, seed + k)] for k, row in enumerate(real)]))):
+    for name, idx in shown.items():
         n = nodes[idx]
         out[name] = {"true_max_step": curve_distance(n[:, 1:], n[:, :-1]).max(1).tolist(),
-                     "max_hits_per_step": np.abs(np.diff(hits[idx], axis=1)).max(1).tolist()}
+                     "max_hits_per_step": hit_spans(data, idx).max(1).tolist()}
     return out
 
 
@@ -174,7 +184,6 @@ def replay(args: Args, data, cal: check.Calibration, records: dict, states: dict
     shuffled plans also on the true states, with the hits each step spans in the data."""
     from cigan.rope.poke_replay import poke_residual
 
-    hits = np.cumsum(np.nan_to_num(data.actions[:, 3]) == 1)
     nodes = data.nodes.astype(np.float64)
     top = max(args.pokes)
     out = {"residuals": list(args.residuals)}
@@ -189,9 +198,9 @@ def replay(args: Args, data, cal: check.Calibration, records: dict, states: dict
         r_rec = np.zeros_like(steps)
         if moving.any():
             r_rec[moving] = poke_residual(a, b, seed=args.seed)[0]
-        row = {"plans": live.tolist(), "max_residual": r_rec.max(1, initial=0.0).tolist(), "s": 0.0}
+        row = {"plans": live.tolist(), "max_residual": r_rec.max(1, initial=0.0).tolist()}
         idx = shown[name][live]
-        span = np.abs(hits[idx[:, 1:]] - hits[idx[:, :-1]])
+        span = hit_spans(data, idx)
         row["max_hits_per_step"] = span.max(1, initial=0).tolist()
         if name == "shuffled":  # the truth: is every step of these plans one poke of the simulator?
             t_a, t_b = nodes[idx[:, :-1]], nodes[idx[:, 1:]]
