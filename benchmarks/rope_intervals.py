@@ -67,6 +67,10 @@ def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]]]:
         if method not in r.get("per_task", {}) or "feasible" not in r["per_task"][method]:
             raise CiganError(f"{path}: no per-task exact-check verdicts for {method!r}")
         t = np.asarray(r["tasks"])
+        held = r.get("held_out_runs")
+        if held is not None and not np.isin(t[:, 0] // FRAMES_PER_RUN, held).all():
+            raise CiganError(f"{path}: its tasks' runs (start frame // {FRAMES_PER_RUN}) are not its held-out runs: "
+                             f"its data does not have {FRAMES_PER_RUN} frames a run")
         if tasks is None:
             tasks = t
         elif not np.array_equal(t, tasks):
