@@ -40,3 +40,13 @@ def test_missing_or_mismatched_results_are_clear_errors(tmp_path, monkeypatch):
     (tmp_path / "y" / "results.json").write_text(json.dumps({"tasks": [[0, 5]], "per_task": {"m": {}}}))
     with pytest.raises(CiganError, match="no per-task exact-check verdicts"):
         ri.load(ri.Args(results=tmp_path))
+
+
+def test_tasks_outside_the_held_out_runs_are_a_clear_error(tmp_path, monkeypatch):
+    """A task's run is its start frame // 31: data with another run length is caught by the held-out runs."""
+    monkeypatch.setattr(ri, "SOURCES", {("a", 0): ("x", "m")})
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "results.json").write_text(json.dumps(
+        {"tasks": [[0, 5]], "held_out_runs": [3], "per_task": {"m": {"feasible": [True]}}}))
+    with pytest.raises(CiganError, match="not its held-out runs"):
+        ri.load(ri.Args(results=tmp_path))
