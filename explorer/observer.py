@@ -14,6 +14,9 @@ import numpy as np
 class TabObserver:
     """The events a tab reports (all no-ops here)."""
 
+    def clicked(self, kind: str) -> None:
+        """A scene click was handled: `kind` is what it picked ("start", "goal", ...) or "ignored" (it missed)."""
+
     def goal_answered(self, ms: float) -> None:
         """A goal click was picked, planned with both methods, judged, drawn and flushed in `ms` milliseconds."""
 
@@ -34,6 +37,11 @@ class TabRecorder(TabObserver):
         self.last_png: np.ndarray | None = None
         self.live_draws = 0
         """How many training snapshots the tab has drawn."""
+        self.clicks: list[str] = []
+        """What each scene click handled since recording began picked, in order ("ignored" for a miss)."""
+
+    def clicked(self, kind: str) -> None:
+        self.clicks.append(kind)
 
     def goal_answered(self, ms: float) -> None:
         self.last_goal_ms = ms

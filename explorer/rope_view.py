@@ -24,6 +24,7 @@ import viser
 
 from cigan.errors import CiganError
 from explorer import icons, pointer, security
+from explorer.observer import TabObserver
 from explorer.rope_scene import THUMB, RopeScene
 from explorer.rope_state import COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data, strip
 from explorer.session import SessionStore
@@ -112,6 +113,8 @@ class RopeTabView:
         self.closed = False
         self.plan_drawn = threading.Event()
         """Set when a plan's strip and billboards are drawn (tests wait on it)."""
+        self.observer: TabObserver = TabObserver()
+        """What the tab reports as it answers (`explorer.testing.record` swaps in a recorder)."""
         self.judged = threading.Event()
         """Set when the verdict of the drawn plan is in the panel."""
         self.last_plan_ms: float | None = None
@@ -201,9 +204,10 @@ class RopeTabView:
     def on_ray(self, ray: pointer.Ray) -> None:
         w = self.app.world
         if w is None or self.closed:
+            self.observer.clicked("ignored")
             return
         i = w.pick_ray(ray.origin, ray.direction, thumb_half=THUMB / 2 if self.state.show_thumbnails else None)
-        self.select(i)
+        self.observer.clicked(self.select(i))
 
     def select(self, i: int | None) -> str:
         """Pick data frame i (the start, or the goal, which plans); returns what the pick did."""

@@ -77,15 +77,18 @@ class TabPlanning:
         t0 = time.perf_counter()
         with view.state.lock:
             if view.layout is None:
+                view.observer.clicked("ignored")
                 return
             layers = pickable_layers(len(view.layout.layers), view.state.show_key_layer, view.state.click_layer)
             outcome = view.state.click(view.domain, view.layout.pick(ray.origin, ray.direction, layers))
             if outcome.kind == "ignored":
+                view.observer.clicked("ignored")
                 return
             self._after_click(outcome)
             if outcome.kind == "goal":
                 view.client.flush()
                 view.observer.goal_answered(1000 * (time.perf_counter() - t0))
+            view.observer.clicked(outcome.kind)
 
     def on_node(self, i: int, click: pointer.NodeClick) -> None:
         """A latent node was clicked: take the training point of that state nearest its centre as start/goal."""

@@ -44,6 +44,26 @@ def _wait(predicate, timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
+def _click_until_picked(page, recorder, pixel, what: str, tries: int = 5, timeout: float = 30.0) -> str:
+    """Click where `pixel()` says (worked out afresh each try from the server's copy of the camera) until the
+    server picks something; returns what it picked.
+
+    Just after a tab opens, the server has set its camera but a loaded browser may not have drawn with it yet, so
+    the first click can land off the map or in a wall: the server reports that click as "ignored" or "refused"
+    (nothing changed), and only then is it clicked again, so a click is never counted twice."""
+    seen = []
+    for _ in range(tries):
+        n = len(recorder.clicks)
+        page.mouse.click(*pixel())
+        _wait(lambda: len(recorder.clicks) > n, timeout, f"the {what} click to reach the server "
+              f"(clicks so far: {seen or 'none'})")
+        seen.append(recorder.clicks[n])
+        if seen[-1] not in ("ignored", "refused"):
+            return seen[-1]
+        time.sleep(1.0)  # let the browser draw with the camera the server set
+    raise AssertionError(f"the {what} click missed the map {tries} times (the server picked: {seen})")
+
+
 def test_click_start_and_goal_in_a_real_browser(tmp_path):
     _require_browser()
     from playwright.sync_api import sync_playwright
@@ -70,13 +90,13 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 cam = view.client.camera
                 cx = view.layout.centres_x[0]
 
-                def click(x: float, y: float) -> None:
-                    page.mouse.click(*world_to_pixel(cx + x, y, 0.0, cam.position, cam.fov, cam.aspect, W, H))
+                def click(x: float, y: float, what: str) -> str:
+                    return _click_until_picked(page, view.observer, lambda: world_to_pixel(
+                        cx + x, y, 0.0, cam.position, cam.fov, cam.aspect, W, H), what)
 
-                click(-0.6, 0.4)  # start, upper-left room
-                _wait(lambda: view.state.start is not None, 10, "the start click to reach the server")
+                assert click(-0.6, 0.4, "start") == "start"  # upper-left room
                 np.testing.assert_allclose(view.state.start, [-0.6, 0.4], atol=0.02)
-                click(-0.3, 0.8)  # goal, same room
+                assert click(-0.3, 0.8, "goal") == "goal"  # same room
                 assert view.observer.plans_drawn.wait(10), "the goal click did not plan"
 
                 # server side: both walkthroughs exist in this tab's scene
@@ -176,6 +196,7 @@ def test_rope_explorer_in_a_real_browser():
 
     from explorer.registry import ASSETS
     from explorer.rope_view import RopeExplorer
+    from explorer.testing import record
 
     app = RopeExplorer(ASSETS / "models" / "rope-cigan" / "checkpoint", port=0)
     try:
@@ -190,15 +211,17 @@ def test_rope_explorer_in_a_real_browser():
                 page.wait_for_function("() => !document.body.innerText.includes('Connecting')", timeout=20000)
                 _wait(lambda: len(app.tabs) == 1, 20, "the tab to connect (needs WebGL)")
                 view = next(iter(app.tabs.values()))
+                recorder = record(view)
                 page.wait_for_function(scene_has("/rope/cloud"), timeout=30000)
                 cam = view.client.camera
                 # two far-apart frames of the cloud, clicked where the browser draws them
                 d = np.linalg.norm(world.points[:, None] - world.points[None], axis=-1)
                 a, b = np.unravel_index(np.argmax(d), d.shape)
                 for i, attr in ((a, "start"), (b, "goal")):
-                    page.mouse.click(*project_to_pixel(world.points[i], cam.position, cam.look_at, cam.up_direction,
-                                                       cam.fov, cam.aspect, W, H))
-                    _wait(lambda: getattr(view.state, attr) is not None, 10, f"the {attr} click to reach the server")
+                    _click_until_picked(page, recorder, lambda i=i: project_to_pixel(
+                        world.points[i], cam.position, cam.look_at, cam.up_direction, cam.fov, cam.aspect, W, H),
+                        attr, timeout=120)
+                    assert getattr(view.state, attr) is not None, f"the {attr} click picked no {attr}"
                 assert view.plan_drawn.wait(120), view.message.content
                 page.wait_for_function(scene_has("/rope/plan/path"), timeout=20000)
                 page.wait_for_function(scene_has("/rope/plan/frame00"), timeout=20000)

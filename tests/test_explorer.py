@@ -298,9 +298,11 @@ def test_server_plans_on_click_per_tab(tmp_path):
         (ida, va), (idb, vb) = sorted(app.tabs.items())
         record(va)
         cx = va.layout.centres_x[0]
+        a.send(click_message((cx + 40.0, 0.5, 3.0), (cx + 40.0, 0.5, 0.0)))  # far off both maps: a miss
         a.send(click_message((cx - 0.5, 0.5, 3.0), (cx - 0.5, 0.5, 0.0)))  # start
         a.send(click_message((cx - 0.5, 0.8, 3.0), (cx - 0.5, 0.8, 0.0)))  # goal
         assert va.observer.plans_drawn.wait(10)
+        assert va.observer.clicks == ["ignored", "start", "goal"]  # what the browser test's retry reads
         b.send(click_message((cx + 0.3, -0.1, 3.0), (cx + 0.3, -0.1, 0.0)))  # in the meridian
         deadline = time.time() + 10
         while "meridian" not in vb.state.message and time.time() < deadline:
