@@ -1,0 +1,222 @@
+"""Does a sub-pixel fit let the exact check tell real paths from shuffled ones? Tuned on dev, reported on test.
+
+    python benchmarks/rope_subpixel.py --data runs/rope-data --split dev --out benchmarks/results/rope_subpixel/dev
+    python benchmarks/rope_subpixel.py --data runs/rope-data --split test --out benchmarks/results/rope_subpixel/test
+
+dev: `benchmarks/rope_check_dev.py`'s tasks and reference (training runs just before the calibration runs; the
+other training runs as reference). test: the 57 tasks of `benchmarks/rope_plans.py` (held-out runs; every training
+run as reference). The real and the shuffled plans of each task are checked as the check does
+(`check.check_plans`: tracked chamfer fits, the gate); then each plan's states are recovered again by each of
+`--fits`: "chamfer" (the check's own), "refined" (each chamfer state refined against the frame's brightness,
+`cigan.rope.subpixel.refine`; profile from 2,000 reference frames with their true states) and "tracked"
+(`subpixel.track`: the best by brightness of the refined chamfer fit and of refined one-poke moves of the previous
+frame's state, from the true start). Measured:
+
+1. the fits' accuracy: the Hausdorff distance (`curve_distance`) of each recovered state to the frame's true state,
+   and of the chamfer and refined fits started from the true state (each fit's own bias);
+2. the step test on each fit's states: the largest step and end errors, and the poke replay of every moving step
+   (`cigan.rope.poke_replay`) of the plans that pass the gate and the largest one-poke threshold swept;
+3. the trade-off: real and shuffled plans passed at each (one-poke, replay residual) pair, per fit.
+
+Writes `--out`/results.json and tradeoff.png (real against shuffled plans passed, per fit).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import tyro
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rope_check_dev import dev_runs, hit_spans, plan_record, shown_frames  # noqa: E402
+from rope_samples import calibration  # noqa: E402
+
+from cigan.errors import CiganError  # noqa: E402
+from cigan.io import jsonable, write_json  # noqa: E402
+from cigan.rope import check, dataset, subpixel  # noqa: E402
+from cigan.rope.poke_replay import poke_residual  # noqa: E402
+from cigan.rope.simulator import RopeParams, curve_distance  # noqa: E402
+
+FITS = ("chamfer", "refined", "tracked")
+
+
+@dataclass
+class Args:
+    data: Path = Path("runs/rope-data")
+    """The saved RopeData folder (`cigan data rope --runs 300 --seed 0`, the shipped model's data)."""
+    n_tasks: int = 57
+    n_frames: int = 10
+    calibration: Path = Path("runs/rope-calibration.json")
+    """rope_samples.py's cache of the check's calibration (the thresholds rope_plans.py uses)."""
+    calib_pairs: int = 200
+    calib_share: float = 0.2
+    seed: int = 0
+    threads: int = 2
+    profile_frames: int = 2000
+    """Reference frames (with true states) the brightness profile is measured on."""
+    pokes: tuple[float, ...] = tuple(np.round(np.arange(0.10, 0.1801, 0.01), 3))
+    """One-poke thresholds swept."""
+    residuals: tuple[float, ...] = (0.01, 0.015, 0.02, 0.025, 0.03, 0.04, 0.05, 0.06, 1.0)
+    """Poke-replay residuals swept (1.0: no replay)."""
+    replay: bool = True
+    split: str = "dev"
+    """dev (tune here) or test (the 57 tasks the README reports)."""
+    fits: tuple[str, ...] = ("chamfer", "refined", "tracked")
+    """Which recoveries to run the step test on (each replay of the real paths takes minutes)."""
+    out: Path = Path("benchmarks/results/rope_subpixel/dev")
+
+
+def step_numbers(states: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> dict[str, np.ndarray]:
+    """Per plan (n, T, L, 2): its steps (n, T-1), and its first frame's distance to the start and last to the goal."""
+    return {"steps": curve_distance(states[:, 1:], states[:, :-1]),
+            "start_error": curve_distance(states[:, 0], starts), "goal_error": curve_distance(states[:, -1], goals)}
+
+
+def gate_ok(records: list[dict], cal: check.Calibration) -> np.ndarray:
+    """(n,) the plans whose every frame is one rope (the RMS, unexplained and area gates as calibrated)."""
+    return np.asarray([r["max_residual"] <= cal.gate and r["max_unexplained"] <= cal.unexplained
+                       and r["min_area"] >= cal.min_area for r in records])
+
+
+def replay_residuals(states: np.ndarray, steps: np.ndarray, live: np.ndarray, stay: float, params: RopeParams,
+                     seed: int) -> np.ndarray:
+    """(n, T-1) poke-replay residual of each moving step (≥ stay) of the plans `live`; 0 elsewhere."""
+    out = np.zeros_like(steps)
+    mask = np.zeros_like(steps, bool)
+    mask[live] = steps[live] >= stay
+    if mask.any():
+        out[mask] = poke_residual(states[:, :-1][mask], states[:, 1:][mask], params, seed=seed)[0]
+    return out
+
+
+def tradeoff(num: dict, ok: np.ndarray, res: np.ndarray, pokes, residuals) -> list[list[float]]:
+    """Share of plans passing at each (one poke, residual): the gate, both ends and every step ≤ one poke, every
+    replayed step ≤ residual."""
+    worst = np.maximum(num["steps"].max(1), np.maximum(num["start_error"], num["goal_error"]))
+    r = res.max(1)
+    return [[float((ok & (worst <= p) & (r <= q)).mean()) for q in residuals] for p in pokes]
+
+
+def main(args: Args) -> dict:
+    torch.set_num_threads(args.threads)
+    data = dataset.load(args.data)
+    held = check.held_out_runs(data)
+    train_runs = np.setdiff1d(data.runs(), held)
+    if args.split not in ("dev", "test") or not set(args.fits) <= set(FITS) or not args.fits:
+        raise SystemExit(f"rope_subpixel: --split is dev or test (got {args.split!r}); --fits are some of {FITS} "
+                         f"(got {args.fits})")
+    cal = calibration(args, data, train_runs)
+    if args.split == "dev":
+        runs = dev_runs(train_runs, args.calib_share)
+        reference = data.subset(np.setdiff1d(train_runs, runs))
+        n = args.n_tasks
+        while True:
+            try:
+                tk = check.tasks(data, n=n, runs=runs, seed=args.seed)
+                break
+            except CiganError:
+                n -= 1
+    else:  # rope_plans.py's tasks (its defaults: 5-9 hits apart) and reference
+        runs, reference = held, data.subset(train_runs)
+        tk = check.tasks(data, n=args.n_tasks, runs=held, seed=args.seed)
+    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    nodes = data.nodes.astype(np.float64)
+    starts, goals = nodes[tk[:, 0]], nodes[tk[:, 1]]
+    shown = shown_frames(data, tk, args.n_frames, args.seed)
+    pick = np.random.default_rng(args.seed).choice(len(reference), min(args.profile_frames, len(reference)),
+                                                   replace=False)
+    profile = subpixel.estimate_profile(reference.frames[pick], reference.nodes[pick])
+    print(f"{len(tk)} {args.split} tasks (runs {runs[0]}-{runs[-1]}); one poke {cal.one_poke:.3f}, stay "
+          f"{cal.stay:.3f}", flush=True)
+    result = {"command": " ".join(sys.argv), "split": args.split, "runs": runs.tolist(), "tasks": tk.tolist(),
+              "calibration": cal.to_dict(), "fits": list(args.fits),
+              "profile": profile.to_dict(), "pokes": list(args.pokes), "residuals": list(args.residuals)}
+    T = args.n_frames
+    for name, idx in shown.items():
+        frames = data.frames[idx]
+        t0 = time.perf_counter()
+        verdicts = check.check_plans(frames, starts, goals, reference, cal)
+        t_check = time.perf_counter() - t0
+        chamfer = np.stack([v.states for v in verdicts])  # (n, T, L, 2)
+        t0 = time.perf_counter()
+        flat = frames.reshape(-1, *frames.shape[2:])
+        refined = subpixel.refine(flat, chamfer.reshape(-1, *chamfer.shape[2:]), cal.link, profile).reshape(chamfer.shape)
+        t_refine = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        tracked = subpixel.track(frames, chamfer, starts, cal.link, profile, params)[0] if "tracked" in args.fits \
+            else refined
+        t_track = time.perf_counter() - t0
+        true = nodes[idx]
+        from_truth = subpixel.refine(flat, true.reshape(-1, *true.shape[2:]), cal.link, profile)
+        chamfer_from_truth = check.recover(flat, [true.reshape(-1, *true.shape[2:])], cal.link)[0]
+        err = {"chamfer": curve_distance(chamfer, true), "refined": curve_distance(refined, true),
+               "tracked": curve_distance(tracked, true),
+               "chamfer from truth": curve_distance(chamfer_from_truth, true.reshape(-1, *true.shape[2:])),
+               "refined from truth": curve_distance(from_truth, true.reshape(-1, *true.shape[2:]))}
+        records = [plan_record(v) for v in verdicts]
+        ok = gate_ok(records, cal)
+        row = {"check_s": t_check, "refine_s": t_refine, "track_s": t_track, "n_frames": int(flat.shape[0]),
+               "gate_ok": ok.tolist(),
+               "fit_error": {k: {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)),
+                                 "p99": float(np.percentile(v, 99))} for k, v in err.items()},
+               "true_steps": curve_distance(true[:, 1:], true[:, :-1]).tolist(),
+               "hits_per_step": hit_spans(data, idx).tolist()}
+        recovered = {"chamfer": chamfer, "refined": refined, "tracked": tracked}
+        for fit in args.fits:
+            states = recovered[fit]
+            num = step_numbers(states, starts, goals)
+            worst = np.maximum(num["steps"].max(1), np.maximum(num["start_error"], num["goal_error"]))
+            live = np.flatnonzero(ok & (worst <= max(args.pokes)))
+            t0 = time.perf_counter()
+            res = replay_residuals(states, num["steps"], live, cal.stay, params, args.seed) if args.replay \
+                else np.zeros_like(num["steps"])
+            row[fit] = {**{k: v.tolist() for k, v in num.items()}, "replay": res.tolist(),
+                        "replay_s": time.perf_counter() - t0,
+                        "tradeoff": tradeoff(num, ok, res, args.pokes, args.residuals)}
+            print(f"  {name}, {fit}: fit error median {np.median(err[fit]):.4f}; {len(live)} plans replayed in "
+                  f"{row[fit]['replay_s']:.0f} s", flush=True)
+        result[name] = row
+        print(f"  {name}: check {t_check:.0f} s, refine {t_refine:.0f} s, track {t_track:.0f} s ({flat.shape[0]} "
+              f"frames)", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json(args.out / "results.json", jsonable(result))
+    for fit in args.fits:
+        print(f"{fit}: real / shuffled passed, rows one poke, columns replay residual {list(args.residuals)}")
+        for k, p in enumerate(args.pokes):
+            print(f"  {p:.3f}  " + "  ".join(f"{100 * result['real path'][fit]['tradeoff'][k][j]:3.0f}/"
+                                           f"{100 * result['shuffled'][fit]['tradeoff'][k][j]:<3.0f}"
+                                           for j in range(len(args.residuals))))
+    figure(result, args.out / "tradeoff.png")
+    return result
+
+
+def figure(r: dict, path: Path) -> None:
+    """Real against shuffled plans passed at every (one poke, residual) pair, per fit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for fit, marker in zip(r["fits"], "os^"):
+        real = 100 * np.asarray(r["real path"][fit]["tradeoff"]).ravel()
+        shuf = 100 * np.asarray(r["shuffled"][fit]["tradeoff"]).ravel()
+        ax.scatter(shuf, real, marker=marker, alpha=0.6, label=f"{fit} states")
+    ax.axhline(90, color="grey", lw=0.8, ls="--")
+    ax.axvline(2, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("shuffled plans passed (%)")
+    ax.set_ylabel("real paths passed (%)")
+    ax.set_title(f"{r['split']} tasks: each point one (one poke, replay residual) pair")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

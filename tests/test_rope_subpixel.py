@@ -1,0 +1,83 @@
+"""Sub-pixel rope fits: the brightness profile is measured from frames and their true states; a rope state pushed
+off its frame by about a pixel is brought back to within a fraction of one; bad inputs are named errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cigan.errors import CiganError
+from cigan.rope import subpixel
+from cigan.rope.render import render_clean
+from cigan.rope.simulator import RopeParams, curve_distance, random_shapes
+
+P = RopeParams()
+LINK = P.length / (P.n_nodes - 1)
+
+
+@pytest.fixture(scope="module")
+def ropes():
+    rng = np.random.default_rng(11)
+    states = random_shapes(rng, 40, P)
+    return states, render_clean(states)
+
+
+def test_the_profile_is_bright_on_the_rope_and_dark_away_from_it(ropes):
+    states, frames = ropes
+    prof = subpixel.estimate_profile(frames, states)
+    assert prof.body.shape == prof.cap.shape and prof.body[0] > 0.9 and prof.cap[0] > 0.5
+    assert prof.body[int(3.0 / prof.step)] < 0.05 and prof.body[-1] == 0.0
+    assert np.all(np.diff(prof.body[5:]) <= 1e-6)  # past the core of the line, dimmer with distance
+    again = subpixel.RopeProfile.from_dict(prof.to_dict())
+    assert np.array_equal(again.body, prof.body) and again.step == prof.step
+
+
+def test_refine_pulls_a_shifted_rope_back_onto_its_frame(ropes):
+    states, frames = ropes
+    prof = subpixel.estimate_profile(frames[:20], states[:20])
+    test_states, test_frames = states[20:], frames[20:]
+    rng = np.random.default_rng(0)
+    # about a pixel off: a shift of the whole rope plus node noise (the chamfer fit's typical error)
+    off = test_states + rng.normal(0, 0.6 / 64, (len(test_states), 1, 2)) + rng.normal(0, 0.3 / 64, test_states.shape)
+    refined = subpixel.refine(test_frames, off, LINK, prof)
+    before, after = curve_distance(off, test_states), curve_distance(refined, test_states)
+    assert np.median(after) < 0.5 * np.median(before), (np.median(before), np.median(after))
+    assert np.median(after) < 0.4 / 64  # under half a pixel
+    # a state already on its frame stays there
+    still = subpixel.refine(test_frames, test_states, LINK, prof)
+    assert np.median(curve_distance(still, test_states)) < 0.3 / 64
+
+
+def test_bad_shapes_are_named_errors(ropes):
+    states, frames = ropes
+    prof = subpixel.estimate_profile(frames[:4], states[:4])
+    with pytest.raises(CiganError, match="same B"):
+        subpixel.refine(frames[:3], states[:2], LINK, prof)
+    with pytest.raises(CiganError, match="estimate_profile needs"):
+        subpixel.estimate_profile(frames[:3], states[:2])
+
+
+def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_path):
+    """benchmarks/rope_subpixel.py on a tiny data set, dev and test splits: every fit's errors, steps, replays and
+    trade-off written; the tracked states are at least as close to the truth as the chamfer ones."""
+    from benchmark_modules import load_benchmark
+    from cigan.rope import dataset
+
+    bench = load_benchmark("rope_subpixel")
+    dataset.save(dataset.generate(60, pokes_per_run=30, seed=5), tmp_path / "data")
+    common = dict(data=tmp_path / "data", n_tasks=2, calibration=tmp_path / "cal.json", calib_pairs=16, threads=1,
+                  profile_frames=200, pokes=(0.12, 0.16), residuals=(0.03, 1.0))
+    r = bench.main(bench.Args(**common, split="dev", out=tmp_path / "dev"))
+    assert r["runs"] == list(range(28, 38)) and np.isin(np.asarray(r["tasks"]) // 31, r["runs"]).all()
+    for name in ("real path", "shuffled"):
+        row = r[name]
+        for fit in ("chamfer", "refined", "tracked"):
+            t = np.asarray(row[fit]["tradeoff"])
+            assert t.shape == (2, 2) and np.all((0 <= t) & (t <= 1))
+            assert np.all(np.diff(t, axis=1) >= 0) and np.all(np.diff(t, axis=0) >= 0)  # looser passes more
+        assert row["fit_error"]["tracked"]["median"] <= row["fit_error"]["chamfer"]["median"] + 1e-9
+    assert (tmp_path / "dev" / "tradeoff.png").is_file()
+    t = bench.main(bench.Args(**common, split="test", fits=("tracked",), replay=False, out=tmp_path / "test"))
+    assert set(t["runs"]) == set(range(48, 60)) and "chamfer" not in t["real path"]
+    with pytest.raises(SystemExit, match="--split is dev or test"):
+        bench.main(bench.Args(**common, split="train", out=tmp_path / "x"))
