@@ -23,6 +23,7 @@ Writes `--out`/results.json and tradeoff.png (real against shuffled plans passed
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -69,6 +70,10 @@ class Args:
     fits: tuple[str, ...] = ("chamfer", "refined", "tracked")
     """Which recoveries to run the step test on (each replay of the real paths takes minutes)."""
     out: Path = Path("benchmarks/results/rope_subpixel/dev")
+    dev_results: Path | None = None
+    """With --split test: the dev run's results.json, whose choice of thresholds (`choose`) the test is read at."""
+    table_only: bool = False
+    """Only rewrite `--out`/table.md (and tradeoff.png) from `--out`/results.json."""
 
 
 def step_numbers(states: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> dict[str, np.ndarray]:
@@ -102,7 +107,67 @@ def tradeoff(num: dict, ok: np.ndarray, res: np.ndarray, pokes, residuals) -> li
     return [[float((ok & (worst <= p) & (r <= q)).mean()) for q in residuals] for p in pokes]
 
 
+def choose(r: dict, fit: str, shuffled_max: float = 0.02) -> dict | None:
+    """The (one poke, residual) pair of a run's trade-off that passes the most real paths while passing at most
+    `shuffled_max` of the shuffled ones (ties: the largest thresholds, the least strict); None when none does."""
+    real, shuf = np.asarray(r["real path"][fit]["tradeoff"]), np.asarray(r["shuffled"][fit]["tradeoff"])
+    ok = shuf <= shuffled_max + 1e-12
+    if not ok.any():
+        return None
+    score = np.where(ok, real, -1.0)
+    k, j = max(zip(*np.nonzero(score == score.max())))
+    return {"fit": fit, "one_poke": r["pokes"][k], "residual": r["residuals"][j], "real": float(real[k, j]),
+            "shuffled": float(shuf[k, j])}
+
+
+def table(r: dict, dev: dict | None) -> str:
+    """The run as markdown: fit errors per control, each fit's trade-off, and (test) the numbers at dev's choice."""
+    lines = [f"# Sub-pixel fits and the step test, {r['split']} tasks ({len(r['tasks'])} tasks, runs "
+             f"{r['runs'][0]}-{r['runs'][-1]})", "", f"`{r['command']}`", "",
+             "Fit error: Hausdorff distance (table units; 1 px = 0.0156) of each recovered state to its frame's true "
+             "state, over every frame of the real and the shuffled plans.", "",
+             "| control | fit | median | p90 | p99 |", "|---|---|---|---|---|"]
+    for name in ("real path", "shuffled"):
+        for fit, e in r[name]["fit_error"].items():
+            lines.append(f"| {name} | {fit} | {e['median']:.4f} | {e['p90']:.4f} | {e['p99']:.4f} |")
+    for fit in r["fits"]:
+        lines += ["", f"**{fit}**: real paths / shuffled plans passed (%), the gate and every step and end ≤ one poke "
+                  "(rows), every replayed step ≤ the residual (columns; 1 = no replay)", "",
+                  "| one poke | " + " | ".join(f"{q:g}" for q in r["residuals"]) + " |",
+                  "|---|" + "---|" * len(r["residuals"])]
+        real, shuf = np.asarray(r["real path"][fit]["tradeoff"]), np.asarray(r["shuffled"][fit]["tradeoff"])
+        for k, p in enumerate(r["pokes"]):
+            lines.append(f"| {p:.3f} | " + " | ".join(f"{100 * real[k, j]:.0f} / {100 * shuf[k, j]:.0f}"
+                                                    for j in range(len(r["residuals"]))) + " |")
+        c = choose(r, fit)
+        lines += ["", f"Best with shuffled ≤ 2% here: " + ("none" if c is None else
+                  f"one poke {c['one_poke']:g}, residual {c['residual']:g}: real {100 * c['real']:.1f}%, shuffled "
+                  f"{100 * c['shuffled']:.1f}%")]
+    if dev is not None:
+        lines += ["", "## At the thresholds chosen on dev", "", "| fit | one poke | residual | dev real / shuffled | "
+                  f"{r['split']} real / shuffled |", "|---|---|---|---|---|"]
+        for fit in r["fits"]:
+            c = choose(dev, fit) if fit in dev.get("fits", []) else None
+            if c is None:
+                continue
+            k, j = r["pokes"].index(c["one_poke"]), r["residuals"].index(c["residual"])
+            real, shuf = r["real path"][fit]["tradeoff"][k][j], r["shuffled"][fit]["tradeoff"][k][j]
+            lines.append(f"| {fit} | {c['one_poke']:g} | {c['residual']:g} | {100 * c['real']:.1f}% / "
+                         f"{100 * c['shuffled']:.1f}% | {100 * real:.1f}% / {100 * shuf:.1f}% |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(args: Args, result: dict) -> None:
+    dev = json.loads(args.dev_results.read_text()) if args.dev_results is not None else None
+    (args.out / "table.md").write_text(table(result, dev))
+    figure(result, args.out / "tradeoff.png")
+
+
 def main(args: Args) -> dict:
+    if args.table_only:
+        result = json.loads((args.out / "results.json").read_text())
+        write_report(args, result)
+        return result
     torch.set_num_threads(args.threads)
     data = dataset.load(args.data)
     held = check.held_out_runs(data)
@@ -191,7 +256,7 @@ def main(args: Args) -> dict:
             print(f"  {p:.3f}  " + "  ".join(f"{100 * result['real path'][fit]['tradeoff'][k][j]:3.0f}/"
                                            f"{100 * result['shuffled'][fit]['tradeoff'][k][j]:<3.0f}"
                                            for j in range(len(args.residuals))))
-    figure(result, args.out / "tradeoff.png")
+    write_report(args, result)
     return result
 
 

@@ -48,6 +48,18 @@ def test_refine_pulls_a_shifted_rope_back_onto_its_frame(ropes):
     assert np.median(curve_distance(still, test_states)) < 0.3 / 64
 
 
+def test_choose_takes_the_most_real_paths_under_the_shuffled_ceiling():
+    from benchmark_modules import load_benchmark
+
+    bench = load_benchmark("rope_subpixel")
+    r = {"pokes": [0.1, 0.2], "residuals": [0.03, 1.0],
+         "real path": {"f": {"tradeoff": [[0.5, 0.7], [0.6, 0.9]]}},
+         "shuffled": {"f": {"tradeoff": [[0.0, 0.02], [0.0, 0.10]]}}}
+    assert bench.choose(r, "f") == {"fit": "f", "one_poke": 0.1, "residual": 1.0, "real": 0.7, "shuffled": 0.02}
+    r["shuffled"]["f"]["tradeoff"] = [[0.05, 0.05], [0.05, 0.1]]
+    assert bench.choose(r, "f") is None
+
+
 def test_bad_shapes_are_named_errors(ropes):
     states, frames = ropes
     prof = subpixel.estimate_profile(frames[:4], states[:4])
@@ -77,7 +89,14 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
             assert np.all(np.diff(t, axis=1) >= 0) and np.all(np.diff(t, axis=0) >= 0)  # looser passes more
         assert row["fit_error"]["tracked"]["median"] <= row["fit_error"]["chamfer"]["median"] + 1e-9
     assert (tmp_path / "dev" / "tradeoff.png").is_file()
-    t = bench.main(bench.Args(**common, split="test", fits=("tracked",), replay=False, out=tmp_path / "test"))
+    t = bench.main(bench.Args(**common, split="test", fits=("tracked",), replay=False, out=tmp_path / "test",
+                              dev_results=tmp_path / "dev" / "results.json"))
     assert set(t["runs"]) == set(range(48, 60)) and "chamfer" not in t["real path"]
+    md = (tmp_path / "test" / "table.md").read_text()
+    assert "| real path | tracked |" in md and ("At the thresholds chosen on dev" in md) == (
+        bench.choose(r, "tracked") is not None)
+    (tmp_path / "test" / "table.md").unlink()
+    bench.main(bench.Args(out=tmp_path / "test", table_only=True))
+    assert (tmp_path / "test" / "table.md").is_file()
     with pytest.raises(SystemExit, match="--split is dev or test"):
         bench.main(bench.Args(**common, split="train", out=tmp_path / "x"))
