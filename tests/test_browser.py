@@ -87,6 +87,7 @@ def test_click_start_and_goal_in_a_real_browser(tmp_path):
                 record(view)
                 _wait(lambda: view.loaded, 20, "both models to be drawn")
                 page.wait_for_function(scene_has("/map1/layer0/clusters"), timeout=20000)
+                dismiss_notifications(page)  # no toast over the map to swallow a click
                 cam = view.client.camera
                 cx = view.layout.centres_x[0]
 
@@ -213,6 +214,7 @@ def test_rope_explorer_in_a_real_browser():
                 view = next(iter(app.tabs.values()))
                 recorder = record(view)
                 page.wait_for_function(scene_has("/rope/cloud"), timeout=30000)
+                dismiss_notifications(page)  # no toast over the cloud to swallow a click
                 cam = view.client.camera
                 # two far-apart frames of the cloud, clicked where the browser draws them
                 d = np.linalg.norm(world.points[:, None] - world.points[None], axis=-1)
