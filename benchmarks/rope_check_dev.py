@@ -74,6 +74,18 @@ def dev_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
     return train_runs[-2 * n:-n]
 
 
+def dev_split(data, train_runs: np.ndarray, share: float, n_tasks: int, seed: int):
+    """(the dev runs, the reference — the other training runs —, up to `n_tasks` tasks in the dev runs: as many as
+    they hold when fewer)."""
+    dev = dev_runs(train_runs, share)
+    n = n_tasks
+    while True:  # the dev runs may hold fewer tasks than the test runs
+        try:
+            return dev, data.subset(np.setdiff1d(train_runs, dev)), check.tasks(data, n=n, runs=dev, seed=seed)
+        except CiganError:
+            n -= 1
+
+
 def plan_record(v: check.PlanVerdict) -> dict:
     return {"steps": v.steps.tolist(), "start_error": v.start_error, "goal_error": v.goal_error,
             "max_residual": float(v.residual.max()), "max_unexplained": float(v.unexplained.max()),
@@ -104,15 +116,7 @@ def main(args: Args) -> dict:
     held = check.held_out_runs(data)
     train_runs = np.setdiff1d(data.runs(), held)
     cal = calibration(args, data, train_runs)
-    dev = dev_runs(train_runs, args.calib_share)
-    reference = data.subset(np.setdiff1d(train_runs, dev))
-    n = args.n_tasks
-    while True:  # the dev runs may hold fewer tasks than the test runs
-        try:
-            tk = check.tasks(data, n=n, runs=dev, seed=args.seed)
-            break
-        except CiganError:
-            n -= 1
+    dev, reference, tk = dev_split(data, train_runs, args.calib_share, args.n_tasks, args.seed)
     T = args.n_frames
     shown = shown_frames(data, tk, T, args.seed)
     plans = {

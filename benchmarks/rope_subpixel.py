@@ -34,10 +34,9 @@ import torch
 import tyro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rope_check_dev import dev_runs, hit_spans, plan_record, shown_frames  # noqa: E402
+from rope_check_dev import dev_split, hit_spans, plan_record, shown_frames  # noqa: E402
 from rope_samples import calibration  # noqa: E402
 
-from cigan.errors import CiganError  # noqa: E402
 from cigan.io import jsonable, write_json  # noqa: E402
 from cigan.rope import check, dataset, subpixel  # noqa: E402
 from cigan.rope.poke_replay import poke_residual  # noqa: E402
@@ -83,9 +82,14 @@ def step_numbers(states: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> d
 
 
 def gate_ok(records: list[dict], cal: check.Calibration) -> np.ndarray:
-    """(n,) the plans whose every frame is one rope (the RMS, unexplained and area gates as calibrated)."""
-    return np.asarray([r["max_residual"] <= cal.gate and r["max_unexplained"] <= cal.unexplained
-                       and r["min_area"] >= cal.min_area for r in records])
+    """(n,) the plans whose every frame is one rope (`check.gate_passes` on each plan's worst frame numbers)."""
+    worst = {k: np.asarray([r[k] for r in records]) for k in ("max_residual", "max_unexplained", "min_area")}
+    return check.gate_passes(worst["max_residual"], worst["max_unexplained"], worst["min_area"], cal)
+
+
+def worst_step(num: dict) -> np.ndarray:
+    """(n,) each plan's largest step or end error (`step_numbers`): what the one-poke threshold bounds."""
+    return np.maximum(num["steps"].max(1), np.maximum(num["start_error"], num["goal_error"]))
 
 
 def replay_residuals(states: np.ndarray, steps: np.ndarray, live: np.ndarray, stay: float, params: RopeParams,
@@ -102,8 +106,7 @@ def replay_residuals(states: np.ndarray, steps: np.ndarray, live: np.ndarray, st
 def tradeoff(num: dict, ok: np.ndarray, res: np.ndarray, pokes, residuals) -> list[list[float]]:
     """Share of plans passing at each (one poke, residual): the gate, both ends and every step ≤ one poke, every
     replayed step ≤ residual."""
-    worst = np.maximum(num["steps"].max(1), np.maximum(num["start_error"], num["goal_error"]))
-    r = res.max(1)
+    worst, r = worst_step(num), res.max(1)
     return [[float((ok & (worst <= p) & (r <= q)).mean()) for q in residuals] for p in pokes]
 
 
@@ -177,15 +180,7 @@ def main(args: Args) -> dict:
                          f"(got {args.fits})")
     cal = calibration(args, data, train_runs)
     if args.split == "dev":
-        runs = dev_runs(train_runs, args.calib_share)
-        reference = data.subset(np.setdiff1d(train_runs, runs))
-        n = args.n_tasks
-        while True:
-            try:
-                tk = check.tasks(data, n=n, runs=runs, seed=args.seed)
-                break
-            except CiganError:
-                n -= 1
+        runs, reference, tk = dev_split(data, train_runs, args.calib_share, args.n_tasks, args.seed)
     else:  # rope_plans.py's tasks (its defaults: 5-9 hits apart) and reference
         runs, reference = held, data.subset(train_runs)
         tk = check.tasks(data, n=args.n_tasks, runs=held, seed=args.seed)
@@ -201,7 +196,13 @@ def main(args: Args) -> dict:
     result = {"command": " ".join(sys.argv), "split": args.split, "runs": runs.tolist(), "tasks": tk.tolist(),
               "calibration": cal.to_dict(), "fits": list(args.fits),
               "profile": profile.to_dict(), "pokes": list(args.pokes), "residuals": list(args.residuals)}
-    T = args.n_frames
+    # Each fit's own bias, from the true states: once, on the real paths' frames (the shuffled plans show the same
+    # frames in another order, and every frame is fitted on its own).
+    real_flat = data.frames[shown["real path"]].reshape(-1, *data.frames.shape[1:])
+    true_flat = nodes[shown["real path"]].reshape(-1, *nodes.shape[1:])
+    from_truth = {"chamfer from truth": check.recover(real_flat, [true_flat], cal.link)[0],
+                  "refined from truth": subpixel.refine(real_flat, true_flat, cal.link, profile)}
+    from_truth = {k: curve_distance(v, true_flat) for k, v in from_truth.items()}
     for name, idx in shown.items():
         frames = data.frames[idx]
         t0 = time.perf_counter()
@@ -212,17 +213,13 @@ def main(args: Args) -> dict:
         flat = frames.reshape(-1, *frames.shape[2:])
         refined = subpixel.refine(flat, chamfer.reshape(-1, *chamfer.shape[2:]), cal.link, profile).reshape(chamfer.shape)
         t_refine = time.perf_counter() - t0
+        recovered = {"chamfer": chamfer, "refined": refined}
         t0 = time.perf_counter()
-        tracked = subpixel.track(frames, chamfer, starts, cal.link, profile, params)[0] if "tracked" in args.fits \
-            else refined
+        if "tracked" in args.fits:
+            recovered["tracked"] = subpixel.track(frames, chamfer, starts, cal.link, profile, params)[0]
         t_track = time.perf_counter() - t0
         true = nodes[idx]
-        from_truth = subpixel.refine(flat, true.reshape(-1, *true.shape[2:]), cal.link, profile)
-        chamfer_from_truth = check.recover(flat, [true.reshape(-1, *true.shape[2:])], cal.link)[0]
-        err = {"chamfer": curve_distance(chamfer, true), "refined": curve_distance(refined, true),
-               "tracked": curve_distance(tracked, true),
-               "chamfer from truth": curve_distance(chamfer_from_truth, true.reshape(-1, *true.shape[2:])),
-               "refined from truth": curve_distance(from_truth, true.reshape(-1, *true.shape[2:]))}
+        err = {**{k: curve_distance(v, true) for k, v in recovered.items()}, **from_truth}
         records = [plan_record(v) for v in verdicts]
         ok = gate_ok(records, cal)
         row = {"check_s": t_check, "refine_s": t_refine, "track_s": t_track, "n_frames": int(flat.shape[0]),
@@ -231,12 +228,10 @@ def main(args: Args) -> dict:
                                  "p99": float(np.percentile(v, 99))} for k, v in err.items()},
                "true_steps": curve_distance(true[:, 1:], true[:, :-1]).tolist(),
                "hits_per_step": hit_spans(data, idx).tolist()}
-        recovered = {"chamfer": chamfer, "refined": refined, "tracked": tracked}
         for fit in args.fits:
             states = recovered[fit]
             num = step_numbers(states, starts, goals)
-            worst = np.maximum(num["steps"].max(1), np.maximum(num["start_error"], num["goal_error"]))
-            live = np.flatnonzero(ok & (worst <= max(args.pokes)))
+            live = np.flatnonzero(ok & (worst_step(num) <= max(args.pokes)))
             t0 = time.perf_counter()
             res = replay_residuals(states, num["steps"], live, cal.stay, params, args.seed) if args.replay \
                 else np.zeros_like(num["steps"])

@@ -24,6 +24,16 @@ def _coarse_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(_to_polyline(a, b).max(-1), _to_polyline(b, a).max(-1))
 
 
+def poke_grid(L: int, params: RopeParams, n_directions: int = 16, n_magnitudes: int = 5
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Every one-poke move of a rope of L nodes on a grid: (grasped node (C,), displacement (C, 2)), each node ×
+    `n_directions` directions × `n_magnitudes` magnitudes in [poke_min, poke_max]."""
+    theta = np.arange(n_directions) * 2 * np.pi / n_directions
+    mags = np.linspace(params.poke_min, params.poke_max, n_magnitudes)
+    g, t, m = (x.ravel() for x in np.meshgrid(np.arange(L), theta, mags, indexing="ij"))
+    return g, m[:, None] * np.stack([np.cos(t), np.sin(t)], -1)
+
+
 def poke_residual(a: np.ndarray, b: np.ndarray, params: RopeParams = RopeParams(), *, n_directions: int = 16,
                   n_magnitudes: int = 5, top: int = 4, rounds: int = 3, perturbations: int = 24, seed: int = 0,
                   chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
@@ -39,10 +49,7 @@ def poke_residual(a: np.ndarray, b: np.ndarray, params: RopeParams = RopeParams(
     if a.shape != b.shape or a.ndim != 3 or a.shape[-1] != 2:
         raise ValueError(f"poke_residual needs two (S, L, 2) arrays of the same shape, got {a.shape} and {b.shape}")
     S, L, _ = a.shape
-    theta = np.arange(n_directions) * 2 * np.pi / n_directions
-    mags = np.linspace(params.poke_min, params.poke_max, n_magnitudes)
-    g, t, m = (x.ravel() for x in np.meshgrid(np.arange(L), theta, mags, indexing="ij"))
-    grid_d = m[:, None] * np.stack([np.cos(t), np.sin(t)], -1)
+    g, grid_d = poke_grid(L, params, n_directions, n_magnitudes)
     C = len(g)
     rng = np.random.default_rng(seed)
     res = np.empty(S)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cigan.errors import CiganError
+from cigan.rope.render import to_pixels
 
 SIZE = 64
 
@@ -40,7 +41,7 @@ class RopeProfile:
 
 
 def _distances(X, P):
-    """Rope nodes X (B, L, 2) and pixels P (B, N, 2), both in pixels → (distance (B, N) to the polyline, past an
+    """Rope nodes X (B, L, 2) and pixels P (B or 1, N, 2), both in pixels → (distance (B, N) to the polyline, past an
     end (B, N) bool). x and y kept apart: (B, N, K) tensors, no reductions over a size-2 axis."""
     import torch
 
@@ -57,15 +58,16 @@ def _distances(X, P):
     return torch.sqrt(d2 + 1e-8), cap
 
 
-def _grid(B: int, size: int = SIZE):
+def _grid(size: int = SIZE):
+    """Every pixel centre (1, size², 2), x then y: broadcasts against any batch in `_distances`."""
     import torch
 
     g = np.stack(np.meshgrid(np.arange(size), np.arange(size), indexing="xy"), -1).reshape(1, -1, 2)
-    return torch.from_numpy(np.repeat(g.astype(np.float32), B, 0))
+    return torch.from_numpy(g.astype(np.float32))
 
 
 def _pixels(nodes: np.ndarray, size: int = SIZE) -> np.ndarray:
-    return np.asarray(nodes, np.float32) * size - 0.5  # `render.to_pixels`: integer coordinates at pixel centres
+    return to_pixels(np.asarray(nodes, np.float32), size)
 
 
 def estimate_profile(frames: np.ndarray, nodes: np.ndarray, *, step: float = 0.1, max_distance: float = 4.0,
@@ -83,7 +85,7 @@ def estimate_profile(frames: np.ndarray, nodes: np.ndarray, *, step: float = 0.1
     sums, counts = np.zeros((2, n_bins)), np.zeros((2, n_bins))
     for s in range(0, len(frames), chunk):
         X = torch.from_numpy(_pixels(nodes[s:s + chunk]))
-        d, cap = _distances(X, _grid(len(X), frames.shape[-1]))
+        d, cap = _distances(X, _grid(frames.shape[-1]))
         k = np.minimum(np.round(d.numpy().ravel() / step).astype(np.int64), n_bins - 1)
         c = cap.numpy().ravel().astype(np.int64)
         bright = ((frames[s:s + chunk] + 1.0) / 2.0).ravel()
@@ -113,7 +115,7 @@ def _band(frames: np.ndarray, init_px: np.ndarray, band: float, bright: float = 
 
     B, size = len(frames), frames.shape[-1]
     with torch.no_grad():
-        d, _ = _distances(torch.from_numpy(init_px), _grid(B, size))
+        d, _ = _distances(torch.from_numpy(init_px), _grid(size))
     f = (frames.reshape(B, -1) + 1.0) / 2.0
     keep = (d.numpy() <= band) | (f > bright)
     P = max(int(keep.sum(1).max()), 1)
@@ -163,13 +165,6 @@ def refine(frames: np.ndarray, states: np.ndarray, link: float, profile: RopePro
     return (out, losses) if return_loss else out
 
 
-def _poke_grid(L: int, params, n_directions: int, n_magnitudes: int):
-    theta = np.arange(n_directions) * 2 * np.pi / n_directions
-    mags = np.linspace(params.poke_min, params.poke_max, n_magnitudes)
-    g, t, m = (x.ravel() for x in np.meshgrid(np.arange(L), theta, mags, indexing="ij"))
-    return g, m[:, None] * np.stack([np.cos(t), np.sin(t)], -1)
-
-
 def quick_loss(frame: np.ndarray, states: np.ndarray, profile: RopeProfile, bright: float = 0.05) -> np.ndarray:
     """A cheap score (C,) of candidate states (C, L, 2) for one frame (64, 64), to rank thousands of them before
     refining a few: the rendering's squared error on the frame's bright pixels, plus the darkness of the frame under
@@ -179,7 +174,7 @@ def quick_loss(frame: np.ndarray, states: np.ndarray, profile: RopeProfile, brig
     f = (np.asarray(frame, np.float32) + 1.0) / 2.0
     ys, xs = np.nonzero(f > bright)
     X = _pixels(states, f.shape[-1])
-    P = torch.from_numpy(np.stack([xs, ys], -1).astype(np.float32))[None].expand(len(X), -1, -1)
+    P = torch.from_numpy(np.stack([xs, ys], -1).astype(np.float32))[None]
     with torch.no_grad():
         d, past_end = _distances(torch.from_numpy(X), P)
         body, cap = (torch.as_tensor(t, dtype=torch.float32) for t in (profile.body, profile.cap))
@@ -200,12 +195,13 @@ def track(plans: np.ndarray, fits: np.ndarray, starts: np.ndarray, link: float, 
     those lands in its basin, where a chamfer fit can sit in a kink a few pixels off (measured in
     benchmarks/rope_subpixel.py); the choice is by the frame's brightness alone, so a step that is not one poke gets
     whatever explains its frame best. Returns states (n, T, L, 2) and brightness losses (n, T)."""
+    from cigan.rope.poke_replay import poke_grid
     from cigan.rope.simulator import apply_poke
 
     plans, fits = np.asarray(plans, np.float32), np.asarray(fits, np.float64)
     n, T = plans.shape[:2]
     L = fits.shape[2]
-    g, grid_d = _poke_grid(L, params, n_directions, n_magnitudes)
+    g, grid_d = poke_grid(L, params, n_directions, n_magnitudes)
     C = len(g)
     states, losses = np.empty_like(fits), np.empty((n, T))
     prev = np.asarray(starts, np.float64)
