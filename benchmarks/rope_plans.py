@@ -56,6 +56,8 @@ from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.model import RopeAbstraction
+from cigan.rope.simulator import RopeParams
+from cigan.rope.tracked_check import StepTest, check_plans_tracked
 
 NAMES = {"causal": "Causal InfoGAN", "infogan": "InfoGAN", "gan": "DCGAN"}
 CONTROLS = ("real path", "crossfade", "stay then jump", "shuffled")
@@ -95,6 +97,10 @@ class Args:
     """Tasks: least distance between the start and goal rope states (None: `check.tasks`' default)."""
     exact: bool = True
     """Run the exact check (about 1–2 s per plan on one CPU thread)."""
+    step_test: Path | None = None
+    """Check with the tracked fit, the either-fit gate and the simulator replay of every step
+    (`cigan.rope.tracked_check`) at the thresholds of this file (`benchmarks/rope_subpixel.py`'s dev run writes it:
+    step_test.json); None: the chamfer check (`check.check_plans`). About 1 s a frame more on one thread."""
     check_controls: bool = True
     """Also run the exact check on the control plans (about 25 minutes of the run on one thread; they do not
     depend on the models, so a run comparing models against an earlier run's controls may skip them)."""
@@ -257,8 +263,9 @@ def gate_lower_bound(frames: np.ndarray, area: int) -> np.ndarray:
     return np.sqrt(e[:, :e.shape[1] - area].sum(1) / e.shape[1])
 
 
-def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: int) -> tuple[list, int]:
-    """check.check_plans, except that a plan with a frame whose `gate_lower_bound` exceeds the gate is failed
+def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: int, checker=check.check_plans
+                       ) -> tuple[list, int]:
+    """`checker` (check.check_plans or the tracked check, same arguments), except that a plan with a frame whose `gate_lower_bound` exceeds the gate is failed
     without fitting (the check would fail it on the gate too: its residual cannot be lower). Why: check_plans pads
     every frame of a batch to the largest bright-pixel count, so one blank or noisy frame (an untrained or collapsed
     generator) makes the fit of the whole batch ~20× slower (35 s per plan measured). Returns (verdicts, n pregated)."""
@@ -268,7 +275,7 @@ def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: i
     out: list = [None] * len(plans)
     keep = np.flatnonzero(~bad)
     if len(keep):
-        for k, v in zip(keep, check.check_plans(list(plans[keep]), starts[keep], goals[keep], reference, cal)):
+        for k, v in zip(keep, checker(plans[keep], starts[keep], goals[keep], reference, cal)):
             out[k] = v
     T, L = plans.shape[1], starts.shape[1]
     for k in np.flatnonzero(bad):
@@ -536,12 +543,20 @@ def main(args: Args) -> dict:
             for k, g in gate.items():
                 print(f"gate: {k}: {100 * g['pass']:.0f}% of {g['n']} pass (margin {g['margin']:.2f})", flush=True)
         pregated = {}
+        checker = check.check_plans
+        if args.step_test is not None:
+            step_test = StepTest.load(args.step_test)
+            params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+            checker = lambda p, s, g, ref, c: check_plans_tracked(p, s, g, ref, c, step_test, params, seed=args.seed)  # noqa: E731
+            print(f"tracked check: one poke {step_test.one_poke:g}, replay residual {step_test.replay_residual:g}, "
+                  f"{step_test.gate} gate ({args.step_test})", flush=True)
         for m in methods:
             if m in CONTROLS and not args.check_controls:
                 continue
             t0 = time.perf_counter()
             verdicts[m], pregated[m] = check_with_pregate(plans[m], data.nodes[i_start].astype(np.float64),
-                                                          data.nodes[i_goal].astype(np.float64), reference, cal, area)
+                                                          data.nodes[i_goal].astype(np.float64), reference, cal, area,
+                                                          checker)
             dt = time.perf_counter() - t0
             timing.setdefault(m, {})["check_s_per_plan"] = dt / len(tk)
             if m == REFERENCE:  # a task without a path has no plan: its stand-in fails whatever the check says
@@ -574,6 +589,8 @@ def main(args: Args) -> dict:
               "held_out_runs": held.tolist(), "tasks": tk.tolist(),
               "noises": sorted({ab.noise for ab, _ in models.values()}),
               "calibration": None if cal is None else cal.to_dict(), "gate_report": gate, "replay": replay_info,
+              "step_test": None if args.step_test is None or not args.exact else
+              {k: v for k, v in StepTest.load(args.step_test).to_dict().items() if k != "profile"},
               "hallucinated": hallucinated_info, "methods": rows, "validity": validity, "timing": timing,
               "per_task": {m: {"trajectory_score": scores[m].tolist(),
                                **({"feasible": [x.feasible for x in verdicts[m]],
@@ -693,6 +710,12 @@ def table_md(r: dict, methods: list[str]) -> str:
             lines.append(f"| {k} | {g['n']} | {100 * g['pass']:.0f}% | {100 * g['pass_residual_only']:.0f}% | "
                          f"{u['p1']:.1f} / {u['p50']:.1f} / {u['p100']:.1f} | {g['margin']:.2f} |")
         lines.append("")
+    if r.get("step_test"):
+        st = r["step_test"]
+        lines.append(f"- the check is the **tracked** one (`cigan.rope.tracked_check`): states tracked at sub-pixel "
+                     f"accuracy, the {st['gate']} gate, steps and ends ≤ {st['one_poke']:g} on the tracked states "
+                     f"(not the one poke above), every moving step's one-poke replay ≤ {st['replay_residual']:g} "
+                     f"(chosen on dev: {st['source']}).")
     for n in r["notes"] + [f"missing run folder: {m}" for m in r["missing"]]:
         lines.append(f"- note: {n}")
     lines += ["", "Figures: `boxplot.png`, `strips.png`; per-task numbers: `results.json`.", ""]

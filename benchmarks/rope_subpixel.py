@@ -43,6 +43,11 @@ from cigan.rope.poke_replay import poke_residual  # noqa: E402
 from cigan.rope.simulator import RopeParams, curve_distance  # noqa: E402
 
 FITS = ("chamfer", "refined", "tracked")
+CONTROLS = ("real path", "shuffled", "crossfade", "stay then jump")
+GATES = ("chamfer", "either")
+"""Which fit the gate judges a frame by: "chamfer", the check's own fit (as `check.check_plans`); "either", the
+frame is one rope when the chamfer fit or the step test's own fit passes the gate (a frame is one rope if some one
+rope explains it; the thresholds as calibrated on chamfer fits of real frames)."""
 
 
 @dataclass
@@ -64,6 +69,9 @@ class Args:
     residuals: tuple[float, ...] = (0.01, 0.015, 0.02, 0.025, 0.03, 0.04, 0.05, 0.06, 1.0)
     """Poke-replay residuals swept (1.0: no replay)."""
     replay: bool = True
+    controls: tuple[str, ...] = CONTROLS
+    """Which plans to check: real paths and shuffled ones (the trade-off's two sides) and the frame controls
+    (crossfade, stay then jump: `check.crossfade`, `check.stay_then_jump` between the task's real end frames)."""
     split: str = "dev"
     """dev (tune here) or test (the 57 tasks the README reports)."""
     fits: tuple[str, ...] = ("chamfer", "refined", "tracked")
@@ -85,6 +93,13 @@ def gate_ok(records: list[dict], cal: check.Calibration) -> np.ndarray:
     """(n,) the plans whose every frame is one rope (`check.gate_passes` on each plan's worst frame numbers)."""
     worst = {k: np.asarray([r[k] for r in records]) for k in ("max_residual", "max_unexplained", "min_area")}
     return check.gate_passes(worst["max_residual"], worst["max_unexplained"], worst["min_area"], cal)
+
+
+def frame_gate(frames: np.ndarray, states: np.ndarray, cal: check.Calibration) -> np.ndarray:
+    """(n, T) whether each frame (n, T, 64, 64) passes the gate against the render of its state (n, T, L, 2)."""
+    f, x = frames.reshape(-1, *frames.shape[2:]), states.reshape(-1, *states.shape[2:])
+    extra, missing = check.unexplained(f, x)
+    return check.gate_passes(check.residual(f, x), extra + missing, check.rope_area(x), cal).reshape(frames.shape[:2])
 
 
 def worst_step(num: dict) -> np.ndarray:
@@ -110,21 +125,38 @@ def tradeoff(num: dict, ok: np.ndarray, res: np.ndarray, pokes, residuals) -> li
     return [[float((ok & (worst <= p) & (r <= q)).mean()) for q in residuals] for p in pokes]
 
 
-def choose(r: dict, fit: str, shuffled_max: float = 0.02) -> dict | None:
+def tradeoff_key(gate: str) -> str:
+    """Where a fit's trade-off under `gate` is stored (runs before the "either" gate have only "tradeoff")."""
+    return "tradeoff" if gate == "chamfer" else f"tradeoff_{gate}_gate"
+
+
+def choose(r: dict, fit: str, shuffled_max: float = 0.02, gate: str = "chamfer") -> dict | None:
     """The (one poke, residual) pair of a run's trade-off that passes the most real paths while passing at most
     `shuffled_max` of the shuffled ones (ties: the largest thresholds, the least strict); None when none does."""
-    real, shuf = np.asarray(r["real path"][fit]["tradeoff"]), np.asarray(r["shuffled"][fit]["tradeoff"])
+    key = tradeoff_key(gate)
+    if key not in r["real path"].get(fit, {}):
+        return None
+    real, shuf = np.asarray(r["real path"][fit][key]), np.asarray(r["shuffled"][fit][key])
     ok = shuf <= shuffled_max + 1e-12
     if not ok.any():
         return None
     score = np.where(ok, real, -1.0)
     k, j = max(zip(*np.nonzero(score == score.max())))
-    return {"fit": fit, "one_poke": r["pokes"][k], "residual": r["residuals"][j], "real": float(real[k, j]),
-            "shuffled": float(shuf[k, j])}
+    return {"fit": fit, "gate": gate, "one_poke": r["pokes"][k], "residual": r["residuals"][j],
+            "real": float(real[k, j]), "shuffled": float(shuf[k, j])}
+
+
+def _gates(r: dict, fit: str) -> list[str]:
+    return [g for g in GATES if tradeoff_key(g) in r["real path"].get(fit, {})]
+
+
+def _frame_controls(r: dict) -> list[str]:
+    return [c for c in ("crossfade", "stay then jump") if c in r]
 
 
 def table(r: dict, dev: dict | None) -> str:
-    """The run as markdown: fit errors per control, each fit's trade-off, and (test) the numbers at dev's choice."""
+    """The run as markdown: fit errors per control, each fit's trade-off under each gate, the frame controls' pass
+    rates, and (test) the numbers at dev's choice."""
     lines = [f"# Sub-pixel fits and the step test, {r['split']} tasks ({len(r['tasks'])} tasks, runs "
              f"{r['runs'][0]}-{r['runs'][-1]})", "", f"`{r['command']}`", "",
              "Fit error: Hausdorff distance (table units; 1 px = 0.0156) of each recovered state to its frame's true "
@@ -133,34 +165,75 @@ def table(r: dict, dev: dict | None) -> str:
     for name in ("real path", "shuffled"):
         for fit, e in r[name]["fit_error"].items():
             lines.append(f"| {name} | {fit} | {e['median']:.4f} | {e['p90']:.4f} | {e['p99']:.4f} |")
+    frame_controls = _frame_controls(r)
+    if frame_controls:
+        lines += ["", "Frames passing the gate (plans whose every frame is one rope), per control and fit:", "",
+                  "| control | " + " | ".join(f"{f}: chamfer gate / either gate" for f in r["fits"]) + " |",
+                  "|---|" + "---|" * len(r["fits"])]
+        for name in ("real path", "shuffled", *frame_controls):
+            cells = [f"{100 * np.mean(r[name]['gate_ok']):.1f}% / {100 * np.mean(r[name][f]['gate_ok_either']):.1f}%"
+                     for f in r["fits"]]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     for fit in r["fits"]:
-        lines += ["", f"**{fit}**: real paths / shuffled plans passed (%), the gate and every step and end ≤ one poke "
-                  "(rows), every replayed step ≤ the residual (columns; 1 = no replay)", "",
-                  "| one poke | " + " | ".join(f"{q:g}" for q in r["residuals"]) + " |",
-                  "|---|" + "---|" * len(r["residuals"])]
-        real, shuf = np.asarray(r["real path"][fit]["tradeoff"]), np.asarray(r["shuffled"][fit]["tradeoff"])
-        for k, p in enumerate(r["pokes"]):
-            lines.append(f"| {p:.3f} | " + " | ".join(f"{100 * real[k, j]:.0f} / {100 * shuf[k, j]:.0f}"
-                                                    for j in range(len(r["residuals"]))) + " |")
-        c = choose(r, fit)
-        lines += ["", f"Best with shuffled ≤ 2% here: " + ("none" if c is None else
-                  f"one poke {c['one_poke']:g}, residual {c['residual']:g}: real {100 * c['real']:.1f}%, shuffled "
-                  f"{100 * c['shuffled']:.1f}%")]
+        for gate in _gates(r, fit):
+            key = tradeoff_key(gate)
+            lines += ["", f"**{fit}, {gate} gate**: real paths / shuffled plans passed (%), the gate and every step "
+                      "and end ≤ one poke (rows), every replayed step ≤ the residual (columns; 1 = no replay)", "",
+                      "| one poke | " + " | ".join(f"{q:g}" for q in r["residuals"]) + " |",
+                      "|---|" + "---|" * len(r["residuals"])]
+            real, shuf = np.asarray(r["real path"][fit][key]), np.asarray(r["shuffled"][fit][key])
+            for k, p in enumerate(r["pokes"]):
+                lines.append(f"| {p:.3f} | " + " | ".join(f"{100 * real[k, j]:.0f} / {100 * shuf[k, j]:.0f}"
+                                                        for j in range(len(r["residuals"]))) + " |")
+            c = choose(r, fit, gate=gate)
+            lines += ["", f"Best with shuffled ≤ 2% here: " + ("none" if c is None else
+                      f"one poke {c['one_poke']:g}, residual {c['residual']:g}: real {100 * c['real']:.1f}%, "
+                      f"shuffled {100 * c['shuffled']:.1f}%")]
+            for name in frame_controls:
+                t = np.asarray(r[name][fit][key])
+                at = "" if c is None else (f"{100 * t[r['pokes'].index(c['one_poke']), r['residuals'].index(c['residual'])]:.1f}%"
+                                           " there, ")
+                lines.append(f"{name}: {at}at most {100 * t.max():.1f}% anywhere in the sweep.")
     if dev is not None:
-        lines += ["", "## At the thresholds chosen on dev", "", "| fit | one poke | residual | dev real / shuffled | "
-                  f"{r['split']} real / shuffled |", "|---|---|---|---|---|"]
+        heads = ["real", "shuffled", *frame_controls]
+        lines += ["", "## At the thresholds chosen on dev", "",
+                  f"| fit | gate | one poke | residual | dev {' / '.join(heads)} | {r['split']} {' / '.join(heads)} |",
+                  "|---|---|---|---|---|---|"]
         for fit in r["fits"]:
-            c = choose(dev, fit) if fit in dev.get("fits", []) else None
-            if c is None:
-                continue
-            k, j = r["pokes"].index(c["one_poke"]), r["residuals"].index(c["residual"])
-            real, shuf = r["real path"][fit]["tradeoff"][k][j], r["shuffled"][fit]["tradeoff"][k][j]
-            lines.append(f"| {fit} | {c['one_poke']:g} | {c['residual']:g} | {100 * c['real']:.1f}% / "
-                         f"{100 * c['shuffled']:.1f}% | {100 * real:.1f}% / {100 * shuf:.1f}% |")
+            for gate in _gates(r, fit):
+                c = choose(dev, fit, gate=gate) if fit in dev.get("fits", []) else None
+                if c is None:
+                    continue
+                k, j = r["pokes"].index(c["one_poke"]), r["residuals"].index(c["residual"])
+                key = tradeoff_key(gate)
+
+                def at(run, name, k=k, j=j, key=key):
+                    if name not in run or key not in run[name].get(fit, {}):
+                        return "–"
+                    return f"{100 * run[name][fit][key][k][j]:.1f}%"
+
+                names = ("real path", "shuffled", *frame_controls)
+                lines.append(f"| {fit} | {gate} | {c['one_poke']:g} | {c['residual']:g} | "
+                             f"{' / '.join(at(dev, n) for n in names)} | {' / '.join(at(r, n) for n in names)} |")
     return "\n".join(lines) + "\n"
 
 
+def step_test_choice(r: dict) -> dict | None:
+    """The dev run's choice for `cigan.rope.tracked_check`: the tracked fit under the gate that passes the most real
+    paths at ≤ 2% shuffled (`choose`; ties: the either gate, the less strict)."""
+    best = [c for g in ("either", "chamfer") if (c := choose(r, "tracked", gate=g)) is not None]
+    return max(best, key=lambda c: c["real"]) if best else None
+
+
 def write_report(args: Args, result: dict) -> None:
+    """table.md and tradeoff.png; for a dev run also step_test.json, the tracked check's thresholds (when the run
+    tracked and some pair meets the shuffled ceiling)."""
+    from cigan.rope.tracked_check import StepTest
+
+    if result["split"] == "dev" and (c := step_test_choice(result)) is not None:
+        StepTest(subpixel.RopeProfile.from_dict(result["profile"]), c["one_poke"], c["residual"], c["gate"],
+                 source=f"{args.out / 'results.json'}: dev real {100 * c['real']:.1f}%, shuffled "
+                        f"{100 * c['shuffled']:.1f}%").save(args.out / "step_test.json")
     dev = json.loads(args.dev_results.read_text()) if args.dev_results is not None else None
     (args.out / "table.md").write_text(table(result, dev))
     figure(result, args.out / "tradeoff.png")
@@ -175,9 +248,10 @@ def main(args: Args) -> dict:
     data = dataset.load(args.data)
     held = check.held_out_runs(data)
     train_runs = np.setdiff1d(data.runs(), held)
-    if args.split not in ("dev", "test") or not set(args.fits) <= set(FITS) or not args.fits:
+    if args.split not in ("dev", "test") or not set(args.fits) <= set(FITS) or not args.fits \
+            or not set(args.controls) <= set(CONTROLS) or not {"real path", "shuffled"} <= set(args.controls):
         raise SystemExit(f"rope_subpixel: --split is dev or test (got {args.split!r}); --fits are some of {FITS} "
-                         f"(got {args.fits})")
+                         f"(got {args.fits}); --controls some of {CONTROLS}, the real path and shuffled among them (got {args.controls})")
     cal = calibration(args, data, train_runs)
     if args.split == "dev":
         runs, reference, tk = dev_split(data, train_runs, args.calib_share, args.n_tasks, args.seed)
@@ -203,54 +277,76 @@ def main(args: Args) -> dict:
     from_truth = {"chamfer from truth": check.recover(real_flat, [true_flat], cal.link)[0],
                   "refined from truth": subpixel.refine(real_flat, true_flat, cal.link, profile)}
     from_truth = {k: curve_distance(v, true_flat) for k, v in from_truth.items()}
-    for name, idx in shown.items():
-        frames = data.frames[idx]
+    end_frames = data.frames[tk[:, 0]], data.frames[tk[:, 1]]
+    saved = {}
+    for name in args.controls:
+        idx = shown.get(name)
+        if idx is not None:
+            frames = data.frames[idx]
+        else:
+            make = check.crossfade if name == "crossfade" else check.stay_then_jump
+            frames = np.stack([make(a, b, args.n_frames) for a, b in zip(*end_frames)])
         t0 = time.perf_counter()
         verdicts = check.check_plans(frames, starts, goals, reference, cal)
         t_check = time.perf_counter() - t0
         chamfer = np.stack([v.states for v in verdicts])  # (n, T, L, 2)
-        t0 = time.perf_counter()
         flat = frames.reshape(-1, *frames.shape[2:])
-        refined = subpixel.refine(flat, chamfer.reshape(-1, *chamfer.shape[2:]), cal.link, profile).reshape(chamfer.shape)
-        t_refine = time.perf_counter() - t0
-        recovered = {"chamfer": chamfer, "refined": refined}
-        t0 = time.perf_counter()
+        recovered, t_refine, t_track = {"chamfer": chamfer}, 0.0, 0.0
+        if "refined" in args.fits:
+            t0 = time.perf_counter()
+            recovered["refined"] = subpixel.refine(flat, chamfer.reshape(-1, *chamfer.shape[2:]), cal.link,
+                                                   profile).reshape(chamfer.shape)
+            t_refine = time.perf_counter() - t0
         if "tracked" in args.fits:
+            t0 = time.perf_counter()
             recovered["tracked"] = subpixel.track(frames, chamfer, starts, cal.link, profile, params)[0]
-        t_track = time.perf_counter() - t0
-        true = nodes[idx]
-        err = {**{k: curve_distance(v, true) for k, v in recovered.items()}, **from_truth}
+            t_track = time.perf_counter() - t0
         records = [plan_record(v) for v in verdicts]
         ok = gate_ok(records, cal)
+        chamfer_frames_ok = np.stack([check.gate_passes(v.residual, v.unexplained, check.rope_area(v.states), cal)
+                                      for v in verdicts])
         row = {"check_s": t_check, "refine_s": t_refine, "track_s": t_track, "n_frames": int(flat.shape[0]),
-               "gate_ok": ok.tolist(),
-               "fit_error": {k: {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)),
-                                 "p99": float(np.percentile(v, 99))} for k, v in err.items()},
-               "true_steps": curve_distance(true[:, 1:], true[:, :-1]).tolist(),
-               "hits_per_step": hit_spans(data, idx).tolist()}
+               "gate_ok": ok.tolist()}
+        if idx is not None:  # frames of the data: their true states are known
+            true = nodes[idx]
+            err = {**{k: curve_distance(v, true) for k, v in recovered.items()}, **from_truth}
+            row |= {"fit_error": {k: {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)),
+                                      "p99": float(np.percentile(v, 99))} for k, v in err.items()},
+                    "true_steps": curve_distance(true[:, 1:], true[:, :-1]).tolist(),
+                    "hits_per_step": hit_spans(data, idx).tolist()}
         for fit in args.fits:
             states = recovered[fit]
+            saved[f"{name}/{fit}"] = states.astype(np.float32)
             num = step_numbers(states, starts, goals)
-            live = np.flatnonzero(ok & (worst_step(num) <= max(args.pokes)))
+            either = (chamfer_frames_ok | frame_gate(frames, states, cal)).all(1)
+            live = np.flatnonzero((ok | either) & (worst_step(num) <= max(args.pokes)))
             t0 = time.perf_counter()
             res = replay_residuals(states, num["steps"], live, cal.stay, params, args.seed) if args.replay \
                 else np.zeros_like(num["steps"])
             row[fit] = {**{k: v.tolist() for k, v in num.items()}, "replay": res.tolist(),
-                        "replay_s": time.perf_counter() - t0,
-                        "tradeoff": tradeoff(num, ok, res, args.pokes, args.residuals)}
-            print(f"  {name}, {fit}: fit error median {np.median(err[fit]):.4f}; {len(live)} plans replayed in "
-                  f"{row[fit]['replay_s']:.0f} s", flush=True)
+                        "replay_s": time.perf_counter() - t0, "gate_ok_either": either.tolist(),
+                        tradeoff_key("chamfer"): tradeoff(num, ok, res, args.pokes, args.residuals),
+                        tradeoff_key("either"): tradeoff(num, either, res, args.pokes, args.residuals)}
+            fit_err = f"fit error median {np.median(err[fit]):.4f}; " if idx is not None else ""
+            print(f"  {name}, {fit}: {fit_err}gate passed {ok.mean():.0%} (chamfer) / {either.mean():.0%} "
+                  f"(either); {len(live)} plans replayed in {row[fit]['replay_s']:.0f} s", flush=True)
         result[name] = row
         print(f"  {name}: check {t_check:.0f} s, refine {t_refine:.0f} s, track {t_track:.0f} s ({flat.shape[0]} "
               f"frames)", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "results.json", jsonable(result))
-    for fit in args.fits:
-        print(f"{fit}: real / shuffled passed, rows one poke, columns replay residual {list(args.residuals)}")
-        for k, p in enumerate(args.pokes):
-            print(f"  {p:.3f}  " + "  ".join(f"{100 * result['real path'][fit]['tradeoff'][k][j]:3.0f}/"
-                                           f"{100 * result['shuffled'][fit]['tradeoff'][k][j]:<3.0f}"
-                                           for j in range(len(args.residuals))))
+    # every fit's recovered states (float32), so that a later gate or step rule is read without fitting again
+    np.savez_compressed(args.out / "states.npz", **saved)
+    if True:
+        for fit in args.fits:
+            for gate in GATES:
+                key = tradeoff_key(gate)
+                print(f"{fit}, {gate} gate: real / shuffled passed, rows one poke, columns replay residual "
+                      f"{list(args.residuals)}")
+                for k, p in enumerate(args.pokes):
+                    print(f"  {p:.3f}  " + "  ".join(f"{100 * result['real path'][fit][key][k][j]:3.0f}/"
+                                                   f"{100 * result['shuffled'][fit][key][k][j]:<3.0f}"
+                                                   for j in range(len(args.residuals))))
     write_report(args, result)
     return result
 
@@ -263,10 +359,11 @@ def figure(r: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    for fit, marker in zip(r["fits"], "os^"):
-        real = 100 * np.asarray(r["real path"][fit]["tradeoff"]).ravel()
-        shuf = 100 * np.asarray(r["shuffled"][fit]["tradeoff"]).ravel()
-        ax.scatter(shuf, real, marker=marker, alpha=0.6, label=f"{fit} states")
+    series = [(fit, gate) for fit in r["fits"] for gate in _gates(r, fit)]
+    for (fit, gate), marker in zip(series, "os^vDP"):
+        real = 100 * np.asarray(r["real path"][fit][tradeoff_key(gate)]).ravel()
+        shuf = 100 * np.asarray(r["shuffled"][fit][tradeoff_key(gate)]).ravel()
+        ax.scatter(shuf, real, marker=marker, alpha=0.6, label=f"{fit} states, {gate} gate")
     ax.axhline(90, color="grey", lw=0.8, ls="--")
     ax.axvline(2, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("shuffled plans passed (%)")

@@ -55,7 +55,9 @@ def test_choose_takes_the_most_real_paths_under_the_shuffled_ceiling():
     r = {"pokes": [0.1, 0.2], "residuals": [0.03, 1.0],
          "real path": {"f": {"tradeoff": [[0.5, 0.7], [0.6, 0.9]]}},
          "shuffled": {"f": {"tradeoff": [[0.0, 0.02], [0.0, 0.10]]}}}
-    assert bench.choose(r, "f") == {"fit": "f", "one_poke": 0.1, "residual": 1.0, "real": 0.7, "shuffled": 0.02}
+    assert bench.choose(r, "f") == {"fit": "f", "gate": "chamfer", "one_poke": 0.1, "residual": 1.0, "real": 0.7,
+                                    "shuffled": 0.02}
+    assert bench.choose(r, "f", gate="either") is None  # no trade-off under that gate in this run
     r["shuffled"]["f"]["tradeoff"] = [[0.05, 0.05], [0.05, 0.1]]
     assert bench.choose(r, "f") is None
 
@@ -81,14 +83,24 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
                   profile_frames=200, pokes=(0.12, 0.16), residuals=(0.03, 1.0))
     r = bench.main(bench.Args(**common, split="dev", out=tmp_path / "dev"))
     assert r["runs"] == list(range(28, 38)) and np.isin(np.asarray(r["tasks"]) // 31, r["runs"]).all()
-    for name in ("real path", "shuffled"):
+    for name in ("real path", "shuffled", "crossfade", "stay then jump"):
         row = r[name]
         for fit in ("chamfer", "refined", "tracked"):
-            t = np.asarray(row[fit]["tradeoff"])
-            assert t.shape == (2, 2) and np.all((0 <= t) & (t <= 1))
-            assert np.all(np.diff(t, axis=1) >= 0) and np.all(np.diff(t, axis=0) >= 0)  # looser passes more
-        assert row["fit_error"]["tracked"]["median"] <= row["fit_error"]["chamfer"]["median"] + 1e-9
+            for key in ("tradeoff", "tradeoff_either_gate"):
+                t = np.asarray(row[fit][key])
+                assert t.shape == (2, 2) and np.all((0 <= t) & (t <= 1))
+                assert np.all(np.diff(t, axis=1) >= 0) and np.all(np.diff(t, axis=0) >= 0)  # looser passes more
+            # the either gate passes every plan the chamfer gate passes
+            assert np.all(np.asarray(row[fit]["gate_ok_either"]) >= np.asarray(row["gate_ok"]))
+        if name in ("real path", "shuffled"):
+            assert row["fit_error"]["tracked"]["median"] <= row["fit_error"]["chamfer"]["median"] + 1e-9
+        else:  # synthetic frames have no true state
+            assert "fit_error" not in row
+    assert not any(r["crossfade"]["tracked"]["gate_ok_either"])  # a blend is not one rope under either fit
+    states = np.load(tmp_path / "dev" / "states.npz")
+    assert states["crossfade/tracked"].shape[:2] == (2, 10)
     assert (tmp_path / "dev" / "tradeoff.png").is_file()
+    assert "crossfade: " in (tmp_path / "dev" / "table.md").read_text()
     t = bench.main(bench.Args(**common, split="test", fits=("tracked",), replay=False, out=tmp_path / "test",
                               dev_results=tmp_path / "dev" / "results.json"))
     assert set(t["runs"]) == set(range(48, 60)) and "chamfer" not in t["real path"]
@@ -100,3 +112,18 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
     assert (tmp_path / "test" / "table.md").is_file()
     with pytest.raises(SystemExit, match="--split is dev or test"):
         bench.main(bench.Args(**common, split="train", out=tmp_path / "x"))
+    with pytest.raises(SystemExit, match="the real path and shuffled among them"):
+        bench.main(bench.Args(**common, controls=("real path", "crossfade"), out=tmp_path / "x"))
+
+
+def test_frame_gate_passes_a_rope_at_its_state_and_rejects_a_blend(ropes):
+    from benchmark_modules import load_benchmark
+    from cigan.rope.check import Calibration, crossfade
+
+    bench = load_benchmark("rope_subpixel")
+    states, frames = ropes
+    cal = Calibration(gate=0.2, unexplained=14.0, min_area=100.0, one_poke=0.16, stay=0.01, link=LINK)
+    ok = bench.frame_gate(frames[None, :4], states[None, :4], cal)
+    assert ok.shape == (1, 4) and ok.all()
+    blend = crossfade(frames[0], frames[1], 3)[1]  # half of each rope
+    assert not bench.frame_gate(blend[None, None], states[None, :1], cal).any()

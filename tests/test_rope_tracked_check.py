@@ -1,0 +1,78 @@
+"""The tracked check (`cigan.rope.tracked_check`): real paths pass with states close to the truth, a crossfade does
+not, a replay threshold no step can meet fails every moving real path on its replay, the chamfer-only gate passes
+no more than the either-fit gate, and the step test's file round-trips and names what is wrong with a bad one."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cigan.errors import CiganError
+from cigan.rope import check, dataset, subpixel
+from cigan.rope.simulator import RopeParams, curve_distance
+from cigan.rope.tracked_check import StepTest, check_plans_tracked
+
+T = 6
+
+
+@pytest.fixture(scope="module")
+def setting():
+    data = dataset.generate(40, pokes_per_run=30, seed=5)
+    held = check.held_out_runs(data)
+    train = np.setdiff1d(data.runs(), held)
+    reference = data.subset(train)
+    cal = check.calibrate(data, runs=train[-6:], reference=data.subset(train[:-6]), n_pairs=16)
+    tk = check.tasks(data, n=2, min_pokes=3, max_pokes=T - 1, min_distance=0.1, runs=held)
+    real = np.stack([check.real_path(data, a, b, T)[0] for a, b in tk])
+    idx = np.stack([check.real_path(data, a, b, T)[1] for a, b in tk])
+    cross = np.stack([check.crossfade(data.frames[a], data.frames[b], T) for a, b in tk])
+    nodes = data.nodes.astype(np.float64)
+    profile = subpixel.estimate_profile(reference.frames[:300], reference.nodes[:300])
+    step = StepTest(profile, one_poke=cal.one_poke, replay_residual=0.04, source="test")
+    return dict(data=data, reference=reference, cal=cal, tk=tk, real=real, cross=cross, truth=nodes[idx],
+                starts=nodes[tk[:, 0]], goals=nodes[tk[:, 1]], step=step)
+
+
+def test_real_paths_pass_and_a_crossfade_does_not(setting):
+    s = setting
+    plans = np.concatenate([s["real"], s["cross"]])
+    v = check_plans_tracked(plans, np.tile(s["starts"], (2, 1, 1)), np.tile(s["goals"], (2, 1, 1)), s["reference"],
+                            s["cal"], s["step"], RopeParams())
+    real, cross = v[:2], v[2:]
+    assert all(x.feasible for x in real), [x.reason for x in real]
+    for x, true in zip(real, s["truth"]):  # the tracked states: within a pixel of the truth on every frame
+        assert curve_distance(x.states, true).max() < 1.0 / 64
+    assert not any(x.feasible for x in cross) and all("not a rope" in x.reason for x in cross)
+
+
+def test_the_replay_and_the_chamfer_gate_are_wired(setting):
+    s = setting
+    strict = StepTest(s["step"].profile, s["step"].one_poke, replay_residual=0.0)
+    v = check_plans_tracked(s["real"], s["starts"], s["goals"], s["reference"], s["cal"], strict)
+    assert all(not x.feasible and "is not one poke" in x.reason for x in v), [x.reason for x in v]
+    chamfer_gate = StepTest(s["step"].profile, s["step"].one_poke, 0.04, gate="chamfer")
+    w = check_plans_tracked(s["real"], s["starts"], s["goals"], s["reference"], s["cal"], chamfer_gate)
+    base = check.check_plans(s["real"], s["starts"], s["goals"], s["reference"], s["cal"])
+    assert [x.n_off for x in w] == [x.n_off for x in base]  # the chamfer gate is the plain check's gate
+
+
+def test_step_test_files_round_trip_and_bad_ones_are_named(setting, tmp_path):
+    st = setting["step"]
+    st.save(tmp_path / "st.json")
+    again = StepTest.load(tmp_path / "st.json")
+    assert again.one_poke == st.one_poke and again.gate == "either" and np.array_equal(again.profile.body, st.profile.body)
+    d = json.loads((tmp_path / "st.json").read_text())
+    del d["replay_residual"]
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(CiganError, match=r"bad.json: missing field\(s\) replay_residual"):
+        StepTest.load(tmp_path / "bad.json")
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(CiganError, match="broken.json: cannot read"):
+        StepTest.load(tmp_path / "broken.json")
+    with pytest.raises(CiganError, match="gate is 'either' or 'chamfer'"):
+        StepTest(st.profile, 0.1, 0.04, gate="rms")
+    with pytest.raises(CiganError, match="plans of one length"):
+        check_plans_tracked([setting["real"][0], setting["real"][1][:4]], setting["starts"], setting["goals"],
+                            setting["reference"], setting["cal"], st)
