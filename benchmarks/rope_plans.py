@@ -263,6 +263,18 @@ def gate_lower_bound(frames: np.ndarray, area: int) -> np.ndarray:
     return np.sqrt(e[:, :e.shape[1] - area].sum(1) / e.shape[1])
 
 
+def make_checker(step_test: Path | None, data, seed: int = 0):
+    """check.check_plans, or with a step-test file the tracked check (`cigan.rope.tracked_check`) at its
+    thresholds and the data's rope parameters; same arguments either way."""
+    if step_test is None:
+        return check.check_plans
+    st = StepTest.load(step_test)
+    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    print(f"tracked check: one poke {st.one_poke:g}, replay residual {st.replay_residual:g}, {st.gate} gate "
+          f"({step_test})", flush=True)
+    return lambda p, s, g, ref, c: check_plans_tracked(p, s, g, ref, c, st, params, seed=seed)
+
+
 def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: int, checker=check.check_plans
                        ) -> tuple[list, int]:
     """`checker` (check.check_plans or the tracked check, same arguments), except that a plan with a frame whose `gate_lower_bound` exceeds the gate is failed
@@ -543,13 +555,7 @@ def main(args: Args) -> dict:
             for k, g in gate.items():
                 print(f"gate: {k}: {100 * g['pass']:.0f}% of {g['n']} pass (margin {g['margin']:.2f})", flush=True)
         pregated = {}
-        checker = check.check_plans
-        if args.step_test is not None:
-            step_test = StepTest.load(args.step_test)
-            params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
-            checker = lambda p, s, g, ref, c: check_plans_tracked(p, s, g, ref, c, step_test, params, seed=args.seed)  # noqa: E731
-            print(f"tracked check: one poke {step_test.one_poke:g}, replay residual {step_test.replay_residual:g}, "
-                  f"{step_test.gate} gate ({args.step_test})", flush=True)
+        checker = make_checker(args.step_test, data, args.seed)
         for m in methods:
             if m in CONTROLS and not args.check_controls:
                 continue

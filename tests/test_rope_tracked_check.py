@@ -58,6 +58,23 @@ def test_the_replay_and_the_chamfer_gate_are_wired(setting):
     assert [x.n_off for x in w] == [x.n_off for x in base]  # the chamfer gate is the plain check's gate
 
 
+def test_rope_plans_checks_with_the_step_test_file(setting, tmp_path):
+    """benchmarks/rope_plans.py --step-test: its checker is the tracked check; a frame no rope could render is failed
+    by the lower bound without a fit, the rest by the tracked check."""
+    from benchmark_modules import load_benchmark
+
+    rp = load_benchmark("rope_plans")
+    s = setting
+    assert rp.make_checker(None, s["data"]) is check.check_plans
+    s["step"].save(tmp_path / "st.json")
+    checker = rp.make_checker(tmp_path / "st.json", s["data"])
+    plans = s["real"].copy()
+    plans[1, 2] = 0.0  # a grey frame
+    v, n_pregated = rp.check_with_pregate(plans, s["starts"], s["goals"], s["reference"], s["cal"],
+                                          rp.rope_area(s["reference"]), checker)
+    assert n_pregated == 1 and v[0].feasible and "lower bound" in v[1].reason
+
+
 def test_step_test_files_round_trip_and_bad_ones_are_named(setting, tmp_path):
     st = setting["step"]
     st.save(tmp_path / "st.json")
