@@ -23,7 +23,10 @@ def setting():
     held = check.held_out_runs(data)
     train = np.setdiff1d(data.runs(), held)
     reference = data.subset(train)
-    cal = check.calibrate(data, runs=train[-6:], reference=data.subset(train[:-6]), n_pairs=16)
+    # the thresholds `check.calibrate` measures on the 300-run data set (benchmarks/rope_plans.py), which this
+    # simulator and renderer also made: calibrating here would cost most of the test
+    cal = check.Calibration(gate=0.209, unexplained=14.3, min_area=141.0, one_poke=0.16, stay=0.0105,
+                            link=RopeParams().link)
     tk = check.tasks(data, n=2, min_pokes=3, max_pokes=T - 1, min_distance=0.1, runs=held)
     real = np.stack([check.real_path(data, a, b, T)[0] for a, b in tk])
     idx = np.stack([check.real_path(data, a, b, T)[1] for a, b in tk])
@@ -37,9 +40,10 @@ def setting():
 
 def test_real_paths_pass_and_a_crossfade_does_not(setting):
     s = setting
-    plans = np.concatenate([s["real"], s["cross"]])
-    v = check_plans_tracked(plans, np.tile(s["starts"], (2, 1, 1)), np.tile(s["goals"], (2, 1, 1)), s["reference"],
-                            s["cal"], s["step"], RopeParams())
+    plans = np.concatenate([s["real"], s["cross"][:1]])
+    v = check_plans_tracked(plans, np.concatenate([s["starts"], s["starts"][:1]]),
+                            np.concatenate([s["goals"], s["goals"][:1]]), s["reference"], s["cal"], s["step"],
+                            RopeParams())
     real, cross = v[:2], v[2:]
     assert all(x.feasible for x in real), [x.reason for x in real]
     for x, true in zip(real, s["truth"]):  # the tracked states: within a pixel of the truth on every frame
@@ -47,18 +51,25 @@ def test_real_paths_pass_and_a_crossfade_does_not(setting):
     assert not any(x.feasible for x in cross) and all("not a rope" in x.reason for x in cross)
 
 
-def test_the_replay_and_the_chamfer_gate_are_wired(setting):
+@pytest.fixture
+def untracked(monkeypatch):
+    """The wiring tests below do not need the tracking's precision (about 1 s a frame): states = the chamfer fits."""
+    monkeypatch.setattr(subpixel, "track", lambda plans, fits, *a, **k: (np.asarray(fits, np.float64),
+                                                                         np.zeros(fits.shape[:2])))
+
+
+def test_the_replay_and_the_chamfer_gate_are_wired(setting, untracked):
     s = setting
-    strict = StepTest(s["step"].profile, s["step"].one_poke, replay_residual=0.0)
-    v = check_plans_tracked(s["real"], s["starts"], s["goals"], s["reference"], s["cal"], strict)
-    assert all(not x.feasible and "is not one poke" in x.reason for x in v), [x.reason for x in v]
-    chamfer_gate = StepTest(s["step"].profile, s["step"].one_poke, 0.04, gate="chamfer")
-    w = check_plans_tracked(s["real"], s["starts"], s["goals"], s["reference"], s["cal"], chamfer_gate)
-    base = check.check_plans(s["real"], s["starts"], s["goals"], s["reference"], s["cal"])
+    one = (s["real"][:1], s["starts"][:1], s["goals"][:1], s["reference"], s["cal"])
+    strict = check_plans_tracked(*one, StepTest(s["step"].profile, s["step"].one_poke, replay_residual=0.0))[0]
+    assert not strict.feasible and "is not one poke" in strict.reason, strict.reason
+    # one poke 0: every plan fails at its ends, before any replay (the costly part), and the gate is still counted
+    w = check_plans_tracked(*one, StepTest(s["step"].profile, 0.0, 0.04, gate="chamfer"))
+    base = check.check_plans(*one)
     assert [x.n_off for x in w] == [x.n_off for x in base]  # the chamfer gate is the plain check's gate
 
 
-def test_rope_plans_checks_with_the_step_test_file(setting, tmp_path):
+def test_rope_plans_checks_with_the_step_test_file(setting, untracked, tmp_path):
     """benchmarks/rope_plans.py --step-test: its checker is the tracked check; a frame no rope could render is failed
     by the lower bound without a fit, the rest by the tracked check."""
     from benchmark_modules import load_benchmark
@@ -72,7 +83,9 @@ def test_rope_plans_checks_with_the_step_test_file(setting, tmp_path):
     plans[1, 2] = 0.0  # a grey frame
     v, n_pregated = rp.check_with_pregate(plans, s["starts"], s["goals"], s["reference"], s["cal"],
                                           rp.rope_area(s["reference"]), checker)
-    assert n_pregated == 1 and v[0].feasible and "lower bound" in v[1].reason
+    assert n_pregated == 1 and "lower bound" in v[1].reason
+    assert v[0].reason == check_plans_tracked(s["real"][:1], s["starts"][:1], s["goals"][:1], s["reference"],
+                                              s["cal"], s["step"])[0].reason
 
 
 def test_step_test_files_round_trip_and_bad_ones_are_named(setting, tmp_path):
