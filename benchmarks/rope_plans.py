@@ -627,7 +627,8 @@ def _reason_counts(verdicts) -> dict[str, int]:
     out: dict[str, int] = {}
     for v in verdicts:
         key = ("feasible" if v.feasible else "off gate" if v.n_off else "start" if v.reason.startswith("does not begin")
-               else "goal" if v.reason.startswith("does not end") else "jump" if v.n_jumps else "other")
+               else "goal" if v.reason.startswith("does not end") else "jump" if v.n_jumps
+               else "not one poke" if "is not one poke" in v.reason else "other")
         out[key] = out.get(key, 0) + 1
     return out
 

@@ -79,6 +79,9 @@ class Args:
     out: Path = Path("benchmarks/results/rope_subpixel/dev")
     dev_results: Path | None = None
     """With --split test: the dev run's results.json, whose choice of thresholds (`choose`) the test is read at."""
+    truth_only: bool = False
+    """Only add to `--out`/results.json (then rewrite the table) which real and shuffled plans are feasible on
+    their TRUE states under dev's choice (`truth_feasible`): what a perfect fit would pass."""
     table_only: bool = False
     """Only rewrite `--out`/table.md (and tradeoff.png) from `--out`/results.json."""
 
@@ -215,7 +218,48 @@ def table(r: dict, dev: dict | None) -> str:
                 names = ("real path", "shuffled", *frame_controls)
                 lines.append(f"| {fit} | {gate} | {c['one_poke']:g} | {c['residual']:g} | "
                              f"{' / '.join(at(dev, n) for n in names)} | {' / '.join(at(r, n) for n in names)} |")
+    if "truth_feasible" in r:
+        tf = r["truth_feasible"]
+        lines += ["", f"On their true states, at one poke {tf['one_poke']:g} and residual {tf['residual']:g} (what a "
+                  "perfect fit would pass):"]
+        for name in ("real path", "shuffled"):
+            ok = np.asarray(tf[name]["feasible"])
+            row = r[name].get("tracked", {})
+            passed = ""
+            if tradeoff_key("either") in row:
+                num = {k: np.asarray(row[k]) for k in ("steps", "start_error", "goal_error")}
+                mine = (np.asarray(row["gate_ok_either"]) & (worst_step(num) <= tf["one_poke"])
+                        & (np.asarray(row["replay"]).max(1) <= tf["residual"]))
+                passed = (f"; the tracked check (either gate) passes {int(mine.sum())}, of which {int((mine & ok).sum())} "
+                          f"are among them (plans {np.flatnonzero(mine).tolist()})")
+            lines.append(f"- {name}: {int(ok.sum())} of {len(ok)} feasible (plans {np.flatnonzero(ok).tolist()}){passed}.")
     return "\n".join(lines) + "\n"
+
+
+def truth_feasible(args: Args, r: dict) -> dict:
+    """Per real / shuffled plan, whether its frames' TRUE states pass the step test at the tracked check's thresholds
+    (the dev run's choice, `step_test_choice`; this run's own for a dev run): every step ≤ one poke and every moving
+    step's replay ≤ the residual. A shuffled plan can be feasible — a shuffle that swaps two neighbouring frames
+    makes steps of one and two hits, and two small pokes are often one poke's result — so this, not 0, is what a
+    judge with a perfect fit would pass."""
+    dev = json.loads(args.dev_results.read_text()) if args.dev_results is not None else r
+    c = step_test_choice(dev)
+    if c is None:
+        raise SystemExit("rope_subpixel --truth-only: the dev run has no choice (no pair meets the shuffled ceiling)")
+    data = dataset.load(args.data)
+    nodes = data.nodes.astype(np.float64)
+    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    shown = shown_frames(data, np.asarray(r["tasks"]), args.n_frames, args.seed)
+    out = {"one_poke": c["one_poke"], "residual": c["residual"]}
+    for name in ("real path", "shuffled"):
+        true = nodes[shown[name]]
+        steps = curve_distance(true[:, 1:], true[:, :-1])
+        live = np.flatnonzero(steps.max(1) <= c["one_poke"])  # the others fail on their step sizes alone
+        res = replay_residuals(true, steps, live, r["calibration"]["stay"], params, args.seed)
+        ok = (steps.max(1) <= c["one_poke"]) & (res.max(1) <= c["residual"])
+        out[name] = {"feasible": ok.tolist(), "max_true_replay": res.max(1).tolist()}
+        print(f"  {name}: {int(ok.sum())} of {len(ok)} plans feasible on their true states", flush=True)
+    return out
 
 
 def step_test_choice(r: dict) -> dict | None:
@@ -240,6 +284,12 @@ def write_report(args: Args, result: dict) -> None:
 
 
 def main(args: Args) -> dict:
+    if args.truth_only:
+        result = json.loads((args.out / "results.json").read_text())
+        result["truth_feasible"] = truth_feasible(args, result)
+        write_json(args.out / "results.json", jsonable(result))
+        write_report(args, result)
+        return result
     if args.table_only:
         result = json.loads((args.out / "results.json").read_text())
         write_report(args, result)

@@ -3,6 +3,8 @@ off its frame by about a pixel is brought back to within a fraction of one; bad 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -107,6 +109,17 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
     md = (tmp_path / "test" / "table.md").read_text()
     assert "| real path | tracked |" in md and ("At the thresholds chosen on dev" in md) == (
         bench.choose(r, "tracked") is not None)
+    # the true states' verdicts at a dev choice (a hand-made dev trade-off: one pair, shuffled at 0)
+    fake_dev = {"pokes": [0.16], "residuals": [1.0], "real path": {"tracked": {"tradeoff_either_gate": [[1.0]]}},
+                "shuffled": {"tracked": {"tradeoff_either_gate": [[0.0]]}}}
+    (tmp_path / "fake_dev.json").write_text(json.dumps(fake_dev))
+    t = bench.main(bench.Args(data=tmp_path / "data", out=tmp_path / "test", truth_only=True,
+                              dev_results=tmp_path / "fake_dev.json"))
+    tf = t["truth_feasible"]
+    assert tf["one_poke"] == 0.16 and len(tf["real path"]["feasible"]) == len(t["tasks"])
+    true_max = np.asarray(t["real path"]["true_steps"]).max(1)
+    assert np.array_equal(np.asarray(tf["real path"]["feasible"]), true_max <= 0.16)  # residual 1: steps decide
+    assert "On their true states" in (tmp_path / "test" / "table.md").read_text()
     (tmp_path / "test" / "table.md").unlink()
     bench.main(bench.Args(out=tmp_path / "test", table_only=True))
     assert (tmp_path / "test" / "table.md").is_file()
