@@ -38,7 +38,7 @@ from rope_check_dev import dev_split, hit_spans, plan_record, shown_frames  # no
 from rope_samples import calibration  # noqa: E402
 
 from cigan.io import jsonable, write_json  # noqa: E402
-from cigan.rope import check, dataset, subpixel  # noqa: E402
+from cigan.rope import check, dataset, subpixel, tracked_check  # noqa: E402
 from cigan.rope.poke_replay import poke_residual  # noqa: E402
 from cigan.rope.simulator import RopeParams, curve_distance  # noqa: E402
 
@@ -100,9 +100,7 @@ def gate_ok(records: list[dict], cal: check.Calibration) -> np.ndarray:
 
 def frame_gate(frames: np.ndarray, states: np.ndarray, cal: check.Calibration) -> np.ndarray:
     """(n, T) whether each frame (n, T, 64, 64) passes the gate against the render of its state (n, T, L, 2)."""
-    f, x = frames.reshape(-1, *frames.shape[2:]), states.reshape(-1, *states.shape[2:])
-    extra, missing = check.unexplained(f, x)
-    return check.gate_passes(check.residual(f, x), extra + missing, check.rope_area(x), cal).reshape(frames.shape[:2])
+    return tracked_check.frame_numbers(frames, states, cal)[3]
 
 
 def worst_step(num: dict) -> np.ndarray:
@@ -272,10 +270,8 @@ def step_test_choice(r: dict) -> dict | None:
 def write_report(args: Args, result: dict) -> None:
     """table.md and tradeoff.png; for a dev run also step_test.json, the tracked check's thresholds (when the run
     tracked and some pair meets the shuffled ceiling)."""
-    from cigan.rope.tracked_check import StepTest
-
     if result["split"] == "dev" and (c := step_test_choice(result)) is not None:
-        StepTest(subpixel.RopeProfile.from_dict(result["profile"]), c["one_poke"], c["residual"], c["gate"],
+        tracked_check.StepTest(subpixel.RopeProfile.from_dict(result["profile"]), c["one_poke"], c["residual"], c["gate"],
                  source=f"{args.out / 'results.json'}: dev real {100 * c['real']:.1f}%, shuffled "
                         f"{100 * c['shuffled']:.1f}%").save(args.out / "step_test.json")
     dev = json.loads(args.dev_results.read_text()) if args.dev_results is not None else None

@@ -36,7 +36,7 @@ from cigan.rope import check, subpixel
 from cigan.rope.simulator import RopeParams
 from cigan.rope.subpixel import RopeProfile
 
-__all__ = ["StepTest", "check_plans_tracked"]
+__all__ = ["StepTest", "check_plans_tracked", "frame_numbers"]
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class StepTest:
         return cls.from_dict(d, str(path))
 
 
-def _frame_numbers(frames: np.ndarray, states: np.ndarray, cal: check.Calibration):
+def frame_numbers(frames: np.ndarray, states: np.ndarray, cal: check.Calibration):
     """Per frame (n, T): the gate's three numbers of `states` (n, T, L, 2) against `frames` and whether it passes."""
     f, x = frames.reshape(-1, *frames.shape[2:]), states.reshape(-1, *states.shape[2:])
     extra, missing = check.unexplained(f, x)
@@ -115,7 +115,7 @@ def check_plans_tracked(plans, starts: np.ndarray, goals: np.ndarray, reference,
     c_res, c_unexp = np.stack([v.residual for v in base]), np.stack([v.unexplained for v in base])
     c_area = check.rope_area(chamfer.reshape(-1, *chamfer.shape[2:])).reshape(c_res.shape)
     c_ok = check.gate_passes(c_res, c_unexp, c_area, calibration)
-    t_res, t_unexp, t_area, t_ok = _frame_numbers(plans, tracked, calibration)
+    t_res, t_unexp, t_area, t_ok = frame_numbers(plans, tracked, calibration)
     use_t = (t_ok | (~c_ok & (t_unexp <= c_unexp))) if step_test.gate == "either" else np.zeros_like(c_ok)
     res, unexp, area = (np.where(use_t, a, b) for a, b in ((t_res, c_res), (t_unexp, c_unexp), (t_area, c_area)))
     cal = replace(calibration, one_poke=step_test.one_poke)
