@@ -55,6 +55,7 @@ from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
+from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area  # noqa: F401
 from cigan.rope.model import RopeAbstraction
 from cigan.rope.simulator import RopeParams
 from cigan.rope.tracked_check import StepTest, check_plans_tracked
@@ -133,6 +134,11 @@ class Args:
     """Trellis: spread of the candidates' codes around the line."""
     trellis_sigma_z: float = 0.5
     """Trellis: spread of the candidates' noises around the noise path."""
+    trellis_ends: bool = False
+    """Trellis: give the ends candidates too (spread 0.05 / 0.2 around the encoded ends), each costing its pixel
+    RMSE to the task's start or goal image (× 20); otherwise the ends are the encoded start and goal."""
+    trellis_log_floor: float | None = None
+    """Trellis: clamp the judge's log σ per transition from below (None: not)."""
     strips: int = 4
     """Tasks drawn in strips.png."""
     seed: int = 0
@@ -247,22 +253,6 @@ def plan_replay(args: Args, clf: CausalClassifier, reference, starts: np.ndarray
 
 
 # ---------------------------------------------------------------------------------------------- exact check
-def rope_area(reference, n: int = 2000, margin: float = 1.5, seed: int = 0) -> int:
-    """M: an upper bound on the pixels that one rope's render (`render_clean`) can cover — the largest count over
-    `n` reference states × `margin` (the check's fit may stretch links a little)."""
-    from cigan.rope.render import render_clean
-
-    idx = np.random.default_rng(seed).choice(len(reference), min(n, len(reference)), replace=False)
-    return int(np.ceil(margin * (render_clean(reference.nodes[idx]) > -1).sum((1, 2)).max()))
-
-
-def gate_lower_bound(frames: np.ndarray, area: int) -> np.ndarray:
-    """(B,) a lower bound of the gate's residual for ANY rope state: a render is exactly -1 outside at most `area`
-    pixels, so the error is at least that of the frame's 4096 - area smallest (f + 1)² against -1."""
-    e = np.sort(((np.asarray(frames, np.float32).reshape(len(frames), -1) + 1) ** 2), axis=1)
-    return np.sqrt(e[:, :e.shape[1] - area].sum(1) / e.shape[1])
-
-
 def make_checker(step_test: Path | None, data, seed: int = 0):
     """check.check_plans, or with a step-test file the tracked check (`cigan.rope.tracked_check`) at its
     thresholds and the data's rope parameters; same arguments either way."""
@@ -435,6 +425,16 @@ def main(args: Args) -> dict:
     if args.replay:
         plans[REFERENCE], replay_info, timing[REFERENCE] = plan_replay(args, clf, reference, starts, goals, T)
 
+    cal_cache: dict = {}
+
+    def get_calibration() -> check.Calibration:
+        """The check's calibration on the training runs, made once (the gate trellis needs it before the check)."""
+        if not cal_cache:
+            t0 = time.perf_counter()
+            cal_cache["cal"] = calibrate_on_training(data, train_runs, args.calib_share, args.calib_pairs, args.seed)
+            cal_cache["s"] = time.perf_counter() - t0
+        return cal_cache["cal"]
+
     # ------------------------------------------------------------------ generated plans
     labels = {}
     extra_generated: list[tuple[str, str]] = []  # (model, method) of the imagined-graph plans
@@ -475,7 +475,7 @@ def main(args: Args) -> dict:
             from cigan.rope.trellis import trellis_decode
 
             judges = {"discriminator": "D", "classifier": "classifier", "critic": "frame critic",
-                      "critic+classifier": "frame critic + classifier"}
+                      "critic+classifier": "frame critic + classifier", "gate+classifier": "gate + classifier"}
             if args.trellis_judge not in judges:
                 raise CiganError(f"--trellis-judge must be one of {', '.join(judges)}, got {args.trellis_judge!r}")
             judge = None if args.trellis_judge == "discriminator" else clf
@@ -490,6 +490,12 @@ def main(args: Args) -> dict:
                       f"{100 * chist['accuracy_real_last50']:.0f}% / G's {100 * chist['accuracy_fake_last50']:.0f}% "
                       f"right)", flush=True)
                 judge = [critic.pair(), clf] if args.trellis_judge == "critic+classifier" else critic.pair()
+            frame_cost = None
+            if args.trellis_judge.startswith("gate"):  # the check's gate chooses frames: reads its reference data
+                from cigan.rope.gate_score import GateScore
+
+                cal = get_calibration()
+                frame_cost = GateScore(reference, cal)
             tl = f"{label}, {judges[args.trellis_judge]} trellis"
             t0 = time.perf_counter()
             out, dsc = [], []
@@ -498,7 +504,8 @@ def main(args: Args) -> dict:
                 zp = noise_path(torch.as_tensor(ends[0][k]), torch.as_tensor(ends[1][k]), c.shape[0])
                 fr, sc = trellis_decode(ab.model_, c, zp, k=args.trellis, sigma_s=args.trellis_sigma_s,
                                         sigma_z=args.trellis_sigma_z, seed=args.seed + k,
-                                        judge=judge)
+                                        judge=judge, frame_cost=frame_cost, log_floor=args.trellis_log_floor,
+                                        end_images=np.stack([starts[k], goals[k]]) if args.trellis_ends else None)
                 out.append(fr)
                 dsc.append(sc)
             plans[tl] = np.stack(out)
@@ -506,7 +513,9 @@ def main(args: Args) -> dict:
             extra_generated.append((name, tl))
             timing[tl] = {"plan_s_per_task": timing[label]["plan_s_per_task"] + dt / len(tk),
                           "trellis": {"k": args.trellis, "judge": args.trellis_judge, "sigma_s": args.trellis_sigma_s,
-                                      "sigma_z": args.trellis_sigma_z, "mean_log_judge_median": float(np.median(dsc))},
+                                      "sigma_z": args.trellis_sigma_z, "ends": args.trellis_ends,
+                                      "log_floor": args.trellis_log_floor,
+                                      "mean_log_judge_median": float(np.median(dsc))},
                           **{key: timing[label][key] for key in ("train_iterations", "train_s_per_iteration",
                                                                  "train_wall_s", "width")}}
             if args.trellis_judge.startswith("critic"):
@@ -538,10 +547,9 @@ def main(args: Args) -> dict:
     verdicts: dict[str, list] = {}
     cal, gate = None, None
     if args.exact:
-        t0 = time.perf_counter()
         calib_runs = calibration_runs(train_runs, args.calib_share)
-        cal = calibrate_on_training(data, train_runs, args.calib_share, args.calib_pairs, args.seed)
-        t_cal = time.perf_counter() - t0
+        cal = get_calibration()
+        t_cal = cal_cache["s"]
         area = rope_area(reference)
         print(f"calibrated on training runs {calib_runs[0]}-{calib_runs[-1]} in {t_cal:.0f} s: gate {cal.gate:.3f} RMS "
               f"and {cal.unexplained:.1f} px unexplained, one poke {cal.one_poke:.3f}, stay {cal.stay:.4f}; a rope "

@@ -477,3 +477,33 @@ def test_a_frame_critic_trains_and_judges_the_trellis(fitted, data):
         frames, score = trellis_decode(m, codes, z, k=4, judge=judge)
         np.testing.assert_allclose(frames[[0, -1]], line[[0, -1]], atol=1e-6)
         assert np.isfinite(score)
+
+
+def test_the_trellis_follows_a_frame_cost_and_moves_its_ends_only_when_asked(fitted, data):
+    """cigan.rope.trellis with `frame_cost`: a cost weighted far above the judge picks, at every inner step, the
+    candidate of least cost; the ends stay the encoded ones unless `end_images` is given, and with end images equal
+    to the line's own ends (and their pixel distance weighted far above all else) the chain ends there again."""
+    from cigan.rope.model import noise_path
+    from cigan.rope.trellis import trellis_decode
+
+    m = fitted.model_
+    enc = fitted.encode_full(data.frames[[0, 5]])
+    codes = torch.as_tensor(fitted.plan(enc["s"][:1].numpy(), enc["s"][1:].numpy())[0], dtype=torch.float32)
+    z = noise_path(enc["z"][0], enc["z"][1], codes.shape[0])
+    line, _ = trellis_decode(m, codes, z, k=1)
+    seen = []
+
+    def brightness(frames):  # (N, 64, 64) → (N,): a cost that prefers dark frames
+        seen.append(frames.copy())
+        return frames.mean((1, 2)) + 1.0
+
+    frames, score = trellis_decode(m, codes, z, k=6, seed=1, frame_cost=brightness, cost_weight=1e6, log_floor=-5.0)
+    cand = seen[0].reshape(codes.shape[0], 6, 64, 64)  # step-major, as the trellis hands them over
+    np.testing.assert_allclose(frames[[0, -1]], line[[0, -1]], atol=1e-6)
+    for t in range(1, codes.shape[0] - 1):
+        np.testing.assert_allclose(frames[t], cand[t][np.argmin(cand[t].mean((1, 2)))], atol=1e-6)
+    assert -5.0 - 1e-6 <= score <= 0.0
+    ends, _ = trellis_decode(m, codes, z, k=6, seed=1, end_images=line[[0, -1]], end_weight=1e6)
+    np.testing.assert_allclose(ends[[0, -1]], line[[0, -1]], atol=1e-6)
+    with pytest.raises(CiganError, match="end_images"):
+        trellis_decode(m, codes, z, k=6, end_images=line[:1])

@@ -10,6 +10,12 @@ highest sum of log D(o_t, o_t+1) over its transitions: D is the GAN's discrimina
 (Causal InfoGAN's pair discriminator, trained to tell real consecutive frames from G's), so the score prefers
 transitions that look real, frames and step alike. Nothing outside the model is read: no training frame, no
 check (the imagined protocol), and the causal classifier plays no part.
+
+Other judges of pairs: the causal classifier (one-poke pairs) or a frame critic. A cost of single frames can be
+added (`frame_cost`): `cigan.rope.gate_score.GateScore`, the exact check's gate as an excess over its thresholds,
+which makes the chain first keep frames the gate takes for one rope — and reads the check's reference frames, so
+plans chosen that way are not in the imagined protocol (their results say so). With the task's start and goal
+images (`end_images`) the ends get candidates too, chosen by their pixel distance to those images.
 """
 
 from __future__ import annotations
@@ -24,12 +30,22 @@ from cigan.errors import CiganError
 
 @torch.no_grad()
 def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s: float = 0.15,
-                   sigma_z: float = 0.5, seed: int = 0, judge=None) -> tuple[np.ndarray, float]:
+                   sigma_z: float = 0.5, seed: int = 0, judge=None, frame_cost=None, cost_weight: float = 100.0,
+                   end_images: np.ndarray | None = None, end_sigma_s: float = 0.05, end_sigma_z: float = 0.2,
+                   end_weight: float = 20.0, log_floor: float | None = None) -> tuple[np.ndarray, float]:
     """(frames (T, 64, 64) float32, the chain's mean log σ(judge) per transition) for one plan: `codes`
     (T, code_dim) and `z_path` (T, noise_dim), the line and its noise path; `model` a fitted CausalInfoGANModel.
     `judge`: a module scoring pairs (o, o_next) by a logit, or a sequence of them (their log σ summed) — None: the
     model's discriminator; the causal classifier (`cigan.rope.classifier.CausalClassifier`) judges one-poke pairs
-    instead, a `cigan.rope.frame_critic.FrameCritic`'s `pair()` each next frame alone."""
+    instead, a `cigan.rope.frame_critic.FrameCritic`'s `pair()` each next frame alone.
+
+    `frame_cost`: a callable (N, 64, 64) frames → (N,) costs ≥ 0 of single frames (`cigan.rope.gate_score.GateScore`:
+    the gate's excess), subtracted × `cost_weight` from a chain's score (a weight above the judge's range makes the
+    chain first minimise the frames' cost). `end_images` (2, 64, 64), the task's start and goal images: the ends get
+    candidates too (spread `end_sigma_s` / `end_sigma_z` around the encoded ends, candidate 0 the encoded end itself),
+    each costing `end_weight` × its pixel RMSE to its image besides `frame_cost`; without it the ends stay the
+    encoded start and goal. `log_floor`: the judge's log σ per transition is clamped from below (None: not), so that
+    one pair the judge finds absurd does not outweigh everything else."""
     if k < 1:
         raise CiganError(f"the trellis needs k ≥ 1 candidates per step, got {k}")
     T = codes.shape[0]
@@ -45,33 +61,55 @@ def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s
         gen = torch.Generator().manual_seed(seed)
         s = codes[None].repeat(k, 1, 1)
         z = z_path[None].repeat(k, 1, 1)
-        if k > 1 and T > 2:  # candidate 0 is the line itself; the ends are never moved
+        if k > 1 and T > 2:  # candidate 0 is the line itself; the ends are never moved here
             s[1:, 1:-1] += sigma_s * torch.randn(k - 1, T - 2, s.shape[-1], generator=gen)
             z[1:, 1:-1] += sigma_z * torch.randn(k - 1, T - 2, z.shape[-1], generator=gen)
-            s.clamp_(-1.0, 1.0)  # the codes' prior U(-1, 1), which G was trained on
+        if k > 1 and end_images is not None:  # drawn after the inner steps': the inner candidates stay as without
+            ends = [0, T - 1]
+            s[1:, ends] += end_sigma_s * torch.randn(k - 1, 2, s.shape[-1], generator=gen)
+            z[1:, ends] += end_sigma_z * torch.randn(k - 1, 2, z.shape[-1], generator=gen)
+        s.clamp_(-1.0, 1.0)  # the codes' prior U(-1, 1), which G was trained on
         frames = G.decode_path(z, s)  # (k, T, 64, 64)
+        if end_images is not None and np.shape(end_images) != (2, *frames.shape[2:]):
+            raise CiganError(f"end_images must be the start and goal images (2, {frames.shape[2]}, "
+                             f"{frames.shape[3]}), got shape {np.shape(end_images)}")
         x = frames[:, :, None]  # (k, T, 1, 64, 64)
         logp = []  # per transition t: (k, k) log D(candidate i at t, candidate j at t + 1)
         for t in range(T - 1):
             a = x[:, t].repeat_interleave(k, 0)
             b = x[:, t + 1].repeat(k, 1, 1, 1)
-            logp.append(sum(F.logsigmoid(j(a, b)) for j in judges).view(k, k))
-        # Viterbi from candidate 0 at step 0 to candidate 0 at step T - 1 (the encoded ends): value[j] is the
-        # best sum of log D over a chain ending at candidate j of the current step
-        value = logp[0][0].clone()
-        backs = []  # backs[t - 1][j]: the best candidate of step t before candidate j of step t + 1
-        for t in range(1, T - 1):
-            cand = value[:, None] + logp[t]
+            lp = sum(F.logsigmoid(j(a, b)) for j in judges).view(k, k)
+            logp.append(lp if log_floor is None else lp.clamp_min(log_floor))
+        # node costs (T, k): the frames' own cost, the ends' distance to their images, or the ends pinned
+        cost = torch.zeros(T, k, dtype=torch.float64)
+        if frame_cost is not None:
+            with torch.enable_grad():  # the gate's fits run their own optimiser
+                fc = frame_cost(frames.transpose(0, 1).reshape(-1, *frames.shape[2:]).numpy())
+            fc = np.asarray(fc, np.float64)
+            cost += cost_weight * torch.from_numpy(fc.reshape(T, k))
+        if end_images is None:
+            cost[[0, -1], 1:] = float("inf")
+        else:
+            im = torch.as_tensor(np.asarray(end_images, np.float32))
+            for row, img in ((0, im[0]), (T - 1, im[1])):
+                cost[row] += end_weight * ((frames[:, row] - img) ** 2).mean((1, 2)).sqrt().double()
+        # Viterbi: value[j] is the best score of a chain ending at candidate j of the current step
+        value = -cost[0]
+        backs = []  # backs[t - 1][j]: the best candidate of step t - 1 before candidate j of step t
+        for t in range(1, T):
+            cand = value[:, None] + logp[t - 1].double() - cost[t][None]
             backs.append(cand.argmax(0))
             value = cand.max(0).values
-        total = float(value[0])
+        c = int(value.argmax())
         idx = [0] * T
-        c = 0
-        for t in range(T - 2, 0, -1):
+        idx[-1] = c
+        for t in range(T - 1, 0, -1):
             c = int(backs[t - 1][c])
-            idx[t] = c
-        out = frames[torch.tensor(idx), torch.arange(T)].numpy().astype(np.float32)
-        return out, total / (T - 1)
+            idx[t - 1] = c
+        sel = torch.tensor(idx)
+        judge_sum = float(sum(logp[t][idx[t], idx[t + 1]] for t in range(T - 1)))
+        out = frames[sel, torch.arange(T)].numpy().astype(np.float32)
+        return out, judge_sum / (T - 1)
     finally:
         G.train(modes[0])
         for j, m in zip(judges, modes[1]):
