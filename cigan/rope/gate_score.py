@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cigan.errors import CiganError
 from cigan.rope import check
 from cigan.rope.render import render_clean
 
@@ -46,8 +47,6 @@ class GateScore:
 
     def __init__(self, reference, calibration: check.Calibration, *, chunk: int = 64, area: int | None = None):
         if reference.nodes is None:
-            from cigan.errors import CiganError
-
             raise CiganError("GateScore: the reference data needs ground-truth nodes (generated data)")
         self.reference, self.cal, self.chunk = reference, calibration, chunk
         self.area = rope_area_bound(reference) if area is None else int(area)
