@@ -55,7 +55,7 @@ from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
-from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area  # noqa: F401
+from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
 from cigan.rope.model import RopeAbstraction
 from cigan.rope.simulator import RopeParams
 from cigan.rope.tracked_check import StepTest, check_plans_tracked

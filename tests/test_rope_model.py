@@ -498,10 +498,10 @@ def test_the_trellis_follows_a_frame_cost_and_moves_its_ends_only_when_asked(fit
         return frames.mean((1, 2)) + 1.0
 
     frames, score = trellis_decode(m, codes, z, k=6, seed=1, frame_cost=brightness, cost_weight=1e6, log_floor=-5.0)
-    cand = seen[0].reshape(codes.shape[0], 6, 64, 64)  # step-major, as the trellis hands them over
+    cand = seen[0].reshape(codes.shape[0] - 2, 6, 64, 64)  # the inner steps (the ends are pinned), step-major
     np.testing.assert_allclose(frames[[0, -1]], line[[0, -1]], atol=1e-6)
     for t in range(1, codes.shape[0] - 1):
-        np.testing.assert_allclose(frames[t], cand[t][np.argmin(cand[t].mean((1, 2)))], atol=1e-6)
+        np.testing.assert_allclose(frames[t], cand[t - 1][np.argmin(cand[t - 1].mean((1, 2)))], atol=1e-6)
     assert -5.0 - 1e-6 <= score <= 0.0
     ends, _ = trellis_decode(m, codes, z, k=6, seed=1, end_images=line[[0, -1]], end_weight=1e6)
     np.testing.assert_allclose(ends[[0, -1]], line[[0, -1]], atol=1e-6)

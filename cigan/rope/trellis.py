@@ -83,10 +83,13 @@ def trellis_decode(model, codes: Tensor, z_path: Tensor, *, k: int = 16, sigma_s
         # node costs (T, k): the frames' own cost, the ends' distance to their images, or the ends pinned
         cost = torch.zeros(T, k, dtype=torch.float64)
         if frame_cost is not None:
-            with torch.enable_grad():  # the gate's fits run their own optimiser
-                fc = frame_cost(frames.transpose(0, 1).reshape(-1, *frames.shape[2:]).numpy())
-            fc = np.asarray(fc, np.float64)
-            cost += cost_weight * torch.from_numpy(fc.reshape(T, k))
+            # pinned ends are one frame k times over and cost every chain the same: only free steps are scored
+            rows = slice(0, T) if end_images is not None else slice(1, T - 1)
+            free = frames[:, rows].transpose(0, 1)  # (steps, k, 64, 64), step-major
+            if free.shape[0]:
+                with torch.enable_grad():  # the gate's fits run their own optimiser
+                    fc = frame_cost(free.reshape(-1, *frames.shape[2:]).numpy())
+                cost[rows] += cost_weight * torch.from_numpy(np.asarray(fc, np.float64).reshape(free.shape[:2]))
         if end_images is None:
             cost[[0, -1], 1:] = float("inf")
         else:
