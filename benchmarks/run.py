@@ -15,7 +15,8 @@ Measured, in one process, in this order:
     time of one seed of the recipe projected from them (a seed that needs restarts takes that again per restart);
   * image (rope) training: seconds per iteration of `train_rope` with the default `rope_config` (w = 16, batch 64)
     on generated rope data;
-  * with `--table1`: Table 1's 5 seeds of Causal InfoGAN on tunnels at the full 8,000 iterations as one ensemble,
+  * with `--table1`: Table 1's 5 seeds of Causal InfoGAN on tunnels at the full 8,000 iterations as one ensemble
+    (and again with the fast recipe, `TrainConfig.fast`),
     the GAN phase and the post-GAN phases (coverage, critic) timed separately.
   * click to plan: the explorer's planners under each protocol it offers (the default "imagined" and "data") on
     every shipped 2D domain (`explorer_latency.measure`: the server time of a goal click, both plans computed,
@@ -182,19 +183,23 @@ def rope_click(args: Args) -> dict:
 
 
 def table1_seeds() -> dict:
-    """Table 1's 5 seeds of Causal InfoGAN on tunnels, default config, as one ensemble: GAN phase, then the
-    post-GAN phases of each seed (`attach_imagination`)."""
+    """Table 1's 5 seeds of Causal InfoGAN on tunnels as one ensemble: GAN phase, then the post-GAN phases of each
+    seed (`attach_imagination`), with the default config (Table 1's recipe) and with `TrainConfig.fast()` (the
+    same imagined test feasibility on tunnels, `benchmarks/fast_recipe.py`)."""
     from cigan.model.train import attach_imagination
 
     domain = make_domain("tunnels")
     datas = [Dataset.generate(domain, s) for s in SEEDS]
-    t0 = time.perf_counter()
-    models = train_ensemble(domain, datas, [TrainConfig(seed=s) for s in SEEDS], imagination=False)
-    gan = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    for m, d in zip(models, datas):
-        attach_imagination(m, d)
-    return {"iterations": TrainConfig().iterations, "gan_phase_s": gan, "post_gan_s": time.perf_counter() - t1}
+    out = {}
+    for key, make in (("default", lambda s: TrainConfig(seed=s)), ("fast", lambda s: TrainConfig.fast(seed=s))):
+        t0 = time.perf_counter()
+        models = train_ensemble(domain, datas, [make(s) for s in SEEDS], imagination=False)
+        gan = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        for m, d in zip(models, datas):
+            attach_imagination(m, d)
+        out[key] = {"iterations": make(0).iterations, "gan_phase_s": gan, "post_gan_s": time.perf_counter() - t1}
+    return {**out["default"], "fast": out["fast"]}
 
 
 def clicks(args: Args, domains: list[str]) -> list[dict]:
@@ -280,6 +285,11 @@ def markdown(r: dict) -> str:
         x = r["table1"]
         lines.append(f"| Table 1's 5 seeds on tunnels, {x['iterations']:,} iterations, one ensemble | GAN phase "
                      f"{x['gan_phase_s']:.0f} s; coverage + critic phases {x['post_gan_s']:.0f} s |")
+        if "fast" in x:
+            f = x["fast"]
+            lines.append(f"| Table 1's 5 seeds on tunnels, the fast recipe (`TrainConfig.fast`: {f['iterations']:,} "
+                         f"iterations, grid critic), one ensemble | **{f['gan_phase_s'] + f['post_gan_s']:.0f} s** "
+                         f"(GAN phase {f['gan_phase_s']:.0f} s; coverage + critic {f['post_gan_s']:.0f} s) |")
     for c in r["clicks"]:
         protocol = f", {c['protocol']} protocol" if "protocol" in c else ""
         lines.append(f"| click to plan, {c['domain']} ({' / '.join(c['methods'])}{protocol}), {c['clicks']} clicks | "

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 __all__ = [
-    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "ObsScaling", "Protocol", "Graph", "Decoder",
+    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "ObsScaling", "CriticField", "Protocol", "Graph", "Decoder",
     "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
-    "IMAGE_OUTPUTS", "G_UPSAMPLES", "NET_RESOLUTIONS", "OBS_SCALINGS",
+    "IMAGE_OUTPUTS", "G_UPSAMPLES", "NET_RESOLUTIONS", "OBS_SCALINGS", "CRITIC_FIELDS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",
     "CLUSTER_DECODER_BY_PROTOCOL", "LOSS_NAMES", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES",
     "REFERENCES", "CACHEABLE", "ASSETS_DIR",
@@ -28,6 +28,7 @@ ImageGenerator = Literal["frame", "two-channel"]
 ImageOutput = Literal["tanh", "clamped"]
 GUpsample = Literal["transposed", "resize"]
 ObsScaling = Literal["range", "std", "none"]
+CriticField = Literal["fourier", "grid"]
 
 LATENTS: tuple[str, ...] = get_args(Latent)
 VARIANTS: tuple[str, ...] = get_args(Variant)
@@ -38,6 +39,7 @@ G_UPSAMPLES: tuple[str, ...] = get_args(GUpsample)
 NET_RESOLUTIONS: tuple[int, ...] = (32, 64)
 """The resolutions the DCGAN networks may draw and judge at (TrainConfig.net_resolution); frames are 64×64."""
 OBS_SCALINGS: tuple[str, ...] = get_args(ObsScaling)
+CRITIC_FIELDS: tuple[str, ...] = get_args(CriticField)
 
 LOSS_NAMES = ("loss_d", "loss_gan", "loss_mi", "loss_sc", "loss_real_mi", "loss_cont", "loss_cover")
 """The trainer's losses in the order `cigan.model.step` stacks them (D's first, then the G + Q + T step's terms)."""

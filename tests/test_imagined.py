@@ -11,6 +11,7 @@ from safetensors.torch import load_file, save_file
 from cigan.causal_infogan import CausalInfoGAN
 from cigan.data import Dataset
 from cigan.domains import make_domain
+from cigan.errors import CiganError
 from cigan.evaluation.pairs import evaluation_set
 from cigan.io import sha256
 from cigan.model.critic import CriticConfig, fit_critic
@@ -128,11 +129,16 @@ def test_the_data_protocol_refuses_a_model_without_tables_and_imagined_refuses_n
         m.with_options(protocol="imagined")
 
 
-def test_critic_learns_the_meridian(tunnels):
+SHORT_CRITICS = {"fourier": CriticConfig(iterations=600, batch=512), "grid": CriticConfig.of(500, 128, "grid")}
+"""A short training of each point field (the grid's is the fast recipe's, `TrainConfig.fast`)."""
+
+
+@pytest.mark.parametrize("field", sorted(SHORT_CRITICS))
+def test_critic_learns_the_meridian(tunnels, field):
     """After a short training, real one-step moves score above moves straight across the meridian."""
     torch.manual_seed(0)
     data = Dataset.generate(tunnels, 0)
-    critic = fit_critic(data.trajectories, np.ones(2), CriticConfig(iterations=600, batch=512))
+    critic = fit_critic(data.trajectories, np.ones(2), SHORT_CRITICS[field])
     rng = np.random.default_rng(0)
     x = rng.uniform(-0.9, 0.9, 400)
     across_a = np.stack([x, np.full(400, -0.06)], 1)
@@ -154,12 +160,13 @@ def test_critic_never_accepts_dropping_the_key():
     assert np.all(critic.probability(a, b) < 1e-9)
 
 
-def test_critic_learns_where_the_key_is_picked_up():
+@pytest.mark.parametrize("field", sorted(SHORT_CRITICS))
+def test_critic_learns_where_the_key_is_picked_up(field):
     """The key head (a soft maximum over the segment's points) accepts pick-ups through the key region and
     rejects those far from it; short moves, as the hallucinated graph's hops are."""
     dom = make_domain("door-key")
     data = Dataset.generate(dom, 0)
-    critic = fit_critic(data.trajectories, np.ones(3), CriticConfig(iterations=600, batch=512))
+    critic = fit_critic(data.trajectories, np.ones(3), SHORT_CRITICS[field])
     rng = np.random.default_rng(1)
     angle = rng.uniform(0, 2 * np.pi, 200)
     ring = np.stack([0.7 + 0.25 * np.cos(angle), 0.7 + 0.25 * np.sin(angle)], 1)  # 0.05 outside the region
@@ -170,6 +177,38 @@ def test_critic_learns_where_the_key_is_picked_up():
     touching = critic.probability(np.hstack([ring, off]), np.hstack([into, on]))
     missing = critic.probability(np.hstack([far_a, off]), np.hstack([far_b, on]))
     assert touching.mean() > 0.3 and missing.mean() < 0.5 * touching.mean()
+
+
+def test_a_grid_critic_saves_and_loads_and_a_bad_field_is_named(tunnels, tmp_path):
+    """The grid field round-trips through a checkpoint (the same probabilities); an unknown field is refused by
+    name before anything trains."""
+    data = Dataset.generate(tunnels, 0)
+    m = CausalInfoGAN(tunnels, protocol="imagined", iterations=40, critic_iterations=40, critic_field="grid",
+                      progress=False).fit(data)
+    assert m.model_.critic.field_kind == "grid"
+    m.save(tmp_path / "m")
+    loaded = CausalInfoGAN.load(tmp_path / "m", tunnels)
+    traj = data.trajectories
+    a, b = traj[:, :-1].reshape(-1, 2)[:300], traj[:, 1:].reshape(-1, 2)[:300]
+    assert loaded.model_.config.critic_field == "grid"
+    assert np.array_equal(m.model_.critic.probability(a, b), loaded.model_.critic.probability(a, b))
+    with pytest.raises(CiganError, match="critic_field must be one of fourier, grid, got 'hash'"):
+        CausalInfoGAN(tunnels, iterations=40, critic_field="hash", progress=False).fit(data)
+    with pytest.raises(CiganError, match="CriticConfig.field: expected"):
+        fit_critic(traj, np.ones(2), CriticConfig(iterations=1, field="hash"))
+
+
+def test_the_fast_recipe_benchmark_times_its_phases_and_tables_them(tmp_path, monkeypatch):
+    """benchmarks/fast_recipe.py end to end, shortened: an ensemble of 2 seeds with the fast recipe's grid critic,
+    each phase timed, the JSON and the markdown row written."""
+    fast = load_benchmark("fast_recipe")
+    monkeypatch.setattr(fast, "RESULTS", tmp_path / "fast_recipe")
+    fast.main(fast.Args(domains=["tunnels"], seeds=2, iterations=30, no_score=True))
+    r = json.loads((tmp_path / "fast_recipe" / "tunnels_fast.json").read_text())
+    assert r["config"]["critic_field"] == "grid" and r["config"]["iterations"] == 30 and r["seeds"] == [0, 1]
+    assert r["gan_phase_s"] > 0 and len(r["post_gan_s"]) == 2
+    assert r["train_s"] == pytest.approx(r["gan_phase_s"] + sum(r["post_gan_s"]))
+    assert "| tunnels | fast | **" in (tmp_path / "fast_recipe.md").read_text()
 
 
 def test_the_sweep_names_a_bad_variant():

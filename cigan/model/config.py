@@ -12,10 +12,10 @@ from dataclasses import asdict, dataclass, fields
 
 from cigan.errors import CiganError
 from cigan.model.config_check import check
-from cigan.names import (IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS, GUpsample,
-                         ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
+from cigan.names import (CRITIC_FIELDS, IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS,
+                         CriticField, GUpsample, ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
 
-__all__ = ["TrainConfig", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
+__all__ = ["TrainConfig", "CRITIC_FIELDS", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
 
 
 @dataclass
@@ -133,6 +133,11 @@ class TrainConfig:
     critic_features: int = 128
     """Random Fourier features of the critic's point field, 32 per frequency scale: 128 → scales (4, 16, 64,
     128); 96 (critics saved before 2026-12-17) → the first three (`cigan.model.critic.CriticConfig`)."""
+    critic_field: CriticField = "fourier"
+    """The critic's point field: "fourier" (an MLP on those features; every model and table before 2026-12-24) or
+    "grid" (ours: multi-resolution feature grids and a small MLP, trained with its own batch and learning rate,
+    `cigan.model.critic.GRID_DEFAULTS`): on tunnels dev it planned as well after 500 steps in ~2.5 s as the
+    Fourier field after 1,500 in ~100 s (docs/decisions.md, "A fast recipe"). `TrainConfig.fast` uses it."""
     coverage_iterations: int = 400
     """Steps of the coverage phase after the GAN (`cigan.model.coverage`: G alone, so that its samples cover
     each state's region; Q, T, D frozen), at most a 20th of `iterations`; run only with a critic. 0: none (models
@@ -198,6 +203,16 @@ class TrainConfig:
         (--n-bits)."""
         check(self, flags=flags)
         return self
+
+    @classmethod
+    def fast(cls, **overrides) -> "TrainConfig":
+        """The fast recipe (ours, for the imagined protocol): 2,000 GAN iterations instead of 8,000, 100 coverage
+        steps, and the grid critic for 500 steps; two threads, for an ensemble of seeds. On tunnels it plans
+        as the default recipe does (`benchmarks/fast_recipe.py`, README "Performance and scale") in a tenth of
+        the time; the default recipe stays the one Table 1 was measured with. `overrides`: any other field."""
+        recipe = {"iterations": 2000, "coverage_iterations": 100, "critic_iterations": 500, "critic_field": "grid",
+                  "num_threads": 2}
+        return cls(**{**recipe, **overrides})
 
     def temperature_at(self, iteration: int) -> float:
         """τ at `iteration` (geometric annealing when `temperature_final` is set)."""

@@ -17,6 +17,12 @@ soft minimum over them — a move is as good as its worst point. Because g is po
 the training moves can be checked by sampling more points (`spacing`). A move that changes a one-way dimension
 (picking up the key) also has to pass a head h that learns where such changes happen (a soft maximum over the
 segment's points).
+
+The point field comes in two forms (`CriticConfig.field`): the Fourier MLP above (every table before 2026-12-24)
+and multi-resolution feature grids read bilinearly and passed through a small MLP (`GridField`, as Instant-NGP's
+encoding, Müller et al. 2022). A grid cell learns only from the moves that touch it, so the walls are learned in a
+few hundred steps of 256 moves (tunnels: ~2.5 s against ~100 s for the Fourier field's 1,500 steps of 1,024, the
+same dev feasibility; docs/decisions.md, "A fast recipe").
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from cigan.errors import CiganError
 from cigan.planning.routes import one_way_dims
 
 __all__ = ["CriticConfig", "ReachabilityCritic", "fit_critic"]
@@ -43,9 +50,13 @@ class CriticConfig:
     """Training of the reachability critic (`fit_critic`)."""
 
     @classmethod
-    def of(cls, iterations: int, features: int) -> "CriticConfig":
-        """The config a TrainConfig names (critic_iterations, critic_features: 32 features per scale)."""
+    def of(cls, iterations: int, features: int, field: str = "fourier") -> "CriticConfig":
+        """The config a TrainConfig names (critic_iterations, critic_features: 32 features per scale,
+        critic_field); the grid field brings its own batch, learning rate and steps (`GRID_DEFAULTS`)."""
         n = max(1, min(len(cls.scales), features // 32))
+        if field == "grid":
+            return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n], field="grid",
+                       **GRID_DEFAULTS)
         return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n])
 
     iterations: int = 1500
@@ -70,6 +81,45 @@ class CriticConfig:
     about as often as those that touch it."""
     hop_quantile: float = 0.9
     """The planner's hop radius: this quantile of the real one-step move lengths."""
+    field: str = "fourier"
+    """The point field g's form. "fourier": an MLP on random Fourier features of the position (`scales`,
+    `hidden`). "grid": learned feature grids at several resolutions over the data's extent, read bilinearly,
+    then a small MLP (as in Instant-NGP, Müller et al. 2022): a point costs a few lookups instead of a 256-wide
+    layer, and each grid cell learns from the moves that touch it, so the walls are learned in far fewer steps."""
+    grid_levels: tuple[int, ...] = (16, 32, 64, 128, 256)
+    """Cells per side of each grid (over the data's extent in x, y); 256 cells are 0.008 wide on the [-1, 1]
+    maps, under half a 0.02 wall."""
+    grid_channels: int = 2
+    """Features per grid cell and level."""
+    grid_hidden: int = 32
+    """Width of the grid field's MLP (two hidden layers)."""
+
+
+GRID_DEFAULTS = {"batch": 256, "points": 8, "lr": 5e-3}
+"""The grid field's training batch, points per move and learning rate (chosen on tunnels dev, docs/decisions.md)."""
+
+
+class GridField(nn.Module):
+    """g(p) from multi-resolution feature grids over x, y (bilinear, `F.grid_sample`) and the other dimensions
+    (flags) as they are, through a small MLP. Positions are mapped from the data's extent [low, high] (x, y) onto
+    the grids' [-1, 1]; outside it the border cells answer."""
+
+    def __init__(self, obs_dim: int, config: CriticConfig, gen: torch.Generator) -> None:
+        super().__init__()
+        c = config.grid_channels
+        self.grids = nn.ParameterList(
+            [nn.Parameter(1e-2 * torch.randn(1, c, r, r, generator=gen)) for r in config.grid_levels])
+        h = config.grid_hidden
+        self.mlp = nn.Sequential(nn.Linear(c * len(config.grid_levels) + obs_dim - 2, h), nn.ReLU(),
+                                 nn.Linear(h, h), nn.ReLU(), nn.Linear(h, 1))
+
+    def forward(self, uv: Tensor, rest: Tensor) -> Tensor:
+        """uv (..., 2) in the grids' [-1, 1], rest (..., obs_dim - 2) → g (...)."""
+        shape = uv.shape[:-1]
+        where = uv.reshape(1, -1, 1, 2)
+        feats = [F.grid_sample(g, where, mode="bilinear", padding_mode="border", align_corners=True)[0, :, :, 0].T
+                 for g in self.grids]
+        return self.mlp(torch.cat(feats + [rest.reshape(len(feats[0]), rest.shape[-1])], -1)).view(shape)
 
 
 class ReachabilityCritic(nn.Module):
@@ -95,13 +145,23 @@ class ReachabilityCritic(nn.Module):
         self.register_buffer("high", torch.ones(obs_dim))
         """The data's extent per dimension (a flag is off at 0 and on at `high`)."""
         h = config.hidden
-        self.field = nn.Sequential(nn.Linear(2 * freqs.shape[1] + obs_dim, h), nn.ReLU(), nn.Linear(h, h),
-                                   nn.ReLU(), nn.Linear(h, 1))
+        self.field_kind = config.field
+        if config.field == "grid":
+            self.field = GridField(obs_dim, config, gen)
+        elif config.field == "fourier":
+            self.field = nn.Sequential(nn.Linear(2 * freqs.shape[1] + obs_dim, h), nn.ReLU(), nn.Linear(h, h),
+                                       nn.ReLU(), nn.Linear(h, 1))
+        else:
+            raise CiganError(f"CriticConfig.field: expected 'fourier' or 'grid', got {config.field!r}")
         self.change = nn.Sequential(nn.Linear(2 * obs_dim, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(),
                                     nn.Linear(64, 1))
 
     def point(self, x: Tensor) -> Tensor:
         """g(p) for points (..., obs_dim) in network units."""
+        if self.field_kind == "grid":  # x, y in data units, onto the grids' [-1, 1] over the data's extent
+            xy = x[..., :2] * self.scale[:2]
+            uv = 2 * (xy - self.low[:2]) / (self.high[:2] - self.low[:2]).clamp_min(1e-6) - 1
+            return self.field(uv, x[..., 2:])
         p = x[..., :2] @ self.freqs
         return self.field(torch.cat([p.sin(), p.cos(), x], -1)).squeeze(-1)
 

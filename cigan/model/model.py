@@ -56,7 +56,8 @@ class CausalInfoGANModel(nn.Module):
         self.critic: ReachabilityCritic | None = None
         """The reachability critic C(o, o') of the imagined protocol (`cigan.model.critic`), trained after the GAN."""
         if config.network == "mlp" and config.critic_iterations > 0:
-            self.critic = ReachabilityCritic(obs_dim, CriticConfig.of(config.critic_iterations, config.critic_features),
+            self.critic = ReachabilityCritic(obs_dim, CriticConfig.of(config.critic_iterations, config.critic_features,
+                                                                        config.critic_field),
                                              seed=config.seed)
         self.history: dict[str, list[float]] = {}
         """Losses recorded every `config.log_every` iterations (key "iteration" holds the x axis)."""
