@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from cigan.io import write_atomic, write_json  # noqa: E402
 from cigan.model.config import TrainConfig  # noqa: E402
 from cigan.model.ensemble import train_ensemble  # noqa: E402
 from cigan.model.train import attach_imagination  # noqa: E402
+import run as run_suite  # noqa: E402
 from imagined import score_splits  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "fast_recipe"
@@ -55,15 +55,8 @@ class Args:
 
 
 def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "load_average_1min": os.getloadavg()[0]}
+    """`run.machine()` (the CPU, cores, versions) with the 1-minute load average now."""
+    return {**run_suite.machine(), "load_average_1min": os.getloadavg()[0]}
 
 
 def config(recipe: str, seed: int, iterations: int | None = None) -> TrainConfig:

@@ -207,9 +207,10 @@ class TrainConfig:
     @classmethod
     def fast(cls, **overrides) -> "TrainConfig":
         """The fast recipe (ours, for the imagined protocol): 2,000 GAN iterations instead of 8,000, 100 coverage
-        steps, and the grid critic for 500 steps; two threads, for an ensemble of seeds. On tunnels it plans
-        as the default recipe does (`benchmarks/fast_recipe.py`, README "Performance and scale") in a tenth of
-        the time; the default recipe stays the one Table 1 was measured with. `overrides`: any other field."""
+        steps, and the grid critic for 500 steps; two threads, for an ensemble of seeds. On tunnels,
+        four-rooms and spiral it plans as well as the default recipe in an eighth of the time, serpentine lost one
+        seed of five (`benchmarks/fast_recipe.py`, README "Performance and scale"); on the door-key domains its key
+        pick-ups fail (83-87% against 96-98%), and the data protocol needs the full GAN. Table 1 stays the default recipe's. `overrides`: any field."""
         recipe = {"iterations": 2000, "coverage_iterations": 100, "critic_iterations": 500, "critic_field": "grid",
                   "num_threads": 2}
         return cls(**{**recipe, **overrides})
