@@ -96,14 +96,18 @@ def run(domain_name: str, seeds: list[int], recipe: str, score: bool, iterations
     return out
 
 
+def per_seed(percents: list[float]) -> str:
+    """"mean% (every seed)"."""
+    return f"{np.mean(percents):.1f}% ({' '.join(f'{x:.1f}' for x in percents)})"
+
+
 def default_imagined(domain: str, seeds: list[int]) -> str:
     """The default recipe's imagined test feasibility on these seeds, from `benchmarks/imagined.py`'s results (the
     same seeds and recipe, each trained alone: Table 1's imagined row), or "-" where one is missing."""
     paths = [RESULTS.parent / "imagined" / f"{domain.replace(':', '-')}_seed{s}.json" for s in seeds]
     if not all(p.is_file() for p in paths):
         return "-"
-    f = [100 * json.loads(p.read_text())["planners"]["imagined"]["test"]["feasibility"] for p in paths]
-    return f"{np.mean(f):.1f}% ({' '.join(f'{x:.1f}' for x in f)})"
+    return per_seed([100 * json.loads(p.read_text())["planners"]["imagined"]["test"]["feasibility"] for p in paths])
 
 
 def table() -> str:
@@ -117,8 +121,7 @@ def table() -> str:
             def per(protocol: str, split: str) -> list[float]:
                 return [100 * r["scores"][str(s)][protocol][split]["feasibility"] for s in r["seeds"]]
             it, dv, da = per("imagined", "test"), per("imagined", "dev"), per("data", "test")
-            cells = [f"{np.mean(it):.1f}% ({' '.join(f'{x:.1f}' for x in it)})", f"{np.mean(dv):.1f}%",
-                     f"{np.mean(da):.1f}% ({' '.join(f'{x:.1f}' for x in da)})"]
+            cells = [per_seed(it), f"{np.mean(dv):.1f}%", per_seed(da)]
         m = r["machine_before"]
         lines.append(f"| {r['domain']} | {r['recipe']} | **{r['train_s']:.0f} s** | {r['gan_phase_s']:.0f} s | "
                      f"{sum(r['post_gan_s']):.0f} s | {cells[0]} | {cells[1]} | {cells[2]} | "
@@ -135,8 +138,9 @@ def main(args: Args) -> None:
             result = run(domain, list(range(args.seeds)), args.recipe, not args.no_score, args.iterations)
             name = domain.replace(":", "-")
             write_json(RESULTS / f"{name}_{args.recipe}.json", result)
-    write_atomic(RESULTS.parent / "fast_recipe.md", table().encode())
-    print(table())
+    text = table()
+    write_atomic(RESULTS.parent / "fast_recipe.md", text.encode())
+    print(text)
 
 
 if __name__ == "__main__":

@@ -186,19 +186,13 @@ def table1_seeds() -> dict:
     """Table 1's 5 seeds of Causal InfoGAN on tunnels as one ensemble: GAN phase, then the post-GAN phases of each
     seed (`attach_imagination`), with the default config (Table 1's recipe) and with `TrainConfig.fast()` (the
     same imagined test feasibility on tunnels, `benchmarks/fast_recipe.py`)."""
-    from cigan.model.train import attach_imagination
+    import fast_recipe  # the same timed training (imported here: it imports this module for `machine`)
 
-    domain = make_domain("tunnels")
-    datas = [Dataset.generate(domain, s) for s in SEEDS]
     out = {}
-    for key, make in (("default", lambda s: TrainConfig(seed=s)), ("fast", lambda s: TrainConfig.fast(seed=s))):
-        t0 = time.perf_counter()
-        models = train_ensemble(domain, datas, [make(s) for s in SEEDS], imagination=False)
-        gan = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        for m, d in zip(models, datas):
-            attach_imagination(m, d)
-        out[key] = {"iterations": make(0).iterations, "gan_phase_s": gan, "post_gan_s": time.perf_counter() - t1}
+    for recipe in ("default", "fast"):
+        r = fast_recipe.run("tunnels", list(SEEDS), recipe, score=False)
+        out[recipe] = {"iterations": r["config"]["iterations"], "gan_phase_s": r["gan_phase_s"],
+                       "post_gan_s": sum(r["post_gan_s"])}
     return {**out["default"], "fast": out["fast"]}
 
 

@@ -210,7 +210,8 @@ class TrainConfig:
         steps, and the grid critic for 500 steps; two threads, for an ensemble of seeds. On tunnels,
         four-rooms and spiral it plans as well as the default recipe in an eighth of the time, serpentine lost one
         seed of five (`benchmarks/fast_recipe.py`, README "Performance and scale"); on the door-key domains its key
-        pick-ups fail (83-87% against 96-98%), and the data protocol needs the full GAN. Table 1 stays the default recipe's. `overrides`: any field."""
+        pick-ups fail (83-87% against 96-98%), and the data protocol needs the full GAN. Table 1 stays the default
+        recipe's. `overrides`: any field."""
         recipe = {"iterations": 2000, "coverage_iterations": 100, "critic_iterations": 500, "critic_field": "grid",
                   "num_threads": 2}
         return cls(**{**recipe, **overrides})

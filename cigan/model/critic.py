@@ -54,10 +54,8 @@ class CriticConfig:
         """The config a TrainConfig names (critic_iterations, critic_features: 32 features per scale,
         critic_field); the grid field brings its own batch, learning rate and steps (`GRID_DEFAULTS`)."""
         n = max(1, min(len(cls.scales), features // 32))
-        if field == "grid":
-            return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n], field="grid",
-                       **GRID_DEFAULTS)
-        return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n])
+        return cls(iterations=iterations, n_features=32 * n, scales=cls.scales[:n], field=field,
+                   **(GRID_DEFAULTS if field == "grid" else {}))
 
     iterations: int = 1500
     """Adam steps (0: no critic; the imagined protocol then cannot plan)."""

@@ -140,8 +140,8 @@ def attach_critic(model: CausalInfoGANModel, data: Dataset, iterations: int, fea
     the data protocol plans as before); also records `critic_iterations` (and `features`, default: the model
     config's `critic_features`) in the model's config."""
     features = model.config.critic_features if features is None else features
-    model.critic = fit_critic(data.trajectories, model.obs_scale, CriticConfig.of(iterations, features, model.config.critic_field),
-                              seed=model.config.seed)
+    config = CriticConfig.of(iterations, features, model.config.critic_field)
+    model.critic = fit_critic(data.trajectories, model.obs_scale, config, seed=model.config.seed)
     model.config.critic_iterations = iterations
     model.config.critic_features = features
     return model
