@@ -7,9 +7,10 @@ README's table, with the machine described).
 Measured, in one process, in this order:
   * 2D training (tunnels, the default TrainConfig, GAN phase): iterations per second of the plain PyTorch reference
     (`benchmarks/reference_step.py`), of `cigan.model.train` (one model), of 5 seeds trained one after another and
-    of the same 5 seeds as one batched ensemble (`cigan.model.ensemble`, bit for bit the same models). Each is
-    timed `--rounds` times, interleaved, and the best round kept, since the machine may be shared; the claims are
-    the ratios between them, measured in the same run.
+    of the same 5 seeds as one batched ensemble (`cigan.model.ensemble`, bit for bit the same models; on the
+    process's threads). The reference runs on one thread and on torch's default (the cores), the faster kept. Each
+    is timed `--rounds` times, interleaved, and the best round kept, since the machine may be shared; the claims
+    are the ratios between them, measured in the same run.
   * per domain, one seed of the Table-1 recipe (the default TrainConfig): the GAN phase's iterations per second over
     `--iterations` iterations and the post-GAN phases (coverage fine-tune, reachability critic) timed in full; the
     time of one seed of the recipe projected from them (a seed that needs restarts takes that again per restart);
@@ -97,7 +98,11 @@ def _timed(fn) -> float:
 
 
 def training(args: Args) -> dict:
-    """Iterations per second of the reference, train(), 5 seeds serially and 5 seeds as one ensemble."""
+    """Iterations per second of the reference, train(), 5 seeds serially and 5 seeds as one ensemble.
+
+    The reference and the ensemble each run on one thread and on the machine's default (torch's: the cores), and
+    each one's faster setting is its number — the reference's strongest setting against ours; train() on its
+    config's one thread (two are no faster for one model)."""
     from reference_step import Reference
 
     domain = make_domain("tunnels")
@@ -105,24 +110,37 @@ def training(args: Args) -> dict:
     n = args.iterations
     cfg = dict(iterations=n, critic_iterations=0, log_every=max(1, n // 4))  # the GAN phase only
     ref = Reference(torch.as_tensor(datas[0].o, dtype=torch.float32), torch.as_tensor(datas[0].o_next, dtype=torch.float32))
+    default_threads = torch.get_num_threads()
 
-    def reference():
-        for it in range(n):
-            ref.step(TrainConfig(iterations=n).temperature_at(it))
+    def reference(threads: int):
+        def run():
+            torch.set_num_threads(threads)
+            try:
+                for it in range(n):
+                    ref.step(TrainConfig(iterations=n).temperature_at(it))
+            finally:
+                torch.set_num_threads(default_threads)
+        return run
 
-    torch.set_num_threads(1)  # as train() runs (TrainConfig.num_threads)
-    runs = {"reference": reference,
+    runs = {"reference_1_thread": reference(1), f"reference_{default_threads}_threads": reference(default_threads),
             "cigan": lambda: train(domain, datas[0], TrainConfig(seed=0, **cfg), progress=False),
             "serial_5": lambda: [train(domain, d, TrainConfig(seed=s, **cfg), progress=False)
                                  for s, d in zip(SEEDS, datas)],
-            "ensemble_5": lambda: train_ensemble(domain, datas, [TrainConfig(seed=s, **cfg) for s in SEEDS])}
+            **{f"ensemble_5_{k}_thread{'s' * (k > 1)}": (lambda k=k: train_ensemble(
+                domain, datas, [TrainConfig(seed=s, num_threads=k, **cfg) for s in SEEDS]))
+               for k in sorted({1, default_threads})}}
     best = {k: float("inf") for k in runs}
     for _ in range(args.rounds):
         for k, fn in runs.items():
             best[k] = min(best[k], _timed(fn))
-    its = {"reference": n / best["reference"], "cigan": n / best["cigan"],
-           "serial_5": len(SEEDS) * n / best["serial_5"], "ensemble_5": len(SEEDS) * n / best["ensemble_5"]}
+    ref_key = min((k for k in runs if k.startswith("reference")), key=best.get)
+    ens_key = min((k for k in runs if k.startswith("ensemble")), key=best.get)
+    its = {"reference": n / best[ref_key], "cigan": n / best["cigan"],
+           "serial_5": len(SEEDS) * n / best["serial_5"], "ensemble_5": len(SEEDS) * n / best[ens_key],
+           **{k: len(SEEDS) * n / best[k] for k in runs if k.startswith("ensemble")}}
     return {"iterations": n, "rounds": args.rounds, "best_s": best, "model_iterations_per_s": its,
+            "reference_threads": ref_key.split("_", 1)[1].replace("_", " "),
+            "ensemble_threads": ens_key.split("_", 2)[2].replace("_", " "), "default_threads": default_threads,
             "cigan_vs_reference": its["cigan"] / its["reference"],
             "ensemble_vs_reference": its["ensemble_5"] / its["reference"],
             "ensemble_vs_serial": its["ensemble_5"] / its["serial_5"],
@@ -255,11 +273,14 @@ def markdown(r: dict) -> str:
              "(the machine may be shared: compare the ratios, measured in "
              "the same run, not the absolute numbers).", "",
              "| measure | value |", "|---|---|",
-             f"| 2D training, plain PyTorch reference (one model) | {its['reference']:.1f} it/s |",
+             f"| 2D training, plain PyTorch reference (one model; the faster of 1 and {t.get('default_threads', 1)} "
+             f"threads: {t.get('reference_threads', '1 thread')}) | {its['reference']:.1f} it/s |",
              f"| 2D training, `cigan.model.train` (one model) | {its['cigan']:.1f} it/s (**{t['cigan_vs_reference']:.2f}×** "
              "the reference) |",
              f"| 2D training, 5 seeds one after another | {its['serial_5']:.1f} model-it/s |",
-             f"| 2D training, 5 seeds as one batched ensemble | {its['ensemble_5']:.1f} model-it/s (**"
+             f"| 2D training, 5 seeds as one batched ensemble (the faster of 1 and {t.get('default_threads', 1)} threads: "
+             f"{t.get('ensemble_threads', '1 thread')}; on 1 thread {its.get('ensemble_5_1_thread', its['ensemble_5']):.1f}) | "
+             f"{its['ensemble_5']:.1f} model-it/s (**"
              f"{t['ensemble_vs_serial']:.2f}×** serial, **{t['ensemble_vs_reference']:.2f}×** the reference) |",
              f"| ensemble: seeds of {TrainConfig().iterations:,} iterations per hour (GAN phase) | "
              f"{t['seeds_per_hour_at_8000']:.0f} |",

@@ -81,3 +81,15 @@ def test_members_must_differ_in_their_seed_only():
         train_ensemble(domain, [data, data], [TrainConfig(seed=0, iterations=5), TrainConfig(seed=1, iterations=6)])
     with pytest.raises(CiganError, match="MLP"):
         train_ensemble(domain, [data], [TrainConfig(seed=0, iterations=5, network="dcgan")])
+
+
+def test_two_threads_give_the_same_members_as_one():
+    """The batched products have work for several threads (TrainConfig.num_threads): split over two they must
+    round as on one (bit for bit on the AMD EPYC this was checked on, within ROUNDING elsewhere), or a run's
+    models would depend on its thread count."""
+    domain = make_domain("door-key")
+    datas = [Dataset.generate(domain, s) for s in SEEDS]
+    one, two = (train_ensemble(domain, datas, [TrainConfig(seed=s, iterations=30, log_every=10, critic_iterations=0,
+                                                           num_threads=k) for s in SEEDS]) for k in (1, 2))
+    for a, b in zip(one, two):
+        assert_same_model(a, b)

@@ -189,7 +189,8 @@ class TrainConfig:
     seed: int = 0
     """Seeds torch (network initialisation) and the training torch.Generator (batches, noise)."""
     num_threads: int = 1
-    """torch CPU threads during training. The experiment measured two threads no faster than one at batch 128."""
+    """torch CPU threads during training. The experiment measured two threads no faster than one at batch 128; a
+    batched ensemble of 5 seeds (`cigan.model.ensemble`) trains 1.2-1.35x faster on two."""
     log_every: int = 100
     """Record the losses (history, TensorBoard) every this many iterations."""
 

@@ -5,20 +5,25 @@ axis cost little more than one.
 Each member is still its own model: its own seed (initialisation, `build_model`), its own data and observation
 scaling (`prepare`), and its own training generator, from which `cigan.model.step.draw` takes the member's batch
 and noise in the same order as `cigan.model.train`'s loop. Only the arithmetic after the draws is batched: the
-members' parameters are stacked (`torch.func.stack_module_state`) and the step's losses run under `torch.func.vmap`
-over `functional_call`. The sum of the members' losses is backpropagated (each member's parameters get exactly its
-own loss's gradient: the other terms do not depend on them), and one Adam per phase updates the stacked
-parameters, element-wise as E separate Adams would (same step count, same hyper-parameters).
+members' parameters are stacked into one model of the same modules (`_stacked_model`: each parameter (E, ...),
+each linear layer E layers computed by one batched product, `_StackedLinear`), and the step's functions
+(`cigan.model.step`) run on it as they run on one model, with one more leading axis on every tensor. The sum of
+the members' losses is backpropagated (each member's parameters get exactly its own loss's gradient: the other
+terms do not depend on them), and one Adam per phase updates the stacked parameters, element-wise as E separate
+Adams would (same step count, same hyper-parameters).
 
 The members come out bit for bit as `train()` makes them one at a time (`tests/test_ensemble.py`). Two
-operations needed care for that: batched, a one-output linear layer (D's head) becomes a batched matrix product
-where one model's is a matrix-vector product, and vmap decomposes BCE-with-logits into a gradient that rounds
-differently; both run member by member under vmap (`_linear_each`, `_bce_each`), so autograd records each member's
-op with the very kernel `train()` uses. Every other op (products with more than one output, element-wise ops,
-reductions, Adam) was checked to give the same bits batched — on that machine's CPU: on an AMD EPYC
-(2026-12-18) T's first layer came out 1.5e-8 apart after 40 iterations (the test allows 1e-6), the plans equal.
-The post-GAN phases (coverage, reachability critic: `attach_imagination`) run per member afterwards, as `train()`
-runs them.
+operations needed care for that: a one-output linear layer (D's head) is a matrix-vector product for one model,
+a batched matrix product for E, so it runs member by member (`_StackedLinear`); and the BCE losses are taken per
+member (`step.bce`), since one call with a per-row mean rounds its gradient differently. Every other op (products
+with more than one output, element-wise ops, reductions, Adam) was checked to give the same bits batched — on
+that machine's CPU: on an AMD EPYC (2026-12-18) T's first layer came out 1.5e-8 apart after 40 iterations (the
+test allows 1e-6), the plans equal. The post-GAN phases (coverage, reachability critic: `attach_imagination`)
+run per member afterwards, as `train()` runs them.
+
+This stacked model replaced `torch.func.vmap` over `functional_call` (2026-12-24): the same products and bits,
+without vmap's per-operation and functional_call's per-call costs — 5 tunnels seeds went from 159 to about 200
+model-iterations a second on one thread (`benchmarks/run.py`).
 """
 
 from __future__ import annotations
@@ -30,8 +35,6 @@ from dataclasses import replace
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
-from torch.func import functional_call, stack_module_state, vmap
-from torch.utils._pytree import tree_map
 
 from cigan.data import Dataset
 from cigan.domains import PlanarDomain
@@ -44,58 +47,40 @@ from cigan.model.train import attach_imagination, non_finite, prepare
 __all__ = ["train_ensemble", "check_ensemble_configs"]
 
 
-@torch.library.custom_op("cigan::linear_each", mutates_args=())
-def _linear_each(x: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
-    return F.linear(x, weight, bias)
+class _StackedLinear(nn.Module):
+    """E linear layers as one: weight (E, out, in), bias (E, out); x (E, ..., in) -> (E, ..., out)."""
 
-
-@_linear_each.register_vmap
-def _(info, in_dims, x, weight, bias):
-    """Under vmap: one F.linear per member, so that autograd records (and differentiates) each member's product
-    with the kernel `train()` uses (a one-output layer is a matrix-vector product for one model)."""
-    x, weight, bias = (v.movedim(d, 0) if d is not None else v.expand(info.batch_size, *v.shape)
-                       for v, d in zip((x, weight, bias), in_dims))
-    return torch.stack([F.linear(x[e], weight[e], bias[e]) for e in range(info.batch_size)]), 0
-
-
-@torch.library.custom_op("cigan::bce_each", mutates_args=())
-def _bce_each(logits: Tensor, target: float) -> Tensor:
-    return step.bce(logits, target)
-
-
-@_bce_each.register_vmap
-def _(info, in_dims, logits, target):
-    """Under vmap: one BCE per member (vmap's own rule decomposes it, and its gradient rounds differently)."""
-    logits = logits.movedim(in_dims[0], 0)
-    return torch.stack([step.bce(logits[e], target) for e in range(info.batch_size)]), 0
-
-
-class _LinearEach(nn.Linear):
-    """nn.Linear computed by `_linear_each` (same parameters, same result for one model)."""
+    def __init__(self, weight: Tensor, bias: Tensor) -> None:
+        super().__init__()
+        self.weight, self.bias = nn.Parameter(weight), nn.Parameter(bias)
 
     def forward(self, x: Tensor) -> Tensor:
-        return _linear_each(x, self.weight, self.bias)
+        members, out, width = self.weight.shape
+        if out == 1:  # one model's product is a matrix-vector one here: the same kernel, member by member
+            return torch.stack([F.linear(x[e], self.weight[e], self.bias[e]) for e in range(members)])
+        rows = x.shape[1:-1]
+        y = torch.baddbmm(self.bias[:, None, :], x.reshape(members, -1, width), self.weight.transpose(1, 2))
+        return y.view(members, *rows, out)
 
 
-def _template(model: CausalInfoGANModel) -> CausalInfoGANModel:
-    """A copy of `model` for functional_call, its one-output linear layers computed member by member."""
-    template = copy.deepcopy(model)
-    for module in template.modules():
-        for name, child in module.named_children():
-            if type(child) is nn.Linear and child.out_features == 1:
-                child.__class__ = _LinearEach
-    return template
-
-
-class _Apply(nn.Module):
-    """functional_call needs a module's forward: this one applies `fn(model, *args)` to the wrapped model."""
-
-    def __init__(self, model: CausalInfoGANModel) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, fn, *args):
-        return fn(self.model, *args)
+def _stacked_model(models: list[CausalInfoGANModel], names: list[str]) -> CausalInfoGANModel:
+    """One model of `models[0]`'s modules whose parameters `names` are the members' stacked along a new first
+    axis (the others dropped: the critic, which the GAN phase does not train), its linear layers `_StackedLinear`."""
+    own = [dict(m.named_parameters()) for m in models]
+    stacked = copy.deepcopy(models[0])
+    stacked.critic = None
+    for module_name, module in list(stacked.named_modules()):
+        for child_name, child in list(module.named_children()):
+            full = f"{module_name}.{child_name}" if module_name else child_name
+            if type(child) is nn.Linear and f"{full}.weight" in names:
+                weight, bias = (torch.stack([o[f"{full}.{k}"].detach() for o in own]) for k in ("weight", "bias"))
+                setattr(module, child_name, _StackedLinear(weight, bias))
+    for name, param in list(stacked.named_parameters()):
+        if name in names and param.dim() < own[0][name].dim() + 1:  # a bare parameter (one-hot T's θ)
+            module_name, _, attr = name.rpartition(".")
+            setattr(stacked.get_submodule(module_name), attr,
+                    nn.Parameter(torch.stack([o[name].detach() for o in own])))
+    return stacked
 
 
 def check_ensemble_configs(configs: list[TrainConfig]) -> None:
@@ -116,7 +101,12 @@ def train_ensemble(domain: PlanarDomain, datas: list[Dataset], configs: list[Tra
 
     Each member's `train_time_s` is its share of the batched GAN phase (wall time / members) plus its own post-GAN
     phases. `imagination=False` skips those phases (the coverage fine-tune and the critic), which the data
-    protocol does not use."""
+    protocol does not use.
+
+    The batched GAN phase runs on the configs' `num_threads` (1 by default, as `train()`). One model's products
+    are too small to share, E members' are not: 5 tunnels seeds trained 1.2-1.35x faster on 2 threads than on 1
+    (`benchmarks/run.py`), with the same bits on the AMD EPYC this was measured on; elsewhere a product split over
+    threads may round differently (`tests/test_ensemble.py` allows `ROUNDING`)."""
     configs = [c.validate() for c in configs]
     check_ensemble_configs(configs)
     if len(datas) != len(configs):
@@ -142,8 +132,15 @@ def train_ensemble(domain: PlanarDomain, datas: list[Dataset], configs: list[Tra
     return models
 
 
-def _stack(trees: list):
-    return tree_map(lambda *xs: torch.stack(xs), *trees) if len(trees) > 1 else tree_map(lambda x: x[None], trees[0])
+def _stack(draws: list[dict]) -> dict:
+    """The members' draws stacked along a new first axis (a tensor, or a tuple of tensors, per key)."""
+    out = {}
+    for k, v in draws[0].items():
+        if isinstance(v, tuple):
+            out[k] = tuple(torch.stack(x) for x in zip(*(d[k] for d in draws)))
+        else:
+            out[k] = torch.stack([d[k] for d in draws])
+    return out
 
 
 def _fit_batched(models: list[CausalInfoGANModel], samples: list, n_pairs: list[int], configs: list[TrainConfig]
@@ -153,29 +150,14 @@ def _fit_batched(models: list[CausalInfoGANModel], samples: list, n_pairs: list[
     causal = config.variant == "causal"
     prefixes = {"d": ("discriminator.",), "g": ("generator.", "posterior.") + (("latent.",) if causal else ())}
     trained = [name for name, _ in models[0].named_parameters() if name.startswith(prefixes["d"] + prefixes["g"])]
-    params, buffers = stack_module_state(models)  # (E, ...) leaves; stack_module_state makes them require grad
-    params = {k: params[k] for k in trained}
-    for v in params.values():
-        v.requires_grad_(True)
-    buffers = {k: v for k, v in buffers.items() if not k.startswith("critic.")}
-    d_names = [k for k in trained if k.startswith(prefixes["d"])]
-    g_names = [k for k in trained if k.startswith(prefixes["g"])]
+    stacked = _stacked_model(models, trained)
+    params = {k: v for k, v in stacked.named_parameters() if k in trained}
+    d_params = [params[k] for k in trained if k.startswith(prefixes["d"])]
+    g_params = [params[k] for k in trained if k.startswith(prefixes["g"])]
     # the loop's optimisers, over the stacked tensors (Adam is element-wise, so one Adam = E Adams)
     betas = (config.beta1, 0.999)
-    opt_d = torch.optim.Adam([params[k] for k in d_names], lr=config.lr_d, betas=betas, foreach=True)
-    opt_g = torch.optim.Adam([params[k] for k in g_names], lr=config.lr_g, betas=betas, foreach=True)
-
-    apply = _Apply(_template(models[0]))  # the module whose parameters functional_call swaps for each member's
-
-    def batched(fn, in_dims=0):
-        def one(state, *args):
-            return functional_call(apply, {f"model.{k}": v for k, v in state.items()}, (fn, *args))
-        return vmap(one, in_dims=in_dims)
-
-    run_generate = batched(lambda m, draws, tau: step.generate(m, draws, tau, config), (0, 0, None))
-    run_loss_d = batched(lambda m, seen: step.loss_d(m, seen, config, bce=_bce_each))
-    run_losses_g = batched(lambda m, pairs, seen, draws: step.losses_g(m, pairs, seen, draws, config,
-                                                                         bce=_bce_each))
+    opt_d = torch.optim.Adam(d_params, lr=config.lr_d, betas=betas, foreach=True)
+    opt_g = torch.optim.Adam(g_params, lr=config.lr_g, betas=betas, foreach=True)
 
     names = step.LOSS_NAMES
     histories = [{k: [] for k in ("iteration", *names, "temperature")} for _ in models]
@@ -183,29 +165,32 @@ def _fit_batched(models: list[CausalInfoGANModel], samples: list, n_pairs: list[
     n_acc = 0
     for m in models:
         m.train()
+    stacked.train()
     for it in range(config.iterations):
         tau = config.temperature_at(it)
 
         # ---------------------------------------------------------------- each member's draws, from its generator
         draws = _stack([step.draw(m, s, n, c, it, tau, g) for m, s, n, c, g in zip(models, samples, n_pairs, configs,
                                                                                    gens)])
-        state = {**params, **buffers}
-        pairs = run_generate(state, draws, tau)
-        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it), config)  # element-wise: no vmap needed
+        pairs = step.generate(stacked, draws, tau, config)
+        seen = step.what_d_sees(pairs, draws, step.instance_noise_std(config, it), config)
 
         # ---------------------------------------------------------------- D step (every member at once)
-        loss_d = run_loss_d(state, seen)
+        loss_d = step.loss_d(stacked, seen, config)
         opt_d.zero_grad(set_to_none=True)
         loss_d.sum().backward()
         opt_d.step()
 
-        # ---------------------------------------------------------------- G + Q + T step; D's updated weights,
-        # detached (train() also fills D's gradients here, but clears them before they are used)
-        state_g = {**params, **buffers, **{k: params[k].detach() for k in d_names}}
-        loss_g, terms = run_losses_g(state_g, pairs, seen, draws)
+        # ---------------------------------------------------------------- G + Q + T step; D's updated weights
+        # frozen (train() also fills D's gradients here, but clears them before they are used)
+        for p in d_params:
+            p.requires_grad_(False)
+        loss_g, terms = step.losses_g(stacked, pairs, seen, draws, config)
         opt_g.zero_grad(set_to_none=True)
         loss_g.sum().backward()
         opt_g.step()
+        for p in d_params:
+            p.requires_grad_(True)
 
         # ---------------------------------------------------------------- divergence guard, logging
         acc += torch.cat([loss_d[:, None], terms], 1).detach()

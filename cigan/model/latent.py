@@ -131,7 +131,7 @@ class DiscreteLatent(LatentSystem):
     def posterior_log_prob_all(self, params: Tensor) -> Tensor:
         """(n, num_states) log Q(s = i | o) for every state i at once (generic: one call per state)."""
         codes = self.state_codes()
-        return torch.stack([self.posterior_log_prob(params, c.expand(params.shape[0], -1)) for c in codes], -1)
+        return torch.stack([self.posterior_log_prob(params, c.expand(*params.shape[:-1], -1)) for c in codes], -1)
 
     def next_entropy(self, s: Tensor) -> Tensor:
         codes = self.state_codes()  # (S, dim): score every s' for every s at once
@@ -250,15 +250,15 @@ class BinaryLatent(DiscreteLatent):
         return self._concrete_from(self.transition_logits(s, a), u, temperature)
 
     def _logits_all_actions(self, s: Tensor) -> Tensor:
-        """(n, 2^M, N) logits of T(s'|s, a) for every action a."""
+        """(..., n, 2^M, N) logits of T(s'|s, a) for every action a, for s (..., n, N)."""
         actions = _all_bit_vectors(self.n_action_bits, s)
-        n, n_a = s.shape[0], actions.shape[0]
+        rows, n_a = s.shape[:-1], actions.shape[0]
         return self.transition_logits(
-            s[:, None, :].expand(n, n_a, self.dim), actions[None].expand(n, n_a, self.n_action_bits)
+            s[..., None, :].expand(*rows, n_a, self.dim), actions.expand(*rows, n_a, self.n_action_bits)
         )
 
     def log_prob_next(self, s: Tensor, s_next: Tensor) -> Tensor:
-        log_p_a = _bernoulli_log_prob(self._logits_all_actions(s), s_next[:, None, :])  # (n, 2^M)
+        log_p_a = _bernoulli_log_prob(self._logits_all_actions(s), s_next[..., None, :])  # (..., n, 2^M)
         return torch.logsumexp(log_p_a, dim=-1) - self.n_action_bits * math.log(2.0)
 
     def prior_log_prob(self, s: Tensor) -> Tensor:
@@ -266,11 +266,12 @@ class BinaryLatent(DiscreteLatent):
 
     def log_transition_matrix(self) -> Tensor:
         codes = self.state_codes()  # (S, N)
-        logits = self._logits_all_actions(codes)  # (S, A, N)
+        members = self.mlp[0].weight.shape[:-2]  # (E,) for an ensemble's stacked T (`cigan.model.ensemble`), else ()
+        logits = self._logits_all_actions(codes.expand(*members, *codes.shape))  # (..., S, A, N)
         # log Bern(s'=c_j | s_i, a) for every (i, a, j) at once
-        log_p = torch.einsum("san,tn->sat", F.logsigmoid(logits), codes)
-        log_p = log_p + torch.einsum("san,tn->sat", F.logsigmoid(-logits), 1.0 - codes)
-        return torch.logsumexp(log_p, dim=1) - self.n_action_bits * math.log(2.0)
+        log_p = torch.einsum("...san,tn->...sat", F.logsigmoid(logits), codes)
+        log_p = log_p + torch.einsum("...san,tn->...sat", F.logsigmoid(-logits), 1.0 - codes)
+        return torch.logsumexp(log_p, dim=-2) - self.n_action_bits * math.log(2.0)
 
     def state_codes(self) -> Tensor:
         return _all_bit_vectors(self.dim, self._ref())
@@ -374,4 +375,4 @@ class ContinuousLatent(LatentSystem):
     def regulariser(self, s: Tensor, *, squared: bool = False) -> Tensor:
         """L_cont = E_s ‖Σ_θ(s)‖₂ (§4.3.3); `squared=True`: E Σ σ⁴, as the released code."""
         var = self.variance(s)
-        return (var**2).sum(-1).mean() if squared else var.norm(dim=-1).mean()
+        return (var**2).sum(-1).mean(-1) if squared else var.norm(dim=-1).mean(-1)

@@ -3,9 +3,14 @@ and the batched ensemble of `cigan.model.ensemble`:
 
 1. `draw`: everything random in the iteration (the real batch, the codes' noise, z, instance noise, the coverage
    term's z), from the run's own generator, in one fixed order. Nothing below draws, so an ensemble can draw per
-   member from each member's generator and run the rest batched (`torch.func.vmap`) with the same numbers.
+   member from each member's generator and run the rest batched with the same numbers.
 2. `generate` and `what_d_sees`: the pairs of the iteration and D's inputs.
 3. `loss_d` (the D step) and `losses_g` (the G + Q + T step), each a function of the model's parameters only.
+
+Parts 2 and 3 also take an ensemble's stacked model (`cigan.model.ensemble`): every tensor then has one leading
+member axis, (E, n, ...) for (n, ...), rows are concatenated and sliced along the axis after it, and each loss is
+a mean over its own member's rows, (E,) for (). `_lead` tells the two apart by the observations' rank, so one
+model's ops are exactly the ops they were.
 
 The loss terms are those of the paper (§3–§4, Appendix A); `cigan.model.train`'s docstring lists them.
 """
@@ -29,17 +34,27 @@ Sample = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
 
 
 def bce(logits: Tensor, target: float) -> Tensor:
+    """The mean BCE-with-logits of logits (n,) against `target`; (E,) for an ensemble's (E, n), member by member
+    (one call over (E, n) with a per-row mean would round its gradient differently from one model's call)."""
+    if logits.dim() > 1:
+        return torch.stack([bce(row, target) for row in logits])
     return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
 
 
+def _lead(config: TrainConfig, o: Tensor) -> int:
+    """1 for an ensemble's stacked batch (a leading member axis), else 0: one observation is a vector for the MLP
+    networks, a (C, H, W) image for the DCGAN ones."""
+    return o.dim() - (2 if config.network == "mlp" else 4)
+
+
 def _pair_mi_loss(latent, params: Tensor, params_next: Tensor) -> Tensor:
-    """-I(s; s') of the symmetrised joint P(s, s') = mean over the pairs of Q(s|o) Q(s'|o')ᵀ (IIC)."""
+    """-I(s; s') of the symmetrised joint P(s, s') = mean over the pairs of Q(s|o) Q(s'|o')ᵀ (IIC); params (..., n, p)."""
     q, q_next = latent.posterior_log_prob_all(params).softmax(-1), latent.posterior_log_prob_all(params_next).softmax(-1)
-    joint = q.T @ q_next / q.shape[0]
-    joint = ((joint + joint.T) / 2).clamp_min(1e-8)
-    joint = joint / joint.sum()
-    marg = joint.sum(1)
-    return -(joint * (joint.log() - marg.log()[:, None] - marg.log()[None, :])).sum()
+    joint = q.mT @ q_next / q.shape[-2]
+    joint = ((joint + joint.mT) / 2).clamp_min(1e-8)
+    joint = joint / joint.sum((-2, -1), keepdim=True)
+    marg = joint.sum(-1)
+    return -(joint * (joint.log() - marg.log()[..., :, None] - marg.log()[..., None, :])).sum((-2, -1))
 
 
 def single_frame(config: TrainConfig) -> bool:
@@ -121,14 +136,15 @@ def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConf
     """D step: BCE, real → 1 (or the smoothed label), generated → 0. `bce(logits, target)`: the ensemble's own."""
     D = model.discriminator
     d_real, d_real_next, d_fake, d_fake_next = seen
-    n = d_real.shape[0]
+    lead = _lead(config, d_real)
+    n = d_real.shape[lead]
     if config.network == "dcgan":  # batch norm: pure real and generated batches, as DCGAN and the released
         # rope code. One mixed batch here vs a generated-only batch in the G step normalise differently, and D
         # then called every generated-only batch real (loss_d ≈ 0 and loss_gan ≈ 0.01: G got no signal).
         logits = torch.cat([D(d_real, d_real_next), D(d_fake.detach(), d_fake_next.detach())])
     else:
-        logits = D(torch.cat([d_real, d_fake.detach()]), torch.cat([d_real_next, d_fake_next.detach()]))
-    return bce(logits[:n], config.real_label) + bce(logits[n:], 0.0)
+        logits = D(torch.cat([d_real, d_fake.detach()], lead), torch.cat([d_real_next, d_fake_next.detach()], lead))
+    return bce(logits[..., :n], config.real_label) + bce(logits[..., n:], 0.0)
 
 
 def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, bce=bce) -> tuple[Tensor, Tensor]:
@@ -137,7 +153,15 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     w = loss_weights(config, latent)
     s, s_next, o_fake, o_next_fake = pairs["s"], pairs["s_next"], pairs["o_fake"], pairs["o_next_fake"]
     o_real, o_next_real = pairs["o_real"], pairs["o_next_real"]
-    n = o_fake.shape[0]
+    lead = _lead(config, o_fake)
+    n = o_fake.shape[lead]
+    zero = o_fake.new_zeros(o_fake.shape[:lead])  # an absent term: () for one model, (E,) for an ensemble
+
+    def first(x: Tensor) -> Tensor:  # the first n rows (o's), of 2n rows (o's, then o''s)
+        return x.narrow(lead, 0, n)
+
+    def second(x: Tensor) -> Tensor:
+        return x.narrow(lead, n, n)
 
     # ---------------------------------------------------------------- non-saturating GAN loss
     loss_gan = bce(model.discriminator(seen[2], seen[3]), 1.0)
@@ -145,16 +169,17 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     # ---------------------------------------------------------------- mutual information (variational bound)
     # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).
     if single_frame(config):  # o' = o and s' = s: one pass, the term counted twice
-        loss_mi = -2 * latent.posterior_log_prob(Q(o_fake), s).mean()
+        loss_mi = -2 * latent.posterior_log_prob(Q(o_fake), s).mean(-1)
     else:
-        q_fake = Q(torch.cat([o_fake, o_next_fake]))
-        loss_mi = -(latent.posterior_log_prob(q_fake[:n], s) + latent.posterior_log_prob(q_fake[n:], s_next)).mean()
+        q_fake = Q(torch.cat([o_fake, o_next_fake], lead))
+        loss_mi = -(latent.posterior_log_prob(first(q_fake), s)
+                    + latent.posterior_log_prob(second(q_fake), s_next)).mean(-1)
 
     # ---------------------------------------------------------------- L_cont (continuous latent only)
     if w["cont"] > 0 and not latent.discrete:
         loss_cont = latent.regulariser(s, squared=config.cont_squared)
     else:
-        loss_cont = o_fake.new_zeros(())
+        loss_cont = zero
 
     # ---------------------------------------------------------------- Q on the real pairs
     # (image models use only the first frame of each real pair for the coverage term: every frame is the first
@@ -164,7 +189,7 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     if frame_cover and w["cover"] > 0:
         q_real = Q(o_real)
     elif w["sc"] > 0 or w["real_mi"] > 0 or w["cover"] > 0:
-        q_real = Q(torch.cat([o_real, o_next_real]))
+        q_real = Q(torch.cat([o_real, o_next_real], lead))
     else:
         q_real = None
 
@@ -172,15 +197,15 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
     # -log T(s*(o')|s*(o)), s* = hard Q labels of the real observations (trains T, not Q).
     if w["sc"] > 0 and config.soft_self_consistency and latent.discrete:
         q_all = latent.posterior_log_prob_all(q_real).exp()  # (2n, S)
-        loss_sc = -((q_all[:n] @ latent.log_transition_matrix()) * q_all[n:]).sum(-1).mean()
+        loss_sc = -((first(q_all) @ latent.log_transition_matrix()) * second(q_all)).sum(-1).mean(-1)
     elif w["sc"] > 0:
         s_star = latent.posterior_hard(q_real.detach())
-        loss_sc = -latent.log_prob_next(s_star[:n], s_star[n:]).mean()
+        loss_sc = -latent.log_prob_next(first(s_star), second(s_star)).mean(-1)
     else:
-        loss_sc = o_fake.new_zeros(())
+        loss_sc = zero
 
     # ---------------------------------------------------------------- IIC term on real pairs (trains Q)
-    loss_real_mi = _pair_mi_loss(latent, q_real[:n], q_real[n:]) if w["real_mi"] > 0 else o_fake.new_zeros(())
+    loss_real_mi = _pair_mi_loss(latent, first(q_real), second(q_real)) if w["real_mi"] > 0 else zero
 
     # ---------------------------------------------------------------- coverage (IMLE) on real pairs
     # each real pair pulls the nearest of K pairs generated for its own states s*(o), s*(o')
@@ -191,16 +216,18 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, 
         if not latent.discrete:  # Q's mean may leave the prior's support; G was never trained there
             s_star = s_star.clamp(-1.0, 1.0)
         if frame_cover:  # the first frame of each pair, from its own code
-            c = G.frames(draws["z_cover"], s_star[:n].repeat_interleave(k, 0))
-            dist = (c - o_real.repeat_interleave(k, 0)).flatten(1).norm(dim=1).view(n, k)
+            c = G.frames(draws["z_cover"], first(s_star).repeat_interleave(k, lead))
+            diff = c - o_real.repeat_interleave(k, lead)
         else:
-            c_o, c_next = G(draws["z_cover"], s_star[:n].repeat_interleave(k, 0), s_star[n:].repeat_interleave(k, 0))
-            real_pair = torch.cat([o_real, o_next_real], 1).repeat_interleave(k, 0)
-            dist = (torch.cat([c_o, c_next], 1) - real_pair).flatten(1).norm(dim=1).view(n, k)
-        loss_cover = dist.min(1).values.mean()
+            c_o, c_next = G(draws["z_cover"], first(s_star).repeat_interleave(k, lead),
+                            second(s_star).repeat_interleave(k, lead))
+            real_pair = torch.cat([o_real, o_next_real], lead + 1).repeat_interleave(k, lead)
+            diff = torch.cat([c_o, c_next], lead + 1) - real_pair
+        dist = diff.flatten(lead + 1).norm(dim=-1).unflatten(-1, (n, k))
+        loss_cover = dist.min(-1).values.mean(-1)
     else:
-        loss_cover = o_fake.new_zeros(())
+        loss_cover = zero
 
     loss_g = (loss_gan + w["mi"] * loss_mi + w["cont"] * loss_cont + w["sc"] * loss_sc
               + w["real_mi"] * loss_real_mi + w["cover"] * loss_cover)
-    return loss_g, torch.stack([loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont, loss_cover])
+    return loss_g, torch.stack([loss_gan, loss_mi, loss_sc, loss_real_mi, loss_cont, loss_cover], -1)
