@@ -5,9 +5,12 @@ variants, and restarts through `CausalInfoGAN.fit_together`."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
+from benchmark_modules import load_benchmark
 
 from cigan.causal_infogan import CausalInfoGAN
 from cigan.data import Dataset
@@ -93,3 +96,16 @@ def test_two_threads_give_the_same_members_as_one():
                                                            num_threads=k) for s in SEEDS]) for k in (1, 2))
     for a, b in zip(one, two):
         assert_same_model(a, b)
+
+
+def test_the_scaling_benchmark_times_every_size_and_thread_count(tmp_path):
+    """benchmarks/ensemble_scaling.py end to end, shortened: the reference, train() and each ensemble size on one
+    thread and on torch's default, in one JSON."""
+    scaling = load_benchmark("ensemble_scaling")
+    out = tmp_path / "scaling.json"
+    scaling.main(scaling.Args(members=[1, 2], iterations=3, rounds=1, out=out))
+    rows = json.loads(out.read_text())["rows"]
+    threads = sorted({1, torch.get_num_threads()})
+    assert [(r["what"], r["members"], r["threads"]) for r in rows] == (
+        [("reference", 1, 1), ("train", 1, 1)] + [("ensemble", e, k) for e in (1, 2) for k in threads])
+    assert all(r["model_iterations_per_s"] > 0 for r in rows)

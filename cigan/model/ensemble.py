@@ -65,7 +65,8 @@ class _StackedLinear(nn.Module):
 
 def _stacked_model(models: list[CausalInfoGANModel], names: list[str]) -> CausalInfoGANModel:
     """One model of `models[0]`'s modules whose parameters `names` are the members' stacked along a new first
-    axis (the others dropped: the critic, which the GAN phase does not train), its linear layers `_StackedLinear`."""
+    axis, the linear layers holding them `_StackedLinear`. The rest, which the GAN phase does not train (InfoGAN's
+    unused T), stay member 0's; the critic is dropped."""
     own = [dict(m.named_parameters()) for m in models]
     stacked = copy.deepcopy(models[0])
     stacked.critic = None

@@ -132,8 +132,8 @@ def what_d_sees(pairs: dict, draws: dict, std: float, config: TrainConfig) -> tu
     return x
 
 
-def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConfig, bce=bce) -> Tensor:
-    """D step: BCE, real → 1 (or the smoothed label), generated → 0. `bce(logits, target)`: the ensemble's own."""
+def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConfig) -> Tensor:
+    """D step: BCE, real → 1 (or the smoothed label), generated → 0."""
     D = model.discriminator
     d_real, d_real_next, d_fake, d_fake_next = seen
     lead = _lead(config, d_real)
@@ -147,7 +147,7 @@ def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConf
     return bce(logits[..., :n], config.real_label) + bce(logits[..., n:], 0.0)
 
 
-def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig, bce=bce) -> tuple[Tensor, Tensor]:
+def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig) -> tuple[Tensor, Tensor]:
     """G + Q + T step: (the weighted loss, its six terms stacked in LOSS_NAMES[1:]'s order)."""
     latent, G, Q = model.latent, model.generator, model.posterior
     w = loss_weights(config, latent)
