@@ -70,7 +70,7 @@ def fit(abstraction: CausalInfoGAN, data: Dataset, *, callback=None, state_dir: 
 def fit_together(abstractions: list[CausalInfoGAN], datas: list[Dataset]) -> list[CausalInfoGAN]:
     """`CausalInfoGAN.fit_together`: each round of restarts trains every model still short of its target as one
     batched ensemble (`cigan.model.ensemble`), which gives each model bit for bit what `fit` gives it."""
-    from cigan.model.ensemble import train_ensemble  # torch.func: only the batched path needs it
+    from cigan.model.ensemble import train_ensemble  # only the batched path needs it
 
     if any(a.domain.name != abstractions[0].domain.name for a in abstractions):
         raise CiganError("fit_together: every model must be of the same domain")
