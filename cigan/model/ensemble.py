@@ -22,8 +22,8 @@ test allows 1e-6), the plans equal. The post-GAN phases (coverage, reachability 
 run per member afterwards, as `train()` runs them.
 
 This stacked model replaced `torch.func.vmap` over `functional_call` (2026-12-24): the same products and bits,
-without vmap's per-operation and functional_call's per-call costs — 5 tunnels seeds went from 159 to about 200
-model-iterations a second on one thread (`benchmarks/run.py`).
+without vmap's per-operation and functional_call's per-call costs — 5 tunnels seeds went from 144 to 191-200
+model-iterations a second on one thread, 158 to 238-257 on two (`benchmarks/ensemble_scaling.py`).
 """
 
 from __future__ import annotations
