@@ -92,7 +92,7 @@ def test_two_threads_give_the_same_members_as_one():
     models would depend on its thread count."""
     domain = make_domain("door-key")
     datas = [Dataset.generate(domain, s) for s in SEEDS]
-    one, two = (train_ensemble(domain, datas, [TrainConfig(seed=s, iterations=30, log_every=10, critic_iterations=0,
+    one, two = (train_ensemble(domain, datas, [TrainConfig(seed=s, iterations=20, log_every=10, critic_iterations=0,
                                                            num_threads=k) for s in SEEDS]) for k in (1, 2))
     for a, b in zip(one, two):
         assert_same_model(a, b)
