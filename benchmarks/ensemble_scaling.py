@@ -12,7 +12,6 @@ building the members (`prepare`), as a user's call does.
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,44 +41,26 @@ class Args:
     out: Path = RESULTS / "ensemble_scaling.json"
 
 
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
 def measure(args: Args) -> dict:
     from reference_step import Reference
-    from run import machine
+    from run import best_times, machine, reference_run
 
     domain = make_domain("tunnels")
     datas = [Dataset.generate(domain, s) for s in range(max(args.members))]
     n = args.iterations
     cfg = dict(iterations=n, critic_iterations=0, log_every=n)
-    default_threads = torch.get_num_threads()
-    threads = sorted({1, default_threads})
+    threads = sorted({1, torch.get_num_threads()})
     ref = Reference(torch.as_tensor(datas[0].o, dtype=torch.float32),
                     torch.as_tensor(datas[0].o_next, dtype=torch.float32))
 
-    def reference():
-        torch.set_num_threads(1)
-        try:
-            for it in range(n):
-                ref.step(TrainConfig(iterations=n).temperature_at(it))
-        finally:
-            torch.set_num_threads(default_threads)
-
-    runs = {("reference", 1, 1): reference,
+    runs = {("reference", 1, 1): reference_run(ref, n, 1),
             ("train", 1, 1): lambda: train(domain, datas[0], TrainConfig(seed=0, **cfg), progress=False)}
     for e in args.members:
         for k in threads:
             runs[("ensemble", e, k)] = (lambda e=e, k=k: train_ensemble(
                 domain, datas[:e], [TrainConfig(seed=s, num_threads=k, **cfg) for s in range(e)]))
     train_ensemble(domain, datas[:1], [TrainConfig(seed=0, iterations=5, log_every=5, critic_iterations=0)])  # warm
-    best = {key: float("inf") for key in runs}
-    for _ in range(args.rounds):
-        for key, fn in runs.items():
-            best[key] = min(best[key], _timed(fn))
+    best = best_times(runs, args.rounds)
     rows = [{"what": what, "members": e, "threads": k, "best_s": s, "model_iterations_per_s": e * n / s}
             for (what, e, k), s in best.items()]
     return {"machine": machine(), "iterations": n, "rounds": args.rounds, "rows": rows}

@@ -97,6 +97,29 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def best_times(runs: dict, rounds: int) -> dict:
+    """The best of `rounds` wall times of each callable in `runs`, the rounds interleaved (the machine may be
+    shared: a slow spell then costs every run a round, not one run all of them)."""
+    best = {k: float("inf") for k in runs}
+    for _ in range(rounds):
+        for k, fn in runs.items():
+            best[k] = min(best[k], _timed(fn))
+    return best
+
+
+def reference_run(ref, n: int, threads: int):
+    """A callable that takes `n` steps of the plain reference on `threads` torch threads, then restores torch's."""
+    def run():
+        restore = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            for it in range(n):
+                ref.step(TrainConfig(iterations=n).temperature_at(it))
+        finally:
+            torch.set_num_threads(restore)
+    return run
+
+
 def training(args: Args) -> dict:
     """Iterations per second of the reference, train(), 5 seeds serially and 5 seeds as one ensemble.
 
@@ -111,28 +134,15 @@ def training(args: Args) -> dict:
     cfg = dict(iterations=n, critic_iterations=0, log_every=max(1, n // 4))  # the GAN phase only
     ref = Reference(torch.as_tensor(datas[0].o, dtype=torch.float32), torch.as_tensor(datas[0].o_next, dtype=torch.float32))
     default_threads = torch.get_num_threads()
-
-    def reference(threads: int):
-        def run():
-            torch.set_num_threads(threads)
-            try:
-                for it in range(n):
-                    ref.step(TrainConfig(iterations=n).temperature_at(it))
-            finally:
-                torch.set_num_threads(default_threads)
-        return run
-
-    runs = {"reference_1_thread": reference(1), f"reference_{default_threads}_threads": reference(default_threads),
+    runs = {"reference_1_thread": reference_run(ref, n, 1),
+            f"reference_{default_threads}_threads": reference_run(ref, n, default_threads),
             "cigan": lambda: train(domain, datas[0], TrainConfig(seed=0, **cfg), progress=False),
             "serial_5": lambda: [train(domain, d, TrainConfig(seed=s, **cfg), progress=False)
                                  for s, d in zip(SEEDS, datas)],
             **{f"ensemble_5_{k}_thread{'s' * (k > 1)}": (lambda k=k: train_ensemble(
                 domain, datas, [TrainConfig(seed=s, num_threads=k, **cfg) for s in SEEDS]))
                for k in sorted({1, default_threads})}}
-    best = {k: float("inf") for k in runs}
-    for _ in range(args.rounds):
-        for k, fn in runs.items():
-            best[k] = min(best[k], _timed(fn))
+    best = best_times(runs, args.rounds)
     ref_key = min((k for k in runs if k.startswith("reference")), key=best.get)
     ens_key = min((k for k in runs if k.startswith("ensemble")), key=best.get)
     its = {"reference": n / best[ref_key], "cigan": n / best["cigan"],

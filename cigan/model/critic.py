@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
+from cigan.names import CRITIC_FIELDS, CriticField
 from cigan.planning.routes import one_way_dims
 
 __all__ = ["CriticConfig", "ReachabilityCritic", "fit_critic"]
@@ -50,7 +51,7 @@ class CriticConfig:
     """Training of the reachability critic (`fit_critic`)."""
 
     @classmethod
-    def of(cls, iterations: int, features: int, field: str = "fourier") -> "CriticConfig":
+    def of(cls, iterations: int, features: int, field: CriticField = "fourier") -> "CriticConfig":
         """The config a TrainConfig names (critic_iterations, critic_features: 32 features per scale,
         critic_field); the grid field brings its own batch, learning rate and steps (`GRID_DEFAULTS`)."""
         n = max(1, min(len(cls.scales), features // 32))
@@ -79,7 +80,7 @@ class CriticConfig:
     about as often as those that touch it."""
     hop_quantile: float = 0.9
     """The planner's hop radius: this quantile of the real one-step move lengths."""
-    field: str = "fourier"
+    field: CriticField = "fourier"
     """The point field g's form. "fourier": an MLP on random Fourier features of the position (`scales`,
     `hidden`). "grid": learned feature grids at several resolutions over the data's extent, read bilinearly,
     then a small MLP (as in Instant-NGP, Müller et al. 2022): a point costs a few lookups instead of a 256-wide
@@ -150,7 +151,7 @@ class ReachabilityCritic(nn.Module):
             self.field = nn.Sequential(nn.Linear(2 * freqs.shape[1] + obs_dim, h), nn.ReLU(), nn.Linear(h, h),
                                        nn.ReLU(), nn.Linear(h, 1))
         else:
-            raise CiganError(f"CriticConfig.field: expected 'fourier' or 'grid', got {config.field!r}")
+            raise CiganError(f"CriticConfig.field: expected one of {', '.join(CRITIC_FIELDS)}, got {config.field!r}")
         self.change = nn.Sequential(nn.Linear(2 * obs_dim, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(),
                                     nn.Linear(64, 1))
 
