@@ -2,13 +2,20 @@
 
     python benchmarks/rope_intervals.py                      # the committed results named in SOURCES
     python benchmarks/rope_intervals.py --out benchmarks/results/rope_intervals.md
+    python benchmarks/rope_intervals.py --judge tracked --out benchmarks/results/rope_intervals_tracked.md
 
 The 57 tasks of `benchmarks/rope_plans.py` come from few held-out runs (17 of 60: a task needs 5–9 hits and ≥ 0.25
 between its ends), and tasks of one run overlap, so they pass or fail together. Each interval here is a 95%
 percentile bootstrap over the runs: draw the runs with replacement, keep all their tasks, recompute the rate. A
 model's seeds were checked on the same tasks, so their mean is resampled with the same runs (paired), and so is
 the difference between two models' means. Reads `per_task.feasible` and `tasks` of each results.json (all must
-share one task list) and writes a markdown table.
+share one task list) and writes a markdown table, with each seed's median trajectory score (the causal
+classifier's) where the results hold it.
+
+`--judge tracked` reads the verdicts of the tracked check (`cigan.rope.tracked_check`, the current judge;
+TRACKED_SOURCES): the models' `benchmarks/rope_plans.py --step-test` runs, and the controls from the test run of
+`benchmarks/rope_subpixel.py` at the thresholds of the step-test file (dev's choice; their trajectory scores from
+a `rope_plans.py` run on the same tasks).
 """
 
 from __future__ import annotations
@@ -17,12 +24,16 @@ import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import tyro
 
-from cigan.errors import CiganError
-from cigan.io import write_atomic
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
+from rope_subpixel import stored_passes  # noqa: E402
+
+from cigan.errors import CiganError  # noqa: E402
+from cigan.io import write_atomic  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 FRAMES_PER_RUN = 31
@@ -43,6 +54,24 @@ SOURCES = {  # (label, seed): (results folder under benchmarks/results, method n
     ("stay then jump (control)", 0): ("rope_plans_gate", "stay then jump"),
     ("replay graph (no learning)", 0): ("rope_plans_gate", "replay graph (no learning)"),
 }
+CONTROLS_TRACKED = "rope_subpixel_gate/test"
+"""The controls under the tracked check: the test run of benchmarks/rope_subpixel.py (fits and replays saved)."""
+TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task holds the method's trajectory scores])
+    ("Causal InfoGAN", 0): ("rope_plans_tracked/seed0_encoded", "Causal InfoGAN"),
+    ("Causal InfoGAN", 1): ("rope_plans_tracked/seed1_encoded", "Causal InfoGAN"),
+    ("Causal InfoGAN", 2): ("rope_plans_tracked/seed2_encoded", "Causal InfoGAN"),
+    ("InfoGAN", 0): ("rope_plans_tracked/infogan_seed0_encoded", "InfoGAN"),
+    ("InfoGAN", 1): ("rope_plans_tracked/infogan_seed1_encoded", "InfoGAN"),
+    ("InfoGAN", 2): ("rope_plans_tracked/infogan_seed2_encoded", "InfoGAN"),
+    ("DCGAN", 0): ("rope_plans_tracked/dcgan_seed0_encoded", "DCGAN"),
+    ("DCGAN", 1): ("rope_plans_tracked/dcgan_seed1_encoded", "DCGAN"),
+    ("DCGAN", 2): ("rope_plans_tracked/dcgan_seed2_encoded", "DCGAN"),
+    ("real path (control)", 0): (CONTROLS_TRACKED, "real path", "rope_plans_tracked/seed2_with_replay"),
+    ("shuffled (control)", 0): (CONTROLS_TRACKED, "shuffled", "rope_plans_tracked/seed2_with_replay"),
+    ("crossfade (control)", 0): (CONTROLS_TRACKED, "crossfade", "rope_plans_tracked/seed2_with_replay"),
+    ("stay then jump (control)", 0): (CONTROLS_TRACKED, "stay then jump", "rope_plans_tracked/seed2_with_replay"),
+    ("replay graph (no learning)", 0): ("rope_plans_tracked/seed2_with_replay", "replay graph (no learning)"),
+}
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"))
 
 
@@ -54,18 +83,46 @@ class Args:
     seed: int = 0
     out: Path | None = None
     """Also write the table here (markdown)."""
+    judge: Literal["chamfer", "tracked"] = "chamfer"
+    """Whose verdicts: the chamfer check's (SOURCES) or the tracked check's (TRACKED_SOURCES)."""
+    step_test: Path = RESULTS / "rope_subpixel_gate/dev/step_test.json"
+    """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
 
 
-def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]]]:
-    """(the tasks' runs (n,), per label the feasible flags (n,) of each seed)."""
-    tasks, flags = None, {}
-    for (label, _), (folder, method) in SOURCES.items():
+def _read(path: Path, label: str) -> dict:
+    if not path.is_file():
+        raise CiganError(f"{path}: not found (run benchmarks/rope_plans.py for {label} first)")
+    return json.loads(path.read_text())
+
+
+def _verdicts(r: dict, method: str, path: Path, step_test: dict | None) -> np.ndarray:
+    """(n,) the per-task verdicts of `method` in a results.json: a rope_plans.py run's `per_task`, or (a
+    rope_subpixel.py run, `step_test` given) the tracked fits' saved steps, replays and gates at its thresholds."""
+    if method in r.get("per_task", {}) and "feasible" in r["per_task"][method]:
+        return np.asarray(r["per_task"][method]["feasible"], bool)
+    if step_test is not None and "tracked" in r.get(method, {}):
+        return stored_passes(r[method]["tracked"], r[method]["gate_ok"], step_test["one_poke"],
+                             step_test["replay_residual"], step_test["gate"])
+    raise CiganError(f"{path}: no per-task exact-check verdicts for {method!r}")
+
+
+def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str, list[float | None]]]:
+    """(the tasks' runs (n,), per label the feasible flags (n,) of each seed, per label each seed's median
+    trajectory score or None)."""
+    sources = SOURCES if args.judge == "chamfer" else TRACKED_SOURCES
+    step_test = None
+    if args.judge == "tracked":
+        if not args.step_test.is_file():
+            raise CiganError(f"{args.step_test}: not found (the dev run of benchmarks/rope_subpixel.py writes it)")
+        step_test = json.loads(args.step_test.read_text())
+        missing = {"one_poke", "replay_residual", "gate"} - set(step_test)
+        if missing:
+            raise CiganError(f"{args.step_test}: no {', '.join(sorted(missing))} (not a step-test file)")
+    tasks, flags, scores = None, {}, {}
+    for (label, _), (folder, method, *score_folder) in sources.items():
         path = args.results / folder / "results.json"
-        if not path.is_file():
-            raise CiganError(f"{path}: not found (run benchmarks/rope_plans.py for {label} first)")
-        r = json.loads(path.read_text())
-        if method not in r.get("per_task", {}) or "feasible" not in r["per_task"][method]:
-            raise CiganError(f"{path}: no per-task exact-check verdicts for {method!r}")
+        r = _read(path, label)
+        verdicts = _verdicts(r, method, path, step_test)
         t = np.asarray(r["tasks"])
         held = r.get("held_out_runs")
         if held is not None and not np.isin(t[:, 0] // FRAMES_PER_RUN, held).all():
@@ -75,8 +132,13 @@ def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]]]:
             tasks = t
         elif not np.array_equal(t, tasks):
             raise CiganError(f"{path}: its tasks differ from the other results' (the intervals pair the same tasks)")
-        flags.setdefault(label, []).append(np.asarray(r["per_task"][method]["feasible"], bool))
-    return tasks[:, 0] // FRAMES_PER_RUN, flags
+        flags.setdefault(label, []).append(verdicts)
+        rs = _read(args.results / score_folder[0] / "results.json", label) if score_folder else r
+        ts = rs.get("per_task", {}).get(method, {}).get("trajectory_score")
+        if ts is not None and score_folder and not np.array_equal(np.asarray(rs["tasks"]), tasks):
+            raise CiganError(f"{args.results / score_folder[0]}/results.json: its tasks differ from {path}'s")
+        scores.setdefault(label, []).append(None if ts is None else float(np.median(ts)))
+    return tasks[:, 0] // FRAMES_PER_RUN, flags, scores
 
 
 def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed: int) -> dict:
@@ -105,17 +167,24 @@ def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed
     return out
 
 
-def table(r: dict, command: str) -> str:
+JUDGES = {"chamfer": "exact check (chamfer fits)",
+          "tracked": "tracked check (`cigan.rope.tracked_check`: sub-pixel tracked fits, the gate on either fit, "
+                     "each moving step replayed through the simulator)"}
+
+
+def table(r: dict, command: str, scores: dict[str, list[float | None]], judge: str = "chamfer") -> str:
     pc = lambda x: f"{100 * x:.1f}%"
+    sc = lambda xs: " / ".join("–" if x is None else f"{x:.3g}" for x in xs)
     lines = [f"# Rope benchmark: pass rates with intervals over runs", "",
-             f"`{command}` — {r['n_tasks']} tasks from {r['n_runs']} runs (at most {r['tasks_per_run_max']} a run); "
-             f"95% percentile bootstrap over the runs, {r['resamples']:,} resamples; a model's seeds share the tasks, "
-             f"so they are resampled together.", "",
-             "| method | seeds | exact check: feasible, per seed | mean | 95% interval (runs resampled) |",
-             "|---|---|---|---|---|"]
+             f"`{command}` — judge: the {JUDGES[judge]}. {r['n_tasks']} tasks from {r['n_runs']} runs (at most "
+             f"{r['tasks_per_run_max']} a run); 95% percentile bootstrap over the runs, {r['resamples']:,} resamples; "
+             f"a model's seeds share the tasks, so they are resampled together.", "",
+             "| method | seeds | feasible, per seed | mean | 95% interval (runs resampled) | trajectory score "
+             "(median), per seed |",
+             "|---|---|---|---|---|---|"]
     for label, row in r["rows"].items():
         lines.append(f"| {label} | {row['seeds']} | {' / '.join(pc(x) for x in row['per_seed'])} | {pc(row['mean'])} | "
-                     f"{pc(row['low'])} – {pc(row['high'])} |")
+                     f"{pc(row['low'])} – {pc(row['high'])} | {sc(scores.get(label, []))} |")
     lines += ["", "| difference of the means | value | 95% interval |", "|---|---|---|"]
     for k, d in r["differences"].items():
         lines.append(f"| {k} | {100 * d['mean']:+.1f} pts | {100 * d['low']:+.1f} – {100 * d['high']:+.1f} pts |")
@@ -123,9 +192,10 @@ def table(r: dict, command: str) -> str:
 
 
 def main(args: Args) -> dict:
-    runs, flags = load(args)
+    runs, flags, scores = load(args)
     r = bootstrap(runs, flags, args.resamples, args.seed)
-    text = table(r, "python benchmarks/rope_intervals.py" + "".join(f" {a}" for a in sys.argv[1:]))
+    r["trajectory_score_median"] = scores
+    text = table(r, "python benchmarks/rope_intervals.py" + "".join(f" {a}" for a in sys.argv[1:]), scores, args.judge)
     print(text)
     if args.out is not None:
         write_atomic(args.out, text.encode())

@@ -119,11 +119,23 @@ def replay_residuals(states: np.ndarray, steps: np.ndarray, live: np.ndarray, st
     return out
 
 
+def passes(num: dict, ok: np.ndarray, res: np.ndarray, one_poke: float, residual: float) -> np.ndarray:
+    """(n,) the plans that pass at (one poke, residual): the gate (`ok`), both ends and every step ≤ one poke,
+    every replayed step ≤ residual."""
+    return ok & (worst_step(num) <= one_poke) & (res.max(1) <= residual)
+
+
+def stored_passes(fit_result: dict, gate_ok_chamfer, one_poke: float, residual: float, gate: str) -> np.ndarray:
+    """`passes` on a saved results.json's control (`r[control][fit]`, its chamfer-gate verdicts
+    `r[control]["gate_ok"]`) under `gate` ("chamfer" or "either"): per-plan verdicts without refitting."""
+    num = {k: np.asarray(fit_result[k], np.float64) for k in ("steps", "start_error", "goal_error")}
+    ok = np.asarray(fit_result["gate_ok_either"] if gate == "either" else gate_ok_chamfer, bool)
+    return passes(num, ok, np.asarray(fit_result["replay"], np.float64), one_poke, residual)
+
+
 def tradeoff(num: dict, ok: np.ndarray, res: np.ndarray, pokes, residuals) -> list[list[float]]:
-    """Share of plans passing at each (one poke, residual): the gate, both ends and every step ≤ one poke, every
-    replayed step ≤ residual."""
-    worst, r = worst_step(num), res.max(1)
-    return [[float((ok & (worst <= p) & (r <= q)).mean()) for q in residuals] for p in pokes]
+    """Share of plans passing (`passes`) at each (one poke, residual)."""
+    return [[float(passes(num, ok, res, p, q).mean()) for q in residuals] for p in pokes]
 
 
 def tradeoff_key(gate: str) -> str:

@@ -50,3 +50,34 @@ def test_tasks_outside_the_held_out_runs_are_a_clear_error(tmp_path, monkeypatch
         {"tasks": [[0, 5]], "held_out_runs": [3], "per_task": {"m": {"feasible": [True]}}}))
     with pytest.raises(CiganError, match="not its held-out runs"):
         ri.load(ri.Args(results=tmp_path))
+
+
+def test_tracked_judge_reads_the_controls_saved_fits_at_the_step_test_thresholds(tmp_path, monkeypatch):
+    """--judge tracked: a rope_subpixel.py control passes where its gate (the chosen one), both ends, every step and
+    every replay are within the step-test file's thresholds; a model's verdicts come from its per_task."""
+    monkeypatch.setattr(ri, "TRACKED_SOURCES", {("model", 0): ("m", "M"), ("real", 0): ("c", "real path", "m")})
+    tasks = [[0, 5], [0, 6], [31, 40], [31, 41]]
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "results.json").write_text(json.dumps({"tasks": tasks, "per_task": {
+        "M": {"feasible": [True, False, False, False], "trajectory_score": [0.1, 0.2, 0.3, 0.4]},
+        "real path": {"trajectory_score": [0.9, 0.8, 0.7, 0.6]}}}))
+    tracked = {"steps": [[0.1, 0.1], [0.1, 0.19], [0.1, 0.1], [0.1, 0.1]],  # plan 1: a step over one poke (0.18)
+               "start_error": [0.0, 0.0, 0.0, 0.0], "goal_error": [0.1, 0.1, 0.1, 0.1],
+               "replay": [[0.03, 0.0], [0.0, 0.0], [0.05, 0.0], [0.0, 0.0]],  # plan 2: a replay over 0.04
+               "gate_ok_either": [True, True, True, True]}
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "results.json").write_text(json.dumps(
+        {"tasks": tasks, "real path": {"gate_ok": [True, True, True, False], "tracked": tracked}}))
+    step_test = tmp_path / "step_test.json"
+    step_test.write_text(json.dumps({"one_poke": 0.18, "replay_residual": 0.04, "gate": "either"}))
+    args = ri.Args(results=tmp_path, judge="tracked", step_test=step_test)
+    runs, flags, scores = ri.load(args)
+    assert runs.tolist() == [0, 0, 1, 1]
+    assert flags["real"][0].tolist() == [True, False, False, True]  # plan 3: off the chamfer gate, on the either
+    assert flags["model"][0].tolist() == [True, False, False, False]
+    assert scores == {"model": [pytest.approx(0.25)], "real": [pytest.approx(0.75)]}
+    step_test.write_text(json.dumps({"one_poke": 0.18, "replay_residual": 0.04, "gate": "chamfer"}))
+    assert ri.load(args)[1]["real"][0].tolist() == [True, False, False, False]
+    step_test.write_text(json.dumps({"one_poke": 0.18}))
+    with pytest.raises(CiganError, match="no gate, replay_residual"):
+        ri.load(args)
