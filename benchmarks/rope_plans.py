@@ -38,6 +38,7 @@ tasks: the real path, each model's plan, the crossfade), results.json (per-task 
 
 from __future__ import annotations
 
+import io
 import json
 import platform
 import sys
@@ -52,7 +53,7 @@ import torch
 import tyro
 
 from cigan.errors import CiganError
-from cigan.io import jsonable, write_json
+from cigan.io import jsonable, write_atomic, write_json
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
@@ -289,6 +290,14 @@ def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: i
             steps=np.full(T - 1, nan), to_goal=np.full(T, nan), start_error=nan, goal_error=nan,
             n_off=int(off[k].sum()), n_jumps=0, n_stays=0, n_moves=0, n_away=0)
     return out, int(bad.sum())
+
+
+def save_states(path: Path, verdicts: dict[str, list]) -> None:
+    """Per checked method, the states the check recovered (n, T, L, 2) float32, NaN where a plan was failed
+    without a fit: what a later measure of the plans' steps reads without fitting again."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{m: np.stack([x.states for x in v]).astype(np.float32) for m, v in verdicts.items()})
+    write_atomic(path, buf.getvalue())
 
 
 def verdict_numbers(verdicts: list) -> dict:
@@ -612,6 +621,8 @@ def main(args: Args) -> dict:
                                    **verdict_numbers(verdicts[m])} if m in verdicts else {})}
                            for m in methods}}
     write_json(args.out / "results.json", jsonable(result))
+    if verdicts:
+        save_states(args.out / "states.npz", verdicts)
     passes = {m: rows[m]["exact"]["feasible"] for m in methods if "exact" in rows[m]} if verdicts else None
     how = "; ".join(f"best of K={args.samples}" if n == "sampled" else "encoded noise" for n in result["noises"])
     title = f"rope: {len(tk)} tasks, {how}, {T} frames"

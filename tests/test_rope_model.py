@@ -373,9 +373,9 @@ def test_gate_lower_bound_never_exceeds_the_true_residual():
     assert rp.gate_lower_bound(np.zeros((1, 64, 64), np.float32), area)[0] > 0.9  # a grey frame is no rope
 
 
-def test_verdict_numbers_are_what_the_thresholds_see():
-    """rope_plans.py saves, per plan, the numbers the check thresholds (so a table can be re-thresholded), NaN for
-    a plan failed without a fit."""
+def test_verdict_numbers_are_what_the_thresholds_see(tmp_path):
+    """rope_plans.py saves, per plan, the numbers the check thresholds (so a table can be re-thresholded) and the
+    recovered states, NaN for a plan failed without a fit."""
     from cigan.rope import check
 
     rp = load_benchmark("rope_plans")
@@ -390,6 +390,9 @@ def test_verdict_numbers_are_what_the_thresholds_see():
     assert out["max_step"][0] == 0.12 and out["max_residual"] == [0.2, 0.5] and out["max_unexplained"][0] == 3.0
     assert out["start_error"][0] == 0.01 and out["goal_error"][0] == 0.02
     assert np.isnan(out["max_step"][1]) and np.isnan(out["max_unexplained"][1]) and np.isnan(out["start_error"][1])
+    rp.save_states(tmp_path / "states.npz", {"Causal InfoGAN": [fitted, pregated]})
+    saved = np.load(tmp_path / "states.npz")["Causal InfoGAN"]
+    assert saved.shape == (2, 3, 4, 2) and (saved[0] == 0).all() and np.isnan(saved[1]).all()
 
 
 @pytest.mark.parametrize("variant", ["causal", "infogan"])
