@@ -58,6 +58,7 @@ from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
 from cigan.rope.model import RopeAbstraction
+from cigan.rope.refiner import FrameRefiner
 from cigan.rope.simulator import RopeParams
 from cigan.rope.tracked_check import StepTest, check_plans_tracked
 
@@ -91,6 +92,9 @@ class Args:
     before that date are "sampled", as their tables say)."""
     checkpoint: str = "checkpoint"
     """The checkpoint folder inside each run folder (checkpoint_last: G's last weights of a run with --g-ema)."""
+    refiner: str | None = None
+    """A frame-refiner folder inside each run folder (`benchmarks/rope_refiner.py` writes one): plans then decode
+    R(G(z, s)) (`cigan.rope.refiner`); None: G's frames."""
     min_pokes: int = 5
     """Tasks: fewest hits between start and goal."""
     max_pokes: int = 9
@@ -169,6 +173,8 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
             ab = RopeAbstraction.load(run_dir / args.checkpoint, classifier=clf, n_samples=args.samples,
                                       n_frames=args.n_frames, encoder=args.encoder,
                                       **({} if args.noise is None else {"noise": args.noise}))
+            if args.refiner is not None:
+                ab.refiner_ = FrameRefiner.load(run_dir / args.refiner)
         except CiganError as e:
             raise SystemExit(f"error: {e}") from None
         found[name] = (ab, _summary(run_dir))

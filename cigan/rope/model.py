@@ -411,6 +411,32 @@ class RopeAbstraction:
             self.fit_encoder(np.asarray(data.frames))
         return self
 
+    def fit_refiner(self, frames: np.ndarray, **options) -> "RopeAbstraction":
+        """Train a frame refiner R (`cigan.rope.refiner.train_refiner` options) on `frames` (training frames, never
+        the held-out ones) at their amortised codes; decode then draws R(G(z, s)). Needs the amortised encoder."""
+        from cigan.rope.refiner import train_refiner
+
+        model = self._check_fitted()
+        if getattr(self, "encoder_", None) is None:
+            raise CiganError("fit_refiner needs the amortised encoder (fit with amortise=True, or fit_encoder)")
+        with torch.no_grad():
+            x = _frames_tensor(frames)
+            s, z, s_next = zip(*(self.encoder_(x[i:i + 512]) for i in range(0, len(x), 512)))
+        codes = {"s": torch.cat(s), "z": torch.cat(z)}
+        tie = _ties_next(model)
+        nxt = None if tie else torch.cat(s_next)
+        if nxt is not None:  # a free s' (InfoGAN, GAN): R sees G's frame at the encoder's s' of each frame
+            codes["s"] = torch.cat([codes["s"], nxt], 1)
+        d = model.latent.dim
+
+        def frames_of(sc: Tensor, zc: Tensor) -> Tensor:
+            with _FrozenEval(model.generator):
+                return _decode_first(model, sc[:, :d], zc, None if tie else sc[:, d:])
+
+        options.setdefault("seed", self.seed)
+        self.refiner_, self.refiner_history_ = train_refiner(frames_of, codes, frames, **options)
+        return self
+
     def fit_encoder(self, frames: np.ndarray | None = None, **options) -> "RopeAbstraction":
         """(Re)train the amortised encoder for the fitted model (`train_encoder` options)."""
         options.setdefault("iterations", self.encoder_iterations)
@@ -538,6 +564,8 @@ class RopeAbstraction:
                 else:
                     z = noise_path(z_a[i], z_b[i], codes.shape[0])[None]
                 frames = G.decode_path(z, codes[None].expand(k, -1, -1))  # (k, T, 64, 64)
+                if getattr(self, "refiner_", None) is not None:
+                    frames = self.refiner_.refine(frames)
                 if self.classifier is not None:
                     sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
                     best = int(np.argmax(sc))
