@@ -93,7 +93,7 @@ def main(args: Args) -> dict:
         row = {"train_s": train_s, "s_per_iteration": train_s / max(args.iterations, 1),
                "held_out_l1_redraw": before, "held_out_l1_refined": after, "eval_frames": len(eval_frames),
                "train_frames": len(train.frames), "history": ab.refiner_history_}
-        meta = {"command": "python benchmarks/rope_refiner.py " + " ".join(sys.argv[1:]), "args": jsonable(asdict(args)),
+        meta = {"command": "python benchmarks/rope_refiner.py " + " ".join(sys.argv[1:]), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
                 "checkpoint": str(ckpt), **{k: v for k, v in row.items() if k != "history"}}
         path = ab.refiner_.save(args.runs / name / args.out_name, meta=jsonable(meta))
         print(f"{name}: refiner trained in {train_s:.0f} s ({row['s_per_iteration']:.3f} s/iteration); held-out L1 "

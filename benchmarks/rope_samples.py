@@ -38,6 +38,7 @@ from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope import check
 from cigan.rope.model import RopeAbstraction
+from cigan.rope.refiner import FrameRefiner
 from cigan.rope.simulator import curve_distance
 
 
@@ -55,6 +56,9 @@ class Args:
     """search, amortised or hybrid (RopeAbstraction.encode_full)."""
     checkpoint: str = "checkpoint"
     """The checkpoint folder inside each run folder (checkpoint_last: G's last weights of a run with --g-ema)."""
+    refiner: str | None = None
+    """A frame-refiner folder inside each run folder (`benchmarks/rope_refiner.py`): the samples and redraws are
+    then R(G(z, s)); None: G's frames."""
     ends: bool = True
     """Also encode and redraw held-out real frames (needs the amortised encoder for hybrid / amortised encoding;
     --no-ends: the prior samples alone)."""
@@ -160,6 +164,7 @@ def main(args: Args) -> dict:
     for name, d in runs.items():
         try:
             ab = RopeAbstraction.load(d / args.checkpoint)
+            refine = FrameRefiner.load(d / args.refiner).refine if args.refiner is not None else (lambda f: f)
         except CiganError as e:
             raise SystemExit(f"error: {e}") from None
         model = ab.model_
@@ -168,7 +173,7 @@ def main(args: Args) -> dict:
             s = model.latent.sample_prior(args.n, gen)
             z = model.noise(args.n, gen)
             model.generator.eval()
-            frames = model.generator.first(z, s, s).numpy()[:, 0].astype(np.float32)
+            frames = refine(model.generator.first(z, s, s)).numpy()[:, 0].astype(np.float32)
         t0 = time.perf_counter()
         p_s, r_s, u_s, st_s = gate(frames, reference, cal, area)
         t_s = time.perf_counter() - t0
@@ -188,7 +193,7 @@ def main(args: Args) -> dict:
         t_enc = time.perf_counter() - t0
         with torch.no_grad():
             s_next = codes.get("s_next", codes["s"])  # two-channel baselines: their searched s'
-            rec = model.generator.first(codes["z"], codes["s"], s_next).numpy()[:, 0].astype(np.float32)
+            rec = refine(model.generator.first(codes["z"], codes["s"], s_next)).numpy()[:, 0].astype(np.float32)
         p_e, r_e, u_e, st_e = gate(rec, reference, cal, area, init=x_true)
         err = np.where(np.isfinite(st_e[:, 0, 0]), curve_distance(np.nan_to_num(st_e), x_true), np.inf)
         near = err <= cal.one_poke

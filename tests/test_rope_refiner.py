@@ -41,6 +41,9 @@ def test_it_learns_to_undo_a_corruption_of_the_generator_and_round_trips(tmp_pat
     with pytest.raises(CiganError, match="refiner.safetensors: not found"):
         (tmp_path / "ref" / "refiner.safetensors").unlink()
         FrameRefiner.load(tmp_path / "ref")
+    with pytest.raises(CiganError, match="metadata is not JSON"):
+        r.save(tmp_path / "bad", meta={"path": tmp_path})
+    assert not (tmp_path / "bad").exists()  # nothing half-written
     with pytest.raises(CiganError, match="codes"):
         train_refiner(generator_frames, {"s": codes["s"][:3], "z": codes["z"]}, frames, iterations=1)
 

@@ -23,6 +23,7 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
+from cigan.io import write_atomic
 from cigan.model.dcgan import as_images
 
 SPEC_FILE, WEIGHTS_FILE = "refiner.json", "refiner.safetensors"
@@ -71,13 +72,18 @@ class FrameRefiner(nn.Module):
         return out.reshape(frames.shape)
 
     def save(self, directory: str | Path, meta: dict | None = None) -> Path:
+        """refiner.json (the width, plus `meta`) and refiner.safetensors in `directory`; the JSON is encoded before
+        anything is written, so bad metadata leaves no half-written folder."""
         d = Path(directory)
+        try:
+            spec = json.dumps({"width": self.width, **(meta or {})}, indent=1).encode()
+        except TypeError as e:
+            raise CiganError(f"{d / SPEC_FILE}: metadata is not JSON ({e})") from None
         d.mkdir(parents=True, exist_ok=True)
         tmp = d / f".{WEIGHTS_FILE}.tmp"
         save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(tmp))
         tmp.replace(d / WEIGHTS_FILE)
-        from cigan.io import write_json
-        write_json(d / SPEC_FILE, {"width": self.width, **(meta or {})})
+        write_atomic(d / SPEC_FILE, spec)
         return d
 
     @classmethod
