@@ -44,6 +44,8 @@ class Args:
     lr: float = 1e-3
     code_jitter: float = 0.05
     noise_jitter: float = 0.2
+    loss: str = "l1"
+    """"l1" or "balanced" (`cigan.rope.refiner.train_refiner`)."""
     seed: int = 0
     threads: int = 1
     eval_frames: int = 500
@@ -84,7 +86,7 @@ def main(args: Args) -> dict:
         t0 = time.perf_counter()
         try:
             ab.fit_refiner(np.asarray(train.frames), iterations=args.iterations, batch=args.batch, width=args.width,
-                           lr=args.lr, code_jitter=args.code_jitter, noise_jitter=args.noise_jitter, seed=args.seed,
+                           lr=args.lr, code_jitter=args.code_jitter, noise_jitter=args.noise_jitter, loss=args.loss, seed=args.seed,
                            progress=args.progress)
         except CiganError as e:
             raise SystemExit(f"error: {ckpt}: {e}") from None

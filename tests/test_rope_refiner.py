@@ -44,6 +44,11 @@ def test_it_learns_to_undo_a_corruption_of_the_generator_and_round_trips(tmp_pat
     with pytest.raises(CiganError, match="metadata is not JSON"):
         r.save(tmp_path / "bad", meta={"path": tmp_path})
     assert not (tmp_path / "bad").exists()  # nothing half-written
+    rb, hb = train_refiner(generator_frames, codes, frames, iterations=150, batch=8, width=4, code_jitter=0.0,
+                           noise_jitter=0.0, lr=3e-3, loss="balanced")
+    assert hb["loss_l1"][-1] < hb["loss_l1_identity"][-1]  # the balanced loss learns the same correction
+    with pytest.raises(CiganError, match="loss must be one of l1, balanced, got 'l2'"):
+        train_refiner(generator_frames, codes, frames, iterations=1, loss="l2")
     with pytest.raises(CiganError, match="codes"):
         train_refiner(generator_frames, {"s": codes["s"][:3], "z": codes["z"]}, frames, iterations=1)
 

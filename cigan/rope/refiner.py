@@ -27,6 +27,9 @@ from cigan.io import write_atomic
 from cigan.model.dcgan import as_images
 
 SPEC_FILE, WEIGHTS_FILE = "refiner.json", "refiner.safetensors"
+LOSSES = ("l1", "balanced")
+ROPE_LEVEL = -0.5
+"""A target pixel above this (frames in [-1, 1], background -1) is rope, for the "balanced" loss."""
 
 
 def _block(c_in: int, c_out: int) -> nn.Sequential:
@@ -104,13 +107,18 @@ class FrameRefiner(nn.Module):
 
 def train_refiner(generator_frames, codes: dict[str, Tensor], frames: np.ndarray | Tensor, *, iterations: int = 2000,
                   batch: int = 32, lr: float = 1e-3, width: int = 16, code_jitter: float = 0.05,
-                  noise_jitter: float = 0.2, seed: int = 0, progress: bool = False
+                  noise_jitter: float = 0.2, loss: str = "l1", seed: int = 0, progress: bool = False
                   ) -> tuple[FrameRefiner, dict[str, list[float]]]:
-    """Train R on (G's frame at a training frame's code, jittered; the training frame), L1 loss.
+    """Train R on (G's frame at a training frame's code, jittered; the training frame), by `loss`: "l1" (pixel
+    L1) or "balanced" (the mean L1 over the target's rope pixels plus the mean over its background, halved: the
+    rope is ~6% of a frame, and under plain L1 R learned to erase the rope wherever G's is uncertain — measured in
+    README "A learned frame refiner").
 
     generator_frames: (s (n, d), z (n, noise)) → G's frames (n, 1, 64, 64), no gradient needed; codes: the
     encoder's {"s", "z"} of `frames` (n, 64, 64). Jitter: N(0, code_jitter) on s (clamped to the prior's box) and
     N(0, noise_jitter) on z, so that R sees G's frames near the codes, not only at them."""
+    if loss not in LOSSES:
+        raise CiganError(f"train_refiner: loss must be one of {', '.join(LOSSES)}, got {loss!r}")
     x = as_images(torch.as_tensor(np.asarray(frames, dtype=np.float32)), "frames")
     s_all, z_all = codes["s"].float(), codes["z"].float()
     if len(s_all) != len(x) or len(z_all) != len(x):
@@ -127,13 +135,19 @@ def train_refiner(generator_frames, codes: dict[str, Tensor], frames: np.ndarray
         z = z_all[idx] + noise_jitter * torch.randn(z_all[idx].shape, generator=gen)
         with torch.no_grad():
             g = generator_frames(s, z)
-        loss = F.l1_loss(r(g), x[idx])
+        err = (r(g) - x[idx]).abs()
+        if loss == "l1":
+            value = err.mean()
+        else:
+            rope = (x[idx] > ROPE_LEVEL).float()
+            value = 0.5 * ((err * rope).sum() / rope.sum().clamp_min(1) + (err * (1 - rope)).sum()
+                           / (1 - rope).sum().clamp_min(1))
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        value.backward()
         opt.step()
         if (it + 1) % 50 == 0 or it + 1 == iterations:
             hist["iteration"].append(it + 1)
-            hist["loss_l1"].append(float(loss.detach()))
+            hist["loss_l1"].append(float(err.detach().mean()))
             hist["loss_l1_identity"].append(float(F.l1_loss(g, x[idx])))
             if progress:
                 print(f"refiner {it + 1}/{iterations}: L1 {hist['loss_l1'][-1]:.4f} (G alone "
