@@ -25,7 +25,7 @@ from rope_train import split  # noqa: E402
 from cigan.errors import CiganError  # noqa: E402
 from cigan.io import jsonable  # noqa: E402
 from cigan.rope import dataset  # noqa: E402
-from cigan.rope.model import RopeAbstraction, _decode_first, _FrozenEval, _ties_next  # noqa: E402
+from cigan.rope.model import RopeAbstraction  # noqa: E402
 
 
 @dataclass
@@ -60,9 +60,9 @@ def redraw_l1(ab: RopeAbstraction, frames: np.ndarray) -> tuple[float, float]:
     """Mean pixel L1 to `frames` of G's redraw at their amortised codes, without and with the refiner."""
     model = ab.model_
     x = torch.as_tensor(frames, dtype=torch.float32)[:, None]
-    s, z, s_next = ab.encoder_(x)
-    with _FrozenEval(model.generator):
-        g = _decode_first(model, s, z, None if _ties_next(model) else s_next)
+    codes = ab.encode_full(frames, "amortised")
+    model.generator.eval()
+    g = model.generator.first(codes["z"], codes["s"], codes.get("s_next", codes["s"]))  # as rope_samples.py
     r = ab.refiner_.refine(g)
     return float((g - x).abs().mean()), float((r - x).abs().mean())
 

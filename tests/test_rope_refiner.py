@@ -68,3 +68,24 @@ def test_plans_decode_through_the_refiner():
     assert not np.allclose(refined[0], plain[0])  # R, trained, changes G's frames
     with pytest.raises(CiganError, match="amortised encoder"):
         RopeAbstraction.from_model(ab.model_, None).fit_refiner(np.asarray(data.frames), iterations=1)
+
+
+def test_benchmark_trains_a_refiner_beside_a_checkpoint_and_plans_read_it(tmp_path):
+    """benchmarks/rope_refiner.py on a tiny rope_train.py run writes RUN/refiner, which rope_samples.py and
+    rope_plans.py --refiner load; a missing refiner folder is a clear error."""
+    from benchmark_modules import load_benchmark
+
+    rt, rr = load_benchmark("rope_train"), load_benchmark("rope_refiner")
+    rt.main(rt.Args(iterations=2, width=4, n_runs=8, log_every=1, grid_every=2, encoder_iterations=2, eval_images=2,
+                    save_data=True, out=tmp_path, progress=False))
+    run = tmp_path / "causal_w4_s0"
+    out = rr.main(rr.Args(runs=tmp_path, models=("causal_w4_s0",), data=run / "data", iterations=2, batch=4,
+                          width=4, eval_frames=4, progress=False))
+    row = out["causal_w4_s0"]
+    assert row["eval_frames"] == 4 and row["held_out_l1_redraw"] > 0 and row["held_out_l1_refined"] > 0
+    assert FrameRefiner.load(run / "refiner").width == 4
+    rp = load_benchmark("rope_plans")
+    models, _ = rp.load_models(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner"), None)
+    assert models["causal_w4_s0"][0].refiner_ is not None
+    with pytest.raises(SystemExit, match="nothing/refiner.json: not found"):
+        rp.load_models(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="nothing"), None)
