@@ -9,11 +9,15 @@ plan only if real paths between such states run near it. For each of the benchma
 encoded (the model's amortised encoder by default), and measured in code space: the real path's length over the straight
 distance from its first code to its last (1: straight), each real code's distance from the line's point at the
 same step over that distance, and the real and the line's step lengths in units of T's σ (Causal InfoGAN: one
-step of T moves a code by about σ per dimension). Writes results.json and table.md.
+step of T moves a code by about σ per dimension). The reference: the same paths in the true state space (node
+coordinates), and the straight line between their true start and goal states saved as states.npz (key "true
+straight line") for `benchmarks/rope_steps.py`: is the straight line a poke plan with a perfect decoder?
+Writes results.json, table.md and states.npz.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 from dataclasses import dataclass
@@ -73,6 +77,22 @@ def main(args: Args) -> dict:
     data = dataset.load(args.data)
     idx = np.stack([check.real_path(data, a, b, args.n_frames)[1] for a, b in tasks])  # (n, T) frame indices
     rows = {}
+    true = data.nodes[idx].astype(np.float64)  # (n, T, L, 2): the reference, the real paths in the true state space
+    g = path_geometry(true.reshape(*idx.shape, -1))
+    rows["true rope states"] = {"variant": "reference", "encoder": "none", "code_dim": int(true[0, 0].size),
+                                "t_sigma": float("nan"), "tortuosity_median": float(np.median(g["tortuosity"])),
+                                "tortuosity_q1_q3": np.percentile(g["tortuosity"], [25, 75]).tolist(),
+                                "off_line_median": float(np.median(g["off_line"])),
+                                "real_step_median": float(np.median(g["step"])),
+                                "line_step_median": float(np.median(g["line_step"])),
+                                "real_step_in_t_steps": float("nan"), "line_step_in_t_steps": float("nan"),
+                                "per_task": {k: v.tolist() for k, v in g.items()}}
+    # the straight line between the true start and goal states, as states a step test can read (rope_steps.py)
+    w = np.linspace(0.0, 1.0, args.n_frames)[None, :, None, None]
+    args.out.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{"true straight line": ((1 - w) * true[:, :1] + w * true[:, -1:]).astype(np.float32)})
+    write_atomic(args.out / "states.npz", buf.getvalue())
     for name in args.models:
         try:
             ab = RopeAbstraction.load(args.runs / name / args.checkpoint)
@@ -108,7 +128,8 @@ def main(args: Args) -> dict:
         q1, q3 = r["tortuosity_q1_q3"]
         lines.append(f"| {name} ({r['variant']}) | {r['tortuosity_median']:.2f} ({q1:.2f}–{q3:.2f}) | "
                      f"{r['off_line_median']:.2f} | {r['real_step_median']:.3f} | {r['line_step_median']:.3f} | "
-                     f"{r['real_step_in_t_steps']:.2f} / {r['line_step_in_t_steps']:.2f} |")
+                     + (f"{r['real_step_in_t_steps']:.2f} / {r['line_step_in_t_steps']:.2f} |"
+                        if np.isfinite(r["real_step_in_t_steps"]) else "– (no T) |"))
     text = "\n".join(lines) + "\n"
     write_atomic(args.out / "table.md", text.encode())
     print(text)
