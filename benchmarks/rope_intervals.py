@@ -89,10 +89,13 @@ class Args:
     """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
 
 
-def _read(path: Path, label: str) -> dict:
-    if not path.is_file():
-        raise CiganError(f"{path}: not found (run benchmarks/rope_plans.py for {label} first)")
-    return json.loads(path.read_text())
+def _read(path: Path, label: str, cache: dict) -> dict:
+    """A results.json, read once (`cache`: several rows come from one run's file)."""
+    if path not in cache:
+        if not path.is_file():
+            raise CiganError(f"{path}: not found (run benchmarks/rope_plans.py for {label} first)")
+        cache[path] = json.loads(path.read_text())
+    return cache[path]
 
 
 def _verdicts(r: dict, method: str, path: Path, step_test: dict | None) -> np.ndarray:
@@ -118,10 +121,10 @@ def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str,
         missing = {"one_poke", "replay_residual", "gate"} - set(step_test)
         if missing:
             raise CiganError(f"{args.step_test}: no {', '.join(sorted(missing))} (not a step-test file)")
-    tasks, flags, scores = None, {}, {}
+    tasks, flags, scores, read = None, {}, {}, {}
     for (label, _), (folder, method, *score_folder) in sources.items():
         path = args.results / folder / "results.json"
-        r = _read(path, label)
+        r = _read(path, label, read)
         verdicts = _verdicts(r, method, path, step_test)
         t = np.asarray(r["tasks"])
         held = r.get("held_out_runs")
@@ -133,7 +136,7 @@ def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str,
         elif not np.array_equal(t, tasks):
             raise CiganError(f"{path}: its tasks differ from the other results' (the intervals pair the same tasks)")
         flags.setdefault(label, []).append(verdicts)
-        rs = _read(args.results / score_folder[0] / "results.json", label) if score_folder else r
+        rs = _read(args.results / score_folder[0] / "results.json", label, read) if score_folder else r
         ts = rs.get("per_task", {}).get(method, {}).get("trajectory_score")
         if ts is not None and score_folder and not np.array_equal(np.asarray(rs["tasks"]), tasks):
             raise CiganError(f"{args.results / score_folder[0]}/results.json: its tasks differ from {path}'s")

@@ -17,7 +17,6 @@ Writes results.json, table.md and states.npz.
 
 from __future__ import annotations
 
-import io
 import json
 import sys
 from dataclasses import dataclass
@@ -28,7 +27,7 @@ import torch
 import tyro
 
 from cigan.errors import CiganError
-from cigan.io import jsonable, write_atomic, write_json
+from cigan.io import jsonable, write_atomic, write_json, write_npz
 from cigan.rope import check, dataset
 from cigan.rope.model import RopeAbstraction, transition_sigma
 
@@ -68,55 +67,52 @@ def path_geometry(codes: np.ndarray) -> dict[str, np.ndarray]:
             "step": step, "line_step": dist / (codes.shape[1] - 1)}
 
 
+def summary(g: dict[str, np.ndarray], variant: str, encoder: str, code_dim: int, sigma: float = float("nan")
+            ) -> dict:
+    """A table row of `path_geometry`'s numbers; the steps also in steps of T (about σ per code dimension) when the
+    model has a T (σ > 0)."""
+    unit = sigma * np.sqrt(code_dim) if sigma > 0 else float("nan")
+    real, line = float(np.median(g["step"])), float(np.median(g["line_step"]))
+    return {"variant": variant, "encoder": encoder, "code_dim": code_dim, "t_sigma": sigma,
+            "tortuosity_median": float(np.median(g["tortuosity"])),
+            "tortuosity_q1_q3": np.percentile(g["tortuosity"], [25, 75]).tolist(),
+            "off_line_median": float(np.median(g["off_line"])), "real_step_median": real, "line_step_median": line,
+            "real_step_in_t_steps": real / unit, "line_step_in_t_steps": line / unit,
+            "per_task": {k: v.tolist() for k, v in g.items()}}
+
+
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     try:
         tasks = np.asarray(json.loads(args.tasks_from.read_text())["tasks"])
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"error: {args.tasks_from}: no task list ({type(e).__name__}: {e})") from None
-    data = dataset.load(args.data)
+    try:
+        data = dataset.load(args.data)
+    except CiganError as e:
+        raise SystemExit(f"error: {e}") from None
     idx = np.stack([check.real_path(data, a, b, args.n_frames)[1] for a, b in tasks])  # (n, T) frame indices
-    rows = {}
     true = data.nodes[idx].astype(np.float64)  # (n, T, L, 2): the reference, the real paths in the true state space
-    g = path_geometry(true.reshape(*idx.shape, -1))
-    rows["true rope states"] = {"variant": "reference", "encoder": "none", "code_dim": int(true[0, 0].size),
-                                "t_sigma": float("nan"), "tortuosity_median": float(np.median(g["tortuosity"])),
-                                "tortuosity_q1_q3": np.percentile(g["tortuosity"], [25, 75]).tolist(),
-                                "off_line_median": float(np.median(g["off_line"])),
-                                "real_step_median": float(np.median(g["step"])),
-                                "line_step_median": float(np.median(g["line_step"])),
-                                "real_step_in_t_steps": float("nan"), "line_step_in_t_steps": float("nan"),
-                                "per_task": {k: v.tolist() for k, v in g.items()}}
+    rows = {"true rope states": summary(path_geometry(true.reshape(*idx.shape, -1)), "reference", "none",
+                                        int(true[0, 0].size))}
     # the straight line between the true start and goal states, as states a step test can read (rope_steps.py)
     w = np.linspace(0.0, 1.0, args.n_frames)[None, :, None, None]
     args.out.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{"true straight line": ((1 - w) * true[:, :1] + w * true[:, -1:]).astype(np.float32)})
-    write_atomic(args.out / "states.npz", buf.getvalue())
+    write_npz(args.out / "states.npz", **{"true straight line": ((1 - w) * true[:, :1] + w * true[:, -1:])
+                                          .astype(np.float32)})
     for name in args.models:
         try:
             ab = RopeAbstraction.load(args.runs / name / args.checkpoint)
         except CiganError as e:
             raise SystemExit(f"error: {e}") from None
         codes = ab.encode_full(data.frames[idx.ravel()], args.encoder)["s"].numpy().reshape(*idx.shape, -1)
-        g = path_geometry(codes)
         sigma = transition_sigma(ab.model_)
-        unit = sigma * np.sqrt(codes.shape[-1]) if sigma > 0 else float("nan")  # a step of T: ~σ per dimension
-        rows[name] = {"variant": ab.model_.config.variant, "encoder": args.encoder, "code_dim": int(codes.shape[-1]), "t_sigma": sigma,
-                      "tortuosity_median": float(np.median(g["tortuosity"])),
-                      "tortuosity_q1_q3": np.percentile(g["tortuosity"], [25, 75]).tolist(),
-                      "off_line_median": float(np.median(g["off_line"])),
-                      "real_step_median": float(np.median(g["step"])),
-                      "line_step_median": float(np.median(g["line_step"])),
-                      "real_step_in_t_steps": float(np.median(g["step"]) / unit),
-                      "line_step_in_t_steps": float(np.median(g["line_step"]) / unit),
-                      "per_task": {k: v.tolist() for k, v in g.items()}}
-        r = rows[name]
+        r = rows[name] = summary(path_geometry(codes), ab.model_.config.variant, args.encoder,
+                                 int(codes.shape[-1]), sigma)
         print(f"{name}: real paths {r['tortuosity_median']:.2f}x the straight distance (median), off the line by "
               f"{r['off_line_median']:.2f} of it; steps: real {r['real_step_median']:.3f}, line "
               f"{r['line_step_median']:.3f} (T's sigma {sigma:.3f})", flush=True)
     command = "python benchmarks/rope_latent_paths.py " + " ".join(sys.argv[1:])
-    args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "results.json", jsonable({"command": command, "tasks_from": str(args.tasks_from),
                                                     "n_tasks": len(tasks), "models": rows}))
     lines = ["# Real rope paths in the latent space", "", f"`{command}` — {len(tasks)} tasks, their real paths "

@@ -38,7 +38,6 @@ tasks: the real path, each model's plan, the crossfade), results.json (per-task 
 
 from __future__ import annotations
 
-import io
 import json
 import platform
 import sys
@@ -53,7 +52,7 @@ import torch
 import tyro
 
 from cigan.errors import CiganError
-from cigan.io import jsonable, write_atomic, write_json
+from cigan.io import jsonable, write_json, write_npz
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
@@ -301,9 +300,7 @@ def check_with_pregate(plans: np.ndarray, starts, goals, reference, cal, area: i
 def save_states(path: Path, verdicts: dict[str, list]) -> None:
     """Per checked method, the states the check recovered (n, T, L, 2) float32, NaN where a plan was failed
     without a fit: what a later measure of the plans' steps reads without fitting again."""
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{m: np.stack([x.states for x in v]).astype(np.float32) for m, v in verdicts.items()})
-    write_atomic(path, buf.getvalue())
+    write_npz(path, **{m: np.stack([x.states for x in v]).astype(np.float32) for m, v in verdicts.items()})
 
 
 def verdict_numbers(verdicts: list) -> dict:

@@ -69,9 +69,10 @@ def redraw_l1(ab: RopeAbstraction, frames: np.ndarray) -> tuple[float, float]:
 
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
-    if not (args.data / "processed.npz").is_file() and not args.data.is_file():
-        raise SystemExit(f"error: {args.data}: not a saved RopeData folder (cigan data rope --out writes one)")
-    data = dataset.load(args.data)
+    try:
+        data = dataset.load(args.data)
+    except CiganError as e:
+        raise SystemExit(f"error: {e}") from None
     train, held = split(data, args.hold_out)
     held_frames = data.frames[np.isin(data.run, held)]
     rng = np.random.default_rng(args.seed)

@@ -185,6 +185,15 @@ def write_json(path: str | Path, obj: object) -> None:
     write_atomic(path, json_bytes(obj))
 
 
+def write_npz(path: str | Path, **arrays) -> None:
+    """`np.savez_compressed` of `arrays` to `path`, atomically (`write_atomic`)."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    write_atomic(path, buf.getvalue())
+
+
 def jsonable(x):
     """`x` with numpy arrays and scalars turned into lists and Python numbers, non-finite floats into None
     (JSON has no NaN), and dict keys into strings — for `write_json` of benchmark summaries."""

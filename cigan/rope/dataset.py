@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from cigan.errors import CiganError
-from cigan.io import read_text_capped, write_atomic, write_json
+from cigan.io import read_text_capped, write_json, write_npz
 from cigan.rope import render
 from cigan.rope.simulator import RopeParams, simulate
 
@@ -220,12 +220,8 @@ def save(data: RopeData, out: str | Path, *, progress: bool = False) -> Path:
                 (d / "actions.npy").write_bytes(_npy(data.actions[m].astype(np.float32)))
             if data.nodes is not None:
                 (d / "nodes.npy").write_bytes(_npy(data.nodes[m].astype(np.float32)))
-        import io
-
-        b = io.BytesIO()
-        np.savez_compressed(b, frames=quantise(data.frames), run=data.run.astype(np.int64),
-                            step=data.step.astype(np.int64))
-        write_atomic(tmp / "processed.npz", b.getvalue())
+        write_npz(tmp / "processed.npz", frames=quantise(data.frames), run=data.run.astype(np.int64),
+                  step=data.step.astype(np.int64))
         meta = dict(data.meta or {})
         meta.update({"format": FORMAT, "version": VERSION, "image_size": SIZE, "n_frames": len(data),
                      "n_runs": len(runs), "run_folder_width": width})

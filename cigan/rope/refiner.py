@@ -19,11 +19,12 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load as st_load
+from safetensors.torch import save as st_save
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
-from cigan.io import write_atomic
+from cigan.io import json_bytes, write_atomic
 from cigan.model.dcgan import as_images
 
 SPEC_FILE, WEIGHTS_FILE = "refiner.json", "refiner.safetensors"
@@ -79,13 +80,11 @@ class FrameRefiner(nn.Module):
         anything is written, so bad metadata leaves no half-written folder."""
         d = Path(directory)
         try:
-            spec = json.dumps({"width": self.width, **(meta or {})}, indent=1).encode()
-        except TypeError as e:
+            spec = json_bytes({"width": self.width, **(meta or {})})
+        except (TypeError, ValueError) as e:
             raise CiganError(f"{d / SPEC_FILE}: metadata is not JSON ({e})") from None
         d.mkdir(parents=True, exist_ok=True)
-        tmp = d / f".{WEIGHTS_FILE}.tmp"
-        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(tmp))
-        tmp.replace(d / WEIGHTS_FILE)
+        write_atomic(d / WEIGHTS_FILE, st_save({k: v.detach().contiguous() for k, v in self.state_dict().items()}))
         write_atomic(d / SPEC_FILE, spec)
         return d
 
@@ -99,8 +98,8 @@ class FrameRefiner(nn.Module):
         try:
             spec = json.loads((d / SPEC_FILE).read_text())
             r = cls(int(spec["width"]))
-            r.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
-        except (ValueError, KeyError, TypeError, RuntimeError) as e:
+            r.load_state_dict(st_load((d / WEIGHTS_FILE).read_bytes()))
+        except Exception as e:  # bad JSON, a wrong width, or a corrupted safetensors file (its own error type)
             raise CiganError(f"{d}: not a frame refiner ({type(e).__name__}: {e})") from None
         return r.eval()
 
