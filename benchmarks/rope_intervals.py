@@ -194,11 +194,38 @@ def table(r: dict, command: str, scores: dict[str, list[float | None]], judge: s
     return "\n".join(lines) + "\n"
 
 
+def infeasible_shuffles(args: Args, flags: dict[str, list[np.ndarray]]) -> dict | None:
+    """--judge tracked: the shuffled control among the shuffles that are infeasible on their TRUE states (the test
+    run's `truth_feasible`, written by `rope_subpixel.py --truth-only`). A shuffle can be a feasible path — two
+    neighbouring frames swapped make steps that one poke can make — and a judge that passes it is right to; the
+    control's question is how many infeasible orders the judge lets through. None: no truth stored."""
+    if args.judge != "tracked":
+        return None
+    path = args.results / CONTROLS_TRACKED / "results.json"
+    truth = json.loads(path.read_text()).get("truth_feasible", {}).get("shuffled")
+    if truth is None:
+        return None
+    feasible = np.asarray(truth["feasible"], bool)
+    passed = flags["shuffled (control)"][0]
+    if feasible.shape != passed.shape:
+        raise CiganError(f"{path}: truth_feasible holds {feasible.size} shuffled plans, the verdicts {passed.size}")
+    bad = ~feasible
+    return {"infeasible": int(bad.sum()), "passed": int((passed & bad).sum()),
+            "rate": float((passed & bad).sum() / max(bad.sum(), 1)),
+            "false_passes": np.flatnonzero(passed & bad).tolist(),
+            "true_passes": np.flatnonzero(passed & feasible).tolist(), "feasible": np.flatnonzero(feasible).tolist()}
+
+
 def main(args: Args) -> dict:
     runs, flags, scores = load(args)
     r = bootstrap(runs, flags, args.resamples, args.seed)
     r["trajectory_score_median"] = scores
     text = table(r, "python benchmarks/rope_intervals.py" + "".join(f" {a}" for a in sys.argv[1:]), scores, args.judge)
+    if (sh := infeasible_shuffles(args, flags)) is not None:
+        r["infeasible_shuffles"] = sh
+        text += (f"\nShuffled plans infeasible on their true states: {sh['infeasible']} of {len(runs)}; the judge "
+                 f"passes {sh['passed']} of them ({100 * sh['rate']:.1f}%: plans {sh['false_passes']}). Feasible "
+                 f"on their true states: plans {sh['feasible']} (passed: {sh['true_passes']}).\n")
     print(text)
     if args.out is not None:
         write_atomic(args.out, text.encode())

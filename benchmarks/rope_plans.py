@@ -143,6 +143,16 @@ class Args:
     RMSE to the task's start or goal image (× 20); otherwise the ends are the encoded start and goal."""
     trellis_log_floor: float | None = None
     """Trellis: clamp the judge's log σ per transition from below (None: not)."""
+    bridge: int = 0
+    """Also plan each model along T's transitions: the best of this many random-walk bridges from the encoded start
+    to the encoded goal (`cigan.rope.bridge`; candidate 0 the straight line; needs the encoded noise); 0: not."""
+    bridge_judge: str = "discriminator"
+    """Bridge: what picks the best of K — the model's pair discriminator (mean log σ(D)) or the causal classifier."""
+    bridge_scale: float = 1.0
+    """Bridge: its spread in steps of T's σ (1: each step spreads as one step of T; 0: the straight line)."""
+    check_line: bool = True
+    """Check the straight-line plans too (--no-check-line: only the trellis / bridge / graph plans, the line's
+    having been checked before; the line's trajectory scores are still reported)."""
     strips: int = 4
     """Tasks drawn in strips.png."""
     seed: int = 0
@@ -534,6 +544,38 @@ def main(args: Args) -> dict:
                 timing[tl]["critic"] = chist
             print(f"{tl}: K = {args.trellis}, median mean log σ(judge) {np.median(dsc):.3f} "
                   f"({dt / len(tk):.2f} s/plan)", flush=True)
+        if args.bridge > 0:
+            if ends is None:
+                raise CiganError("--bridge decodes with the encoded noise path: use --noise encoded")
+            if args.bridge_judge not in ("discriminator", "classifier"):
+                raise CiganError(f"--bridge-judge must be discriminator or classifier, got {args.bridge_judge!r}")
+            from cigan.rope.bridge import bridge_decode
+            from cigan.rope.model import noise_path
+
+            bl = f"{label}, T bridge ({'D' if args.bridge_judge == 'discriminator' else 'classifier'})"
+            t0 = time.perf_counter()
+            out, bsc, bcodes = [], [], []
+            s_t = torch.as_tensor(s, dtype=torch.float32)
+            for k in range(len(tk)):
+                zp = noise_path(torch.as_tensor(ends[0][k]), torch.as_tensor(ends[1][k]), T)
+                fr, c, sc = bridge_decode(ab.model_, s_t[k], s_t[len(tk) + k], zp, k=args.bridge,
+                                          scale=args.bridge_scale, seed=args.seed + k,
+                                          judge=None if args.bridge_judge == "discriminator" else clf)
+                out.append(fr)
+                bsc.append(sc)
+                bcodes.append(c)
+            plans[bl] = np.stack(out)
+            dt = time.perf_counter() - t0
+            extra_generated.append((name, bl))
+            steps = np.linalg.norm(np.diff(np.stack(bcodes), axis=1), axis=-1)
+            timing[bl] = {"plan_s_per_task": timing[label]["plan_s_per_task"] + dt / len(tk),
+                          "bridge": {"k": args.bridge, "judge": args.bridge_judge, "scale": args.bridge_scale,
+                                     "judge_score_median": float(np.median(bsc)),
+                                     "code_step_median": float(np.median(steps))},
+                          **{key: timing[label][key] for key in ("train_iterations", "train_s_per_iteration",
+                                                                 "train_wall_s", "width")}}
+            print(f"{bl}: K = {args.bridge}, scale {args.bridge_scale:g}, median judge score {np.median(bsc):.3f}, "
+                  f"median code step {np.median(steps):.3f} ({dt / len(tk):.2f} s/plan)", flush=True)
         if args.hallucinated > 0:
             from cigan.rope.hallucinated import HallucinatedRopeGraph
 
@@ -577,7 +619,7 @@ def main(args: Args) -> dict:
         pregated = {}
         checker = make_checker(args.step_test, data, args.seed)
         for m in methods:
-            if m in CONTROLS and not args.check_controls:
+            if m in CONTROLS and not args.check_controls or m in labels.values() and not args.check_line:
                 continue
             t0 = time.perf_counter()
             verdicts[m], pregated[m] = check_with_pregate(plans[m], data.nodes[i_start].astype(np.float64),
@@ -693,7 +735,7 @@ def table_md(r: dict, methods: list[str]) -> str:
         ts = row["trajectory_score"]
         cells = [m, _fmt(ts["median"]), _fmt(ts["mean"]), f"{_fmt(ts['q1'])}–{_fmt(ts['q3'])}"]
         if exact and "exact" not in row:
-            cells += ["not checked (--no-check-controls)", "–", "–", "–"]
+            cells += ["not checked", "–", "–", "–"]
         elif exact:
             e = row["exact"]
             cells += [f"{100 * e['feasible']:.0f}%", f"{100 * e['off_gate']:.0f}%" + (

@@ -81,3 +81,23 @@ def test_tracked_judge_reads_the_controls_saved_fits_at_the_step_test_thresholds
     step_test.write_text(json.dumps({"one_poke": 0.18}))
     with pytest.raises(CiganError, match="no gate, replay_residual"):
         ri.load(args)
+
+
+def test_the_shuffled_control_is_also_read_among_the_shuffles_infeasible_on_their_true_states(tmp_path, monkeypatch):
+    """--judge tracked: a shuffle that is feasible on its true states and passes is the judge being right; the
+    rate among the infeasible shuffles counts only the others."""
+    monkeypatch.setattr(ri, "CONTROLS_TRACKED", "c")
+    (tmp_path / "c").mkdir()
+    path = tmp_path / "c" / "results.json"
+    path.write_text(json.dumps({"truth_feasible": {"shuffled": {"feasible": [False, True, False, False]}}}))
+    args = ri.Args(results=tmp_path, judge="tracked")
+    flags = {"shuffled (control)": [np.array([True, True, False, False])]}
+    sh = ri.infeasible_shuffles(args, flags)
+    assert (sh["infeasible"], sh["passed"], sh["false_passes"], sh["true_passes"]) == (3, 1, [0], [1])
+    assert sh["rate"] == pytest.approx(1 / 3)
+    assert ri.infeasible_shuffles(ri.Args(results=tmp_path), flags) is None  # the chamfer judge: not asked
+    path.write_text(json.dumps({"truth_feasible": {"shuffled": {"feasible": [False, True]}}}))
+    with pytest.raises(CiganError, match="truth_feasible holds 2 shuffled plans, the verdicts 4"):
+        ri.infeasible_shuffles(args, flags)
+    path.write_text(json.dumps({}))
+    assert ri.infeasible_shuffles(args, flags) is None

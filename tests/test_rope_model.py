@@ -458,6 +458,69 @@ def test_the_trellis_keeps_the_ends_and_scores_at_least_the_line(fitted, data):
         trellis_decode(m, codes, z, k=0)
 
 
+def test_the_bridge_is_a_random_walk_bridge_of_t_between_the_ends():
+    """cigan.rope.bridge.bridge_codes: every path starts at the start, lands exactly on the goal, candidate 0 is the
+    straight line (and scale 0 makes every candidate the line); with scale 1 each coordinate's spread midway is the
+    Brownian bridge's σ²·t(n − t)/n, and the codes stay in the prior's support."""
+    from cigan.rope.bridge import bridge_codes
+
+    a, b = torch.tensor([-0.2, 0.1, 0.0]), torch.tensor([0.3, -0.1, 0.2])
+    line = a + torch.linspace(0, 1, 10)[:, None] * (b - a)
+    c = bridge_codes(a, b, 10, 0.1, 4000, generator=torch.Generator().manual_seed(0))
+    assert c.shape == (4000, 10, 3)
+    assert torch.equal(c[:, 0], a.expand(4000, 3)) and torch.equal(c[:, -1], b.expand(4000, 3))
+    torch.testing.assert_close(c[0], line)
+    torch.testing.assert_close(c.mean(0), line, atol=0.01, rtol=0)
+    var_mid = c[:, 4].var(0)  # t = 4 of n = 9 steps: σ² · 4 · 5 / 9
+    torch.testing.assert_close(var_mid, torch.full((3,), 0.01 * 20 / 9), rtol=0.1, atol=0)
+    flat = bridge_codes(a, b, 10, 0.1, 5, scale=0.0)
+    torch.testing.assert_close(flat, line.expand(5, 10, 3))
+    wide = bridge_codes(torch.full((3,), 0.95), torch.full((3,), 0.9), 10, 0.5, 50)
+    assert wide.abs().max() <= 1.0
+    with pytest.raises(CiganError, match="n_frames ≥ 2"):
+        bridge_codes(a, b, 1, 0.1, 4)
+    with pytest.raises(CiganError, match="k ≥ 1"):
+        bridge_codes(a, b, 10, 0.1, 0)
+    with pytest.raises(CiganError, match="shaped"):
+        bridge_codes(a, b[:2], 10, 0.1, 4)
+
+
+def test_the_bridge_decodes_the_best_of_k_by_its_judge(fitted, data):
+    """cigan.rope.bridge.bridge_decode: the plan's frames are G's decode of the returned codes with the noise path;
+    with k = 1 it is the straight line's decode; with more candidates D's score is at least the line's; a judge
+    with `trajectory_scores` (the classifier's contract) picks the candidate it scores highest."""
+    from cigan.rope.bridge import bridge_codes, bridge_decode
+    from cigan.rope.model import noise_path
+
+    m = fitted.model_
+    enc = fitted.encode_full(data.frames[[0, 5]])
+    s_a, s_b = enc["s"][0], enc["s"][1]
+    z = noise_path(enc["z"][0], enc["z"][1], fitted.n_frames)
+    codes_line = torch.as_tensor(fitted.plan(s_a[None].numpy(), s_b[None].numpy())[0], dtype=torch.float32)
+    with torch.no_grad():
+        line = m.generator.decode_path(z[None], codes_line[None])[0].numpy()
+    one, c1, line_score = bridge_decode(m, s_a, s_b, z, k=1)
+    np.testing.assert_allclose(one, line, atol=1e-5)
+    many, c8, score = bridge_decode(m, s_a, s_b, z, k=8, seed=2)
+    assert score >= line_score - 1e-6 and np.isfinite(many).all()
+    np.testing.assert_allclose(c8[[0, -1]], np.stack([s_a.numpy(), s_b.numpy()]), atol=1e-6)
+    with torch.no_grad():
+        redrawn = m.generator.decode_path(z[None], torch.as_tensor(c8)[None])[0].numpy()
+    np.testing.assert_allclose(many, redrawn, atol=1e-5)
+
+    class Brightest:  # prefers the brightest trajectory
+        def trajectory_scores(self, frames):
+            return np.asarray(torch.as_tensor(frames).mean((1, 2, 3)))
+
+    with torch.no_grad():
+        sigma = float(torch.exp(0.5 * m.latent.log_var(s_a[None])).mean())
+        cands = bridge_codes(s_a, s_b, fitted.n_frames, sigma, 8, generator=torch.Generator().manual_seed(2))
+        means = m.generator.decode_path(z[None].expand(8, -1, -1), cands).mean((1, 2, 3))
+    picked, cb, sb = bridge_decode(m, s_a, s_b, z, k=8, seed=2, judge=Brightest())
+    np.testing.assert_allclose(cb, cands[int(torch.argmax(means))].numpy(), atol=1e-6)
+    assert sb == pytest.approx(float(means.max()), abs=1e-5)
+
+
 def test_a_frame_critic_trains_and_judges_the_trellis(fitted, data):
     """cigan.rope.frame_critic: trained on real frames against G's (G untouched), it scores frames, and as a pair
     judge (alone or beside the classifier) it drives the trellis, whose ends stay the encoded ones."""
