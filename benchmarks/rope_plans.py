@@ -150,6 +150,9 @@ class Args:
     """Bridge: what picks the best of K — the model's pair discriminator (mean log σ(D)) or the causal classifier."""
     bridge_scale: float = 1.0
     """Bridge: its spread in steps of T's σ (1: each step spreads as one step of T; 0: the straight line)."""
+    redrawn: bool = False
+    """Also check each model's redraw of the real paths (a diagnostic, not a planner: every frame of the real path
+    encoded by --encoder and drawn by G at its own code and noise) — can G's codes draw a real sequence of pokes?"""
     check_line: bool = True
     """Check the straight-line plans too (--no-check-line: only the trellis / bridge / graph plans, the line's
     having been checked before; the line's trajectory scores are still reported)."""
@@ -576,6 +579,25 @@ def main(args: Args) -> dict:
                                                                  "train_wall_s", "width")}}
             print(f"{bl}: K = {args.bridge}, scale {args.bridge_scale:g}, median judge score {np.median(bsc):.3f}, "
                   f"median code step {np.median(steps):.3f} ({dt / len(tk):.2f} s/plan)", flush=True)
+        if args.redrawn:
+            rl = f"{label}, real path redrawn (diagnostic)"
+            t0 = time.perf_counter()
+            real = plans["real path"]
+            rc = ab.encode_full(real.reshape(-1, *real.shape[2:]), args.encoder)
+            with torch.no_grad():
+                G = ab.model_.generator
+                was = G.training
+                G.eval()
+                plans[rl] = G.decode_path(rc["z"].view(*real.shape[:2], -1), rc["s"].view(*real.shape[:2], -1)
+                                          ).numpy().astype(np.float32)
+                G.train(was)
+            dt = time.perf_counter() - t0
+            extra_generated.append((name, rl))
+            timing[rl] = {"plan_s_per_task": dt / len(tk), "encode_rmse_median": float(rc["rmse"].median()),
+                          **{key: timing[label][key] for key in ("train_iterations", "train_s_per_iteration",
+                                                                 "train_wall_s", "width")}}
+            print(f"{rl}: {real.shape[0] * real.shape[1]} frames encoded (median RMSE "
+                  f"{timing[rl]['encode_rmse_median']:.3f}) and redrawn ({dt / len(tk):.2f} s/plan)", flush=True)
         if args.hallucinated > 0:
             from cigan.rope.hallucinated import HallucinatedRopeGraph
 

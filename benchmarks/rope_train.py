@@ -76,6 +76,8 @@ class Args:
     threads: int = 1
     """torch CPU threads."""
     batch: int = 64
+    code_dim: int | None = None
+    """Size of the code s (None: the preset's 7, the paper's)."""
     """Minibatch size."""
     mi_weight: float | None = None
     """Override rope_config's mutual-information weight (0.1)."""
@@ -218,7 +220,7 @@ def main(args: Args) -> dict:
                                                               "real_label", "coverage_weight", "coverage_samples",
                                                               "coverage_trains_q", "g_ema", "image_output", "g_upsample",
                                                               "net_resolution", "augment_translation",
-                                                              "augment_cutout")
+                                                              "augment_cutout", "code_dim")
                                 if getattr(args, k) is not None})
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()

@@ -5,6 +5,7 @@ with a bent polyline that drifts a little per step, so the tests do not depend o
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import cv2
@@ -334,9 +335,10 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     rt, rp = load_benchmark("rope_train"), load_benchmark("rope_plans")
     summary = rt.main(rt.Args(iterations=4, width=4, n_runs=8, log_every=2, grid_every=2, encoder_iterations=4,
                               classifier=True, classifier_iterations=4, classifier_width=4, eval_images=2,
-                              out=tmp_path, progress=False))
+                              code_dim=5, out=tmp_path, progress=False))
     run = tmp_path / "causal_w4_s0"
     assert summary["training"]["iterations"] == 4 and summary["held_out_runs"] == [6, 7]
+    assert json.loads((run / "checkpoint" / "config.json").read_text())["config"]["code_dim"] == 5  # --code-dim
     for f in ("checkpoint/config.json", "classifier/classifier.json", "summary.json", "plans.png",
               "grids/it_000004.png"):
         assert (run / f).is_file(), f
@@ -347,6 +349,16 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
         assert (tmp_path / "plans" / f).is_file(), f
     assert "missing run folder: gan_w4_s0" in (tmp_path / "plans" / "table.md").read_text()
+    # the planners beside the line: T's bridge and the diagnostic redraw of the real paths
+    res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                          min_distance=0.0, strips=1, noise="encoded", bridge=3, redrawn=True, encoder="amortised",
+                          replay=False, out=tmp_path / "bridge"))
+    bridge, redrawn = "Causal InfoGAN, T bridge (D)", "Causal InfoGAN, real path redrawn (diagnostic)"
+    assert {bridge, redrawn} <= set(res["methods"]) and res["timing"][bridge]["bridge"]["k"] == 3
+    assert len(res["per_task"][redrawn]["trajectory_score"]) == 2
+    with pytest.raises(CiganError, match="--bridge decodes with the encoded noise path"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                        min_distance=0.0, bridge=2, noise="sampled", replay=False, out=tmp_path / "b2"))
     rs = load_benchmark("rope_samples")
     args = rs.Args(runs=tmp_path, models=("causal_w4_s0",), n=3, calib_pairs=8, calibration=tmp_path / "cal.json",
                    out=tmp_path / "samples")
