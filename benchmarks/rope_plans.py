@@ -415,6 +415,9 @@ def _stats(v: np.ndarray) -> dict:
 
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
+    if args.refiner is not None and (args.trellis > 0 or args.bridge > 0 or args.redrawn):
+        raise CiganError("--refiner applies to the straight line's plans only; --trellis, --bridge and --redrawn "
+                         "decode with G alone: drop --refiner or those options")
     if args.max_pokes > args.n_frames - 1:
         print(f"note: tasks up to {args.max_pokes} hits apart but plans of {args.n_frames} frames: a real path "
               f"then needs more than one hit per step", flush=True)

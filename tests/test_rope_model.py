@@ -359,6 +359,8 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     with pytest.raises(CiganError, match="--bridge decodes with the encoded noise path"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                         min_distance=0.0, bridge=2, noise="sampled", replay=False, out=tmp_path / "b2"))
+    with pytest.raises(CiganError, match="--refiner applies to the straight line's plans only"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner", redrawn=True, out=tmp_path / "b3"))
     rs = load_benchmark("rope_samples")
     args = rs.Args(runs=tmp_path, models=("causal_w4_s0",), n=3, calib_pairs=8, calibration=tmp_path / "cal.json",
                    out=tmp_path / "samples")
