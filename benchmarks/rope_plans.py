@@ -418,6 +418,8 @@ def main(args: Args) -> dict:
     if args.refiner is not None and (args.trellis > 0 or args.bridge > 0 or args.redrawn):
         raise CiganError("--refiner applies to the straight line's plans only; --trellis, --bridge and --redrawn "
                          "decode with G alone: drop --refiner or those options")
+    if args.bridge_judge not in ("discriminator", "classifier"):  # before minutes of encoding, not after
+        raise CiganError(f"--bridge-judge must be discriminator or classifier, got {args.bridge_judge!r}")
     if args.max_pokes > args.n_frames - 1:
         print(f"note: tasks up to {args.max_pokes} hits apart but plans of {args.n_frames} frames: a real path "
               f"then needs more than one hit per step", flush=True)
@@ -553,8 +555,6 @@ def main(args: Args) -> dict:
         if args.bridge > 0:
             if ends is None:
                 raise CiganError("--bridge decodes with the encoded noise path: use --noise encoded")
-            if args.bridge_judge not in ("discriminator", "classifier"):
-                raise CiganError(f"--bridge-judge must be discriminator or classifier, got {args.bridge_judge!r}")
             from cigan.rope.bridge import bridge_decode
             from cigan.rope.model import noise_path
 
@@ -825,4 +825,7 @@ def _fmt(x) -> str:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except CiganError as e:  # a bad option or input: its message, not a traceback
+        raise SystemExit(f"error: {e}") from None

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 import tyro
 
+from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
 from cigan.rope.model import RopeAbstraction, rope_config, train_rope
@@ -183,10 +184,28 @@ def sample_grid(model, real_o: np.ndarray, real_o_next: np.ndarray, cols: int = 
     return _tile(rows)
 
 
+def train_config(args: Args):
+    """The preset (`rope_config`) with this run's overrides; validated, so a bad option fails before anything is
+    written."""
+    return rope_config(args.variant, width=args.width, seed=args.seed, iterations=args.iterations,
+                       log_every=args.log_every, batch=args.batch, num_threads=args.threads,
+                       **({} if args.mi_weight is None else {"mi_weight": args.mi_weight}),
+                       **({} if args.posterior_log_var is None else {"posterior_log_var": (
+                           None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
+                       **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
+                                                        "real_label", "coverage_weight", "coverage_samples",
+                                                        "coverage_trains_q", "g_ema", "image_output", "g_upsample",
+                                                        "net_resolution", "augment_translation",
+                                                        "augment_cutout", "code_dim")
+                          if getattr(args, k) is not None})
+
+
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     if args.iterations is None:
         args.iterations = rope_config(args.variant).iterations
+    if args.iterations > 0:
+        train_config(args)  # validate the options before the run folder is made
     run_dir = args.out / (f"{args.variant}_w{args.width}_s{args.seed}" if args.iterations > 0
                           else f"classifier_w{args.classifier_width}_s{args.seed}")
     (run_dir / "grids").mkdir(parents=True, exist_ok=True)
@@ -211,17 +230,7 @@ def main(args: Args) -> dict:
 
     ab = None
     if args.iterations > 0:
-        config = rope_config(args.variant, width=args.width, seed=args.seed, iterations=args.iterations,
-                             log_every=args.log_every, batch=args.batch, num_threads=args.threads,
-                             **({} if args.mi_weight is None else {"mi_weight": args.mi_weight}),
-                             **({} if args.posterior_log_var is None else {"posterior_log_var": (
-                                 None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
-                             **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
-                                                              "real_label", "coverage_weight", "coverage_samples",
-                                                              "coverage_trains_q", "g_ema", "image_output", "g_upsample",
-                                                              "net_resolution", "augment_translation",
-                                                              "augment_cutout", "code_dim")
-                                if getattr(args, k) is not None})
+        config = train_config(args)
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
         t_cb = [0.0]
@@ -328,4 +337,7 @@ def evaluate(ab: RopeAbstraction, data, clf: CausalClassifier | None, args: Args
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except CiganError as e:  # a bad option (e.g. --code-dim 0): its message, not a traceback
+        raise SystemExit(f"error: {e}") from None

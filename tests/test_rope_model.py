@@ -339,6 +339,9 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     run = tmp_path / "causal_w4_s0"
     assert summary["training"]["iterations"] == 4 and summary["held_out_runs"] == [6, 7]
     assert json.loads((run / "checkpoint" / "config.json").read_text())["config"]["code_dim"] == 5  # --code-dim
+    with pytest.raises(CiganError, match="code_dim must be from 1 to 64, got 0"):
+        rt.main(rt.Args(iterations=2, code_dim=0, out=tmp_path / "bad", progress=False))
+    assert not (tmp_path / "bad").exists()  # a bad option fails before the run folder is made
     for f in ("checkpoint/config.json", "classifier/classifier.json", "summary.json", "plans.png",
               "grids/it_000004.png"):
         assert (run / f).is_file(), f
@@ -359,6 +362,8 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     with pytest.raises(CiganError, match="--bridge decodes with the encoded noise path"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                         min_distance=0.0, bridge=2, noise="sampled", replay=False, out=tmp_path / "b2"))
+    with pytest.raises(CiganError, match="--bridge-judge must be discriminator or classifier, got 'gate'"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), bridge=2, bridge_judge="gate", out=tmp_path / "b4"))
     with pytest.raises(CiganError, match="--refiner applies to the straight line's plans only"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner", redrawn=True, out=tmp_path / "b3"))
     rs = load_benchmark("rope_samples")
