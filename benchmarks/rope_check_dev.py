@@ -32,7 +32,7 @@ import torch
 import tyro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rope_plans import calibration_runs  # noqa: E402
+from rope_plans import dev_runs  # noqa: E402
 from rope_samples import calibration  # noqa: E402
 
 from cigan.errors import CiganError  # noqa: E402
@@ -66,12 +66,6 @@ class Args:
     out: Path = Path("benchmarks/results/rope_check_dev")
     figure_only: bool = False
     """Only redraw sweep.png from `--out`/results.json."""
-
-
-def dev_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
-    """As many training runs as calibrate the check, just before them."""
-    n = len(calibration_runs(train_runs, share))
-    return train_runs[-2 * n:-n]
 
 
 def dev_split(data, train_runs: np.ndarray, share: float, n_tasks: int, seed: int):

@@ -56,7 +56,7 @@ from cigan.io import jsonable, write_json, write_npz
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
-from cigan.rope.model import RopeAbstraction
+from cigan.rope.model import RopeAbstraction, clear_haze
 from cigan.rope.refiner import FrameRefiner
 from cigan.rope.simulator import RopeParams
 from cigan.rope.tracked_check import StepTest, check_plans_tracked
@@ -94,6 +94,10 @@ class Args:
     refiner: str | None = None
     """A frame-refiner folder inside each run folder (`benchmarks/rope_refiner.py` writes one): plans then decode
     R(G(z, s)) (`cigan.rope.refiner`); None: G's frames."""
+    haze_floor: float | None = None
+    """Decoded pixels dimmer than this share of full rope brightness become background (`cigan.rope.model.
+    clear_haze`), in every generated plan (line, bridge, trellis, redrawn); None: each checkpoint's own (0, off,
+    unless saved otherwise)."""
     min_pokes: int = 5
     """Tasks: fewest hits between start and goal."""
     max_pokes: int = 9
@@ -184,7 +188,8 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
         try:
             ab = RopeAbstraction.load(run_dir / args.checkpoint, classifier=clf, n_samples=args.samples,
                                       n_frames=args.n_frames, encoder=args.encoder,
-                                      **({} if args.noise is None else {"noise": args.noise}))
+                                      **({} if args.noise is None else {"noise": args.noise}),
+                                      **({} if args.haze_floor is None else {"haze_floor": args.haze_floor}))
             if args.refiner is not None:
                 ab.refiner_ = FrameRefiner.load(run_dir / args.refiner)
         except CiganError as e:
@@ -231,9 +236,21 @@ def load_data(args: Args, summary: dict):
     return data, held, notes
 
 
+def cleared(ab: RopeAbstraction, frames: np.ndarray) -> np.ndarray:
+    """Frames decoded outside `RopeAbstraction.decode_scored` (trellis, bridge, redraw) with the model's haze floor
+    applied as decode_scored applies it."""
+    return clear_haze(torch.as_tensor(frames), ab.haze_floor).numpy()
+
+
 def calibration_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
     """The last `share` of the training runs (at least one): the runs that calibrate the check."""
     return train_runs[-max(1, int(round(share * len(train_runs)))):]
+
+
+def dev_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
+    """As many training runs as calibrate the check, just before them."""
+    n = len(calibration_runs(train_runs, share))
+    return train_runs[-2 * n:-n]
 
 
 def calibrate_on_training(data, train_runs: np.ndarray, share: float, pairs: int, seed: int) -> check.Calibration:
@@ -538,7 +555,7 @@ def main(args: Args) -> dict:
                                         end_images=np.stack([starts[k], goals[k]]) if args.trellis_ends else None)
                 out.append(fr)
                 dsc.append(sc)
-            plans[tl] = np.stack(out)
+            plans[tl] = cleared(ab, np.stack(out))
             dt = time.perf_counter() - t0
             extra_generated.append((name, tl))
             timing[tl] = {"plan_s_per_task": timing[label]["plan_s_per_task"] + dt / len(tk),
@@ -570,7 +587,7 @@ def main(args: Args) -> dict:
                 out.append(fr)
                 bsc.append(sc)
                 bcodes.append(c)
-            plans[bl] = np.stack(out)
+            plans[bl] = cleared(ab, np.stack(out))
             dt = time.perf_counter() - t0
             extra_generated.append((name, bl))
             steps = np.linalg.norm(np.diff(np.stack(bcodes), axis=1), axis=-1)
@@ -591,8 +608,8 @@ def main(args: Args) -> dict:
                 G = ab.model_.generator
                 was = G.training
                 G.eval()
-                plans[rl] = G.decode_path(rc["z"].view(*real.shape[:2], -1), rc["s"].view(*real.shape[:2], -1)
-                                          ).numpy().astype(np.float32)
+                plans[rl] = cleared(ab, G.decode_path(rc["z"].view(*real.shape[:2], -1),
+                                                      rc["s"].view(*real.shape[:2], -1)).numpy().astype(np.float32))
                 G.train(was)
             dt = time.perf_counter() - t0
             extra_generated.append((name, rl))

@@ -19,7 +19,7 @@ import numpy as np
 import tyro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rope_check_dev import dev_runs  # noqa: E402
+from rope_plans import dev_runs  # noqa: E402
 
 from cigan.io import jsonable, write_json  # noqa: E402
 from cigan.rope import check, dataset  # noqa: E402

@@ -15,6 +15,9 @@ same training runs as rope_plans.py, its calibration cached in `--calibration`):
   does it pass the gate, and is its fitted rope within one poke of x's true state — the check's "ends match"
   condition for a plan's first and last frames.
 
+`--haze-floors 0 0.1 ...` gates the same frames once per haze floor (`cigan.rope.model.clear_haze`), and
+`--pool dev` takes the real frames from the dev runs instead of the test runs, to choose such a setting on dev.
+
 Writes `--out`/samples.json (per model: pass shares, quantiles, timing) and prints a table.
 """
 
@@ -31,13 +34,13 @@ import torch
 import tyro
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark's loading and pre-gate
-from rope_plans import (_summary, calibrate_on_training, calibration_runs, gate_lower_bound, load_data,  # noqa: E402
-                        rope_area)
+from rope_plans import (_summary, calibrate_on_training, calibration_runs, dev_runs, gate_lower_bound,  # noqa: E402
+                        load_data, rope_area)
 
 from cigan.errors import CiganError
 from cigan.io import jsonable, write_json
 from cigan.rope import check
-from cigan.rope.model import RopeAbstraction
+from cigan.rope.model import RopeAbstraction, clear_haze
 from cigan.rope.refiner import FrameRefiner
 from cigan.rope.simulator import curve_distance
 
@@ -62,6 +65,13 @@ class Args:
     ends: bool = True
     """Also encode and redraw held-out real frames (needs the amortised encoder for hybrid / amortised encoding;
     --no-ends: the prior samples alone)."""
+    haze_floors: tuple[float, ...] = (0.0,)
+    """Haze floors (`cigan.rope.model.clear_haze`: pixels dimmer than this share of full rope brightness become
+    background) applied to the same samples and redraws, one row each; 0: G's frames as drawn."""
+    pool: str = "test"
+    """Where the real frames come from: "test", the held-out runs (the tasks' runs); "dev", the dev runs of
+    `benchmarks/rope_check_dev.py` (training runs just before the calibration runs), the reference then the other
+    training runs — to choose a setting such as --haze-floors without reading the test runs."""
     calibration: Path = Path("runs/rope-calibration.json")
     """Cache of the check's calibration (made on the first run: ~2.5 min); delete it to recalibrate."""
     calib_pairs: int = 200
@@ -125,6 +135,27 @@ def q(a: np.ndarray) -> dict:
     return {f"p{x}": float(np.percentile(a, x)) for x in (10, 50, 90)} if len(a) else {}
 
 
+def gate_generated(args: Args, cal: check.Calibration, reference, area: int, x: np.ndarray, x_true: np.ndarray,
+                   drawn: torch.Tensor, rec: torch.Tensor | None, codes: dict | None, floor: float) -> dict:
+    """The samples' row of one model at one haze floor: prior samples `drawn` through the gate, and (when `rec`,
+    G's redraws of the real frames x, is given) whether each redraw is one rope within one poke of x's true state."""
+    frames = clear_haze(drawn, floor).numpy()[:, 0].astype(np.float32)
+    t0 = time.perf_counter()
+    p_s, r_s, u_s, st_s = gate(frames, reference, cal, area)
+    row = {"haze_floor": floor, "samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s),
+           "samples_unexplained": q(u_s), **why_not_one_rope(frames, st_s), "gate_s": time.perf_counter() - t0,
+           "n": int(args.n)}
+    if rec is None:
+        return row
+    p_e, r_e, u_e, st_e = gate(clear_haze(rec, floor).numpy()[:, 0].astype(np.float32), reference, cal, area,
+                               init=x_true)
+    err = np.where(np.isfinite(st_e[:, 0, 0]), curve_distance(np.nan_to_num(st_e), x_true), np.inf)
+    near = err <= cal.one_poke
+    row.update({"ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
+                "ends_match": float((p_e & near).mean()), "ends_error": q(err), "ends_rmse": q(codes["rmse"].numpy())})
+    return row
+
+
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -136,28 +167,31 @@ def main(args: Args) -> dict:
         runs[name] = d
     summary = _summary(next(iter(runs.values())))
     data, held, _ = load_data(args, summary)
+    if args.pool not in ("test", "dev"):
+        raise SystemExit(f"error: --pool must be test or dev, got {args.pool!r}")
     train_runs = np.setdiff1d(data.runs(), held)
-    reference = data.subset(train_runs)
+    pool_runs = held if args.pool == "test" else dev_runs(train_runs, args.calib_share)
+    reference = data.subset(np.setdiff1d(train_runs, pool_runs))
     t0 = time.perf_counter()
     cal = calibration(args, data, train_runs)
     print(f"calibration ({time.perf_counter() - t0:.0f} s): gate {cal.gate:.3f} RMS, {cal.unexplained:.1f} px, "
           f"one poke {cal.one_poke:.3f}", flush=True)
     area = rope_area(reference)
     rng = np.random.default_rng(args.seed)
-    pool = data.subset(held)
+    pool = data.subset(pool_runs)
     hits = np.flatnonzero(np.nan_to_num(pool.actions[:, 3]) == 1)
     real_idx = rng.choice(hits, min(args.n, len(hits)), replace=False)
     x, x_true = pool.frames[real_idx], pool.nodes[real_idx].astype(np.float64)
 
     out = {"command": " ".join(sys.argv), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
-           "calibration": cal.to_dict(), "models": {}}
+           "calibration": cal.to_dict(), "pool_runs": pool_runs.tolist(), "models": {}}
     # The ceiling of the samples' number: held-out real frames through the same gate, fitted the same way (from
     # their nearest reference frames, no true state). A real frame that fails here fails on the fit alone.
     p_r, r_r, u_r, st_r = gate(x, reference, cal, area)
     out["real_frames"] = {"pass_gate": float(p_r.mean()), "residual": q(r_r), "unexplained": q(u_r),
                           **{k.replace("samples_", ""): v for k, v in why_not_one_rope(x, st_r).items()}, "n": int(len(x))}
     rf = out["real_frames"]
-    print(f"held-out real frames through the same gate (the ceiling): one rope {100 * p_r.mean():.0f}% (residual median "
+    print(f"real frames of the {args.pool} runs through the same gate (the ceiling): one rope {100 * p_r.mean():.0f}% (residual median "
           f"{np.median(r_r):.3f}, unexplained median {np.median(u_r):.1f} px = extra {rf['extra']['p50']:.1f} + missing "
           f"{rf['missing']['p50']:.1f}; brightness as rope {rf['rope_brightness']['p50']:.0f} px, as haze "
           f"{rf['haze_brightness']['p50']:.1f} px)", flush=True)
@@ -173,36 +207,30 @@ def main(args: Args) -> dict:
             s = model.latent.sample_prior(args.n, gen)
             z = model.noise(args.n, gen)
             model.generator.eval()
-            frames = refine(model.generator.first(z, s, s)).numpy()[:, 0].astype(np.float32)
-        t0 = time.perf_counter()
-        p_s, r_s, u_s, st_s = gate(frames, reference, cal, area)
-        t_s = time.perf_counter() - t0
-        row = {"samples_pass_gate": float(p_s.mean()), "samples_residual": q(r_s), "samples_unexplained": q(u_s),
-               **why_not_one_rope(frames, st_s), "gate_s": t_s, "n": int(args.n)}
-        out["models"][name] = row
-        med = lambda k: row[k].get("p50", float("nan"))  # noqa: E731
-        said = (f"{name}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
-                f"{med('samples_residual'):.3f}, unexplained median {med('samples_unexplained'):.1f} px = extra "
-                f"{med('samples_extra'):.1f} + missing {med('samples_missing'):.1f}; brightness as rope "
-                f"{med('samples_rope_brightness'):.0f} px, as haze {med('samples_haze_brightness'):.1f} px)")
-        if not args.ends:
+            drawn = refine(model.generator.first(z, s, s))
+        rec, codes, t_enc = None, None, 0.0
+        if args.ends:
+            t0 = time.perf_counter()
+            codes = ab.encode_full(x, args.encoder)
+            t_enc = time.perf_counter() - t0
+            with torch.no_grad():
+                s_next = codes.get("s_next", codes["s"])  # two-channel baselines: their searched s'
+                rec = refine(model.generator.first(codes["z"], codes["s"], s_next))
+        for floor in args.haze_floors:  # the frames drawn once, each floor applied to the same frames
+            key = name if floor == 0 else f"{name}, haze floor {floor:g}"
+            out["models"][key] = row = gate_generated(args, cal, reference, area, x, x_true, drawn, rec, codes,
+                                                      floor)
+            row["encode_s_per_image"] = t_enc / len(x) if args.ends else None
+            med = lambda k: row[k].get("p50", float("nan"))  # noqa: E731
+            said = (f"{key}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
+                    f"{med('samples_residual'):.3f}, unexplained median {med('samples_unexplained'):.1f} px = extra "
+                    f"{med('samples_extra'):.1f} + missing {med('samples_missing'):.1f}; brightness as rope "
+                    f"{med('samples_rope_brightness'):.0f} px, as haze {med('samples_haze_brightness'):.1f} px)")
+            if args.ends:
+                said += (f"; ends: one rope {100 * row['ends_pass_gate']:.0f}%, within one poke "
+                         f"{100 * row['ends_within_one_poke']:.0f}%, both {100 * row['ends_match']:.0f}% (error "
+                         f"median {med('ends_error'):.3f}, encoding RMSE median {med('ends_rmse'):.3f})")
             print(said, flush=True)
-            continue
-        t0 = time.perf_counter()
-        codes = ab.encode_full(x, args.encoder)
-        t_enc = time.perf_counter() - t0
-        with torch.no_grad():
-            s_next = codes.get("s_next", codes["s"])  # two-channel baselines: their searched s'
-            rec = refine(model.generator.first(codes["z"], codes["s"], s_next)).numpy()[:, 0].astype(np.float32)
-        p_e, r_e, u_e, st_e = gate(rec, reference, cal, area, init=x_true)
-        err = np.where(np.isfinite(st_e[:, 0, 0]), curve_distance(np.nan_to_num(st_e), x_true), np.inf)
-        near = err <= cal.one_poke
-        row.update({"ends_pass_gate": float(p_e.mean()), "ends_within_one_poke": float(near.mean()),
-                    "ends_match": float((p_e & near).mean()), "ends_error": q(err),
-                    "ends_rmse": q(codes["rmse"].numpy()), "encode_s_per_image": t_enc / len(x)})
-        print(f"{said}; ends: one rope {100 * row['ends_pass_gate']:.0f}%, within one poke "
-              f"{100 * row['ends_within_one_poke']:.0f}%, both {100 * row['ends_match']:.0f}% (error median {row['ends_error'].get('p50', float('nan')):.3f}, "
-              f"encoding RMSE median {row['ends_rmse']['p50']:.3f})", flush=True)
     write_json(args.out / "samples.json", jsonable(out))
     return out
 

@@ -16,7 +16,8 @@ from benchmark_modules import load_benchmark
 
 from cigan.errors import CiganError
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
-from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, frame_diversity, latent_search, noise_path,
+from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, clear_haze, frame_diversity, latent_search,
+                              noise_path,
                               rope_config, train_rope)
 
 
@@ -276,6 +277,29 @@ def test_save_load_gives_identical_plans(fitted, data, tmp_path):
         assert np.array_equal(a, b)
 
 
+def test_the_haze_floor_clears_dim_pixels_of_decoded_frames_only(fitted, data, tmp_path):
+    """clear_haze sets pixels dimmer than the floor to the background and keeps the rest; a 50/50 crossfade of two
+    ropes keeps its half-bright ropes (the floor cannot make a blend one rope); the abstraction applies it to every
+    decoded plan frame, and it is saved with the checkpoint."""
+    f = torch.tensor([-1.0, -0.95, -0.85, 0.0, 1.0])  # intensities 0, 0.025, 0.075, 0.5, 1
+    assert torch.equal(clear_haze(f, 0.05), torch.tensor([-1.0, -1.0, -0.85, 0.0, 1.0]))
+    assert torch.equal(clear_haze(f, 0.0), f)
+    blend = torch.as_tensor((data.frames[0] + data.frames[20]) / 2.0)  # two ropes at half brightness
+    kept = clear_haze(blend, 0.1)
+    bright = (blend + 1) / 2 >= 0.1
+    assert torch.equal(kept[bright], blend[bright]) and int(((blend + 1) / 2 > 0.4).sum()) > 0
+    ab = RopeAbstraction.from_model(fitted.model_, fitted.encoder_, n_frames=4, noise="encoded", encoder="amortised",
+                                    haze_floor=0.3)
+    start, goal = data.frames[:2], data.frames[20:22]
+    for plan in ab.plan_observations(start, goal):
+        i = (plan + 1.0) / 2.0
+        assert not np.any((i > 1e-6) & (i < 0.3))
+    ab.save(tmp_path / "ck")
+    assert RopeAbstraction.load(tmp_path / "ck").haze_floor == 0.3
+    with pytest.raises(CiganError, match=r"haze_floor must be in \[0, 1\)"):
+        RopeAbstraction(haze_floor=1.5)
+
+
 def test_unfitted_and_bad_loads_raise(tmp_path):
     with pytest.raises(CiganError, match="not fitted"):
         RopeAbstraction().encode(np.zeros((1, 64, 64)))
@@ -355,7 +379,7 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     # the planners beside the line: T's bridge and the diagnostic redraw of the real paths
     res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                           min_distance=0.0, strips=1, noise="encoded", bridge=3, redrawn=True, encoder="amortised",
-                          replay=False, out=tmp_path / "bridge"))
+                          replay=False, haze_floor=0.1, out=tmp_path / "bridge"))
     bridge, redrawn = "Causal InfoGAN, T bridge (D)", "Causal InfoGAN, real path redrawn (diagnostic)"
     assert {bridge, redrawn} <= set(res["methods"]) and res["timing"][bridge]["bridge"]["k"] == 3
     assert len(res["per_task"][redrawn]["trajectory_score"]) == 2
@@ -368,14 +392,17 @@ def test_benchmark_scripts_end_to_end(tmp_path):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner", redrawn=True, out=tmp_path / "b3"))
     rs = load_benchmark("rope_samples")
     args = rs.Args(runs=tmp_path, models=("causal_w4_s0",), n=3, calib_pairs=8, calibration=tmp_path / "cal.json",
-                   out=tmp_path / "samples")
+                   haze_floors=(0.0, 0.2), out=tmp_path / "samples")
     out = rs.main(args)
     row = out["models"]["causal_w4_s0"]
+    assert out["models"]["causal_w4_s0, haze floor 0.2"]["haze_floor"] == 0.2
     assert row["n"] == 3 and 0 <= row["ends_match"] <= row["ends_within_one_poke"] <= 1
     assert 0 <= row["samples_pass_gate"] <= 1 and (tmp_path / "samples" / "samples.json").is_file()
     assert rs.main(args)["calibration"] == out["calibration"]  # the cached calibration is read back
     with pytest.raises(SystemExit, match="nothing/checkpoint"):
         rs.main(rs.Args(runs=tmp_path, models=("nothing",), out=tmp_path / "s2"))
+    with pytest.raises(SystemExit, match="--pool must be test or dev, got 'train'"):
+        rs.main(rs.Args(runs=tmp_path, models=("causal_w4_s0",), pool="train", out=tmp_path / "s3"))
     with pytest.raises(SystemExit, match="classifier"):
         rp.main(rp.Args(runs=tmp_path, classifier=tmp_path / "nothing", out=tmp_path / "p2"))
 

@@ -34,7 +34,7 @@ from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import fit_pairs
 
 __all__ = ["STEP_SIGMA", "rope_config", "train_rope", "frame_diversity", "transition_sigma", "RopePairs",
-           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "NOISES", "noise_path", "DOMAIN"]
+           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "NOISES", "noise_path", "clear_haze", "DOMAIN"]
 
 DOMAIN = "rope"
 ENCODERS = ("search", "amortised", "hybrid")
@@ -378,6 +378,9 @@ class RopeAbstraction:
             choice of K; needs the ends' noises, `plan_scored`) or "sampled" (the paper: one z per plan, the best
             of n_samples). Measured on the 57 rope tasks, seed 0: 5% of plans pass the exact check against 0%
             sampled (docs/decisions.md "Rope: resize convolutions and the encoded noise").
+        haze_floor: decoded frames' pixels dimmer than this share of full rope brightness become background
+            (`clear_haze`; 0: off, the default). A decoding choice, not training: G draws a faint dotted
+            background that the exact check counts as brightness no rope explains, and real frames have none.
         classifier: a causal classifier (`cigan.rope.classifier.CausalClassifier`) or None.
         amortise: `fit` also trains the amortised encoder (encoder_iterations, on the data's frames too).
         progress, log_dir: for training. **config: TrainConfig overrides of `rope_config`.
@@ -386,12 +389,15 @@ class RopeAbstraction:
     def __init__(self, variant: str = "causal", *, seed: int = 0, encoder: str = "hybrid", restarts: int = 16,
                  steps: int = 200, lr: float = 0.05, hybrid_restarts: int = 4, hybrid_steps: int = 50,
                  n_frames: int = 10, n_samples: int = 32, classifier: TrajectoryScorer | None = None,
-                 noise: str = "encoded", amortise: bool = True, encoder_iterations: int = 1000, progress: bool = True,
+                 noise: str = "encoded", haze_floor: float = 0.0, amortise: bool = True,
+                 encoder_iterations: int = 1000, progress: bool = True,
                  log_dir: str | Path | None = None, **config) -> None:
         if encoder not in ENCODERS:
             raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {encoder!r}")
         if noise not in NOISES:
             raise CiganError(f"noise must be one of {', '.join(NOISES)}, got {noise!r}")
+        if not 0.0 <= haze_floor < 1.0:
+            raise CiganError(f"haze_floor must be in [0, 1) (a share of full rope brightness), got {haze_floor!r}")
         if n_frames < 2 or n_samples < 1 or restarts < 1:
             raise CiganError(f"n_frames must be ≥ 2, n_samples and restarts ≥ 1; got {n_frames}, {n_samples}, "
                              f"{restarts}")
@@ -399,6 +405,7 @@ class RopeAbstraction:
         self.restarts, self.steps, self.lr = restarts, steps, lr
         self.hybrid_restarts, self.hybrid_steps = hybrid_restarts, hybrid_steps
         self.n_frames, self.n_samples, self.classifier, self.noise = n_frames, n_samples, classifier, noise
+        self.haze_floor = haze_floor
         self.amortise, self.encoder_iterations = amortise, encoder_iterations
         self.progress, self.log_dir, self.config = progress, log_dir, config
         self.train_config = rope_config(variant, seed=seed, **config)
@@ -469,7 +476,8 @@ class RopeAbstraction:
         meta = {"rope_abstraction": {"encoder_spec": spec, "encoder": self.encoder, "restarts": self.restarts,
                                      "steps": self.steps, "lr": self.lr, "hybrid_restarts": self.hybrid_restarts,
                                      "hybrid_steps": self.hybrid_steps, "n_frames": self.n_frames,
-                                     "n_samples": self.n_samples, "noise": self.noise}}
+                                     "n_samples": self.n_samples, "noise": self.noise,
+                                     "haze_floor": self.haze_floor}}
         return checkpoint.save(model, directory, extras=extras, meta=meta)
 
     @classmethod
@@ -566,6 +574,7 @@ class RopeAbstraction:
                 frames = G.decode_path(z, codes[None].expand(k, -1, -1))  # (k, T, 64, 64)
                 if getattr(self, "refiner_", None) is not None:
                     frames = self.refiner_.refine(frames)
+                frames = clear_haze(frames, self.haze_floor)
                 if self.classifier is not None:
                     sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
                     best = int(np.argmax(sc))
@@ -610,6 +619,16 @@ class RopeAbstraction:
         t0 = time.perf_counter()
         codes = self.encode_full(obs, method)["s"].numpy()
         return codes, (time.perf_counter() - t0) / max(len(codes), 1)
+
+
+def clear_haze(frames: Tensor, floor: float) -> Tensor:
+    """Frames in [-1, 1] with every pixel dimmer than `floor` (a share of full rope brightness, 0 = background)
+    set to the background's -1; floor 0 returns the frames as they are. A rope pixel, or a blend of two ropes at
+    any visible weight, is far brighter than G's haze, so this clears the background without making a blend one
+    rope (the check's "missing" part still sees a rope drawn too dim)."""
+    if floor <= 0.0:
+        return frames
+    return torch.where((frames + 1.0) / 2.0 < floor, torch.full_like(frames, -1.0), frames)
 
 
 def noise_path(z_start: Tensor, z_goal: Tensor, n_frames: int) -> Tensor:
