@@ -279,7 +279,7 @@ def test_save_load_gives_identical_plans(fitted, data, tmp_path):
 
 def test_the_haze_floor_clears_dim_pixels_of_decoded_frames_only(fitted, data, tmp_path):
     """clear_haze sets pixels dimmer than the floor to the background and keeps the rest; a 50/50 crossfade of two
-    ropes keeps its half-bright ropes (the floor cannot make a blend one rope); the abstraction applies it to every
+    ropes keeps its half-bright ropes (the floor cannot make a half-and-half blend one rope); the abstraction applies it to every
     decoded plan frame, and it is saved with the checkpoint."""
     f = torch.tensor([-1.0, -0.95, -0.85, 0.0, 1.0])  # intensities 0, 0.025, 0.075, 0.5, 1
     assert torch.equal(clear_haze(f, 0.05), torch.tensor([-1.0, -1.0, -0.85, 0.0, 1.0]))

@@ -623,9 +623,10 @@ class RopeAbstraction:
 
 def clear_haze(frames: Tensor, floor: float) -> Tensor:
     """Frames in [-1, 1] with every pixel dimmer than `floor` (a share of full rope brightness, 0 = background)
-    set to the background's -1; floor 0 returns the frames as they are. A rope pixel, or a blend of two ropes at
-    any visible weight, is far brighter than G's haze, so this clears the background without making a blend one
-    rope (the check's "missing" part still sees a rope drawn too dim)."""
+    set to the background's -1; floor 0 returns the frames as they are. A blend's weaker rope goes when it is
+    dimmer than the floor (the frame is then its stronger rope); a half-and-half blend stays a blend, and a rope
+    drawn too dim is cut, which the check sees as missing brightness (benchmarks/rope_haze_blends.py measures
+    both)."""
     if floor <= 0.0:
         return frames
     return torch.where((frames + 1.0) / 2.0 < floor, torch.full_like(frames, -1.0), frames)
