@@ -77,9 +77,9 @@ class Args:
     threads: int = 1
     """torch CPU threads."""
     batch: int = 64
+    """Minibatch size."""
     code_dim: int | None = None
     """Size of the code s (None: the preset's 7, the paper's)."""
-    """Minibatch size."""
     mi_weight: float | None = None
     """Override rope_config's mutual-information weight (0.1)."""
     posterior_log_var: str | None = None
@@ -204,8 +204,7 @@ def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     if args.iterations is None:
         args.iterations = rope_config(args.variant).iterations
-    if args.iterations > 0:
-        train_config(args)  # validate the options before the run folder is made
+    config = train_config(args) if args.iterations > 0 else None  # validated before the run folder is made
     run_dir = args.out / (f"{args.variant}_w{args.width}_s{args.seed}" if args.iterations > 0
                           else f"classifier_w{args.classifier_width}_s{args.seed}")
     (run_dir / "grids").mkdir(parents=True, exist_ok=True)
@@ -230,7 +229,6 @@ def main(args: Args) -> dict:
 
     ab = None
     if args.iterations > 0:
-        config = train_config(args)
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
         t_cb = [0.0]

@@ -17,8 +17,7 @@ from benchmark_modules import load_benchmark
 from cigan.errors import CiganError
 from cigan.rope.classifier import CausalClassifier, ClassifierConfig, train_classifier
 from cigan.rope.model import (STEP_SIGMA, RopeAbstraction, RopePairs, clear_haze, frame_diversity, latent_search,
-                              noise_path,
-                              rope_config, train_rope)
+                              noise_path, rope_config, train_rope)
 
 
 @dataclass
@@ -279,8 +278,8 @@ def test_save_load_gives_identical_plans(fitted, data, tmp_path):
 
 def test_the_haze_floor_clears_dim_pixels_of_decoded_frames_only(fitted, data, tmp_path):
     """clear_haze sets pixels dimmer than the floor to the background and keeps the rest; a 50/50 crossfade of two
-    ropes keeps its half-bright ropes (the floor cannot make a half-and-half blend one rope); the abstraction applies it to every
-    decoded plan frame, and it is saved with the checkpoint."""
+    ropes keeps its half-bright ropes (the floor cannot make a half-and-half blend one rope); the abstraction
+    applies it to every decoded plan frame, and it is saved with the checkpoint."""
     f = torch.tensor([-1.0, -0.95, -0.85, 0.0, 1.0])  # intensities 0, 0.025, 0.075, 0.5, 1
     assert torch.equal(clear_haze(f, 0.05), torch.tensor([-1.0, -1.0, -0.85, 0.0, 1.0]))
     assert torch.equal(clear_haze(f, 0.0), f)
