@@ -119,7 +119,8 @@ class Args:
     classifier_width: int = 16
     """Classifier width (the paper: 64)."""
     eval_images: int = 8
-    """Frames to encode after training for the timing of latent search / amortised encoding."""
+    """Frames to encode after training for the timing of latent search / amortised encoding; half of them are the
+    starts and half the goals of a few plans (fewer than 2: no plans)."""
     progress: bool = True
     """Show progress bars."""
 
@@ -314,6 +315,8 @@ def evaluate(ab: RopeAbstraction, data, clf: CausalClassifier | None, args: Args
     # plans between random real frames (eval_images // 2 tasks), and control plans scored by the classifier
     ab.classifier = clf
     n_tasks = len(idx) // 2
+    if n_tasks == 0:  # one frame makes no start/goal pair: timings only
+        return out
     starts, goals = data.frames[idx[:n_tasks]], data.frames[idx[n_tasks:2 * n_tasks]]
     t0 = time.perf_counter()
     codes_a, codes_b = ab.encode(starts), ab.encode(goals)

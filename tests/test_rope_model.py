@@ -365,6 +365,9 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     with pytest.raises(CiganError, match="code_dim must be from 1 to 64, got 0"):
         rt.main(rt.Args(iterations=2, code_dim=0, out=tmp_path / "bad", progress=False))
     assert not (tmp_path / "bad").exists()  # a bad option fails before the run folder is made
+    one = rt.main(rt.Args(iterations=1, width=4, n_runs=8, log_every=1, grid_every=1, encoder_iterations=0,
+                          eval_images=1, out=tmp_path / "one", progress=False))["encoding"]
+    assert "search" in one and "plan_scores" not in one  # one frame makes no start/goal pair: timings only
     for f in ("checkpoint/config.json", "classifier/classifier.json", "summary.json", "plans.png",
               "grids/it_000004.png"):
         assert (run / f).is_file(), f
