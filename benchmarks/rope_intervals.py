@@ -3,6 +3,8 @@
     python benchmarks/rope_intervals.py                      # the committed results named in SOURCES
     python benchmarks/rope_intervals.py --out benchmarks/results/rope_intervals.md
     python benchmarks/rope_intervals.py --judge tracked --out benchmarks/results/rope_intervals_tracked.md
+    python benchmarks/rope_intervals.py --judge tracked --recipe w32-code24-floor \
+        --out benchmarks/results/rope_intervals_w32code24_floor.md
 
 The 57 tasks of `benchmarks/rope_plans.py` come from few held-out runs (17 of 60: a task needs 5–9 hits and ≥ 0.25
 between its ends), and tasks of one run overlap, so they pass or fail together. Each interval here is a 95%
@@ -72,7 +74,16 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
     ("stay then jump (control)", 0): (CONTROLS_TRACKED, "stay then jump", "rope_plans_tracked/seed2_with_replay"),
     ("replay graph (no learning)", 0): ("rope_plans_tracked/seed2_with_replay", "replay graph (no learning)"),
 }
-PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"))
+W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
+    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 1, 2)},
+    ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
+    # the preset's models on the same tasks, so that the recipe is read against them
+    **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
+       if label in ("Causal InfoGAN", "DCGAN")},
+    **{k: src for k, src in TRACKED_SOURCES.items() if k[0] not in ("Causal InfoGAN", "InfoGAN", "DCGAN")},
+}
+PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
+         ("Causal InfoGAN", "DCGAN, preset"))
 
 
 @dataclass
@@ -87,6 +98,10 @@ class Args:
     """Whose verdicts: the chamfer check's (SOURCES) or the tracked check's (TRACKED_SOURCES)."""
     step_test: Path = RESULTS / "rope_subpixel_gate/dev/step_test.json"
     """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
+    recipe: Literal["preset", "w32-code24-floor"] = "preset"
+    """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
+    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's three seeds, InfoGAN's seed 2),
+    beside the preset's Causal InfoGAN and DCGAN."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
@@ -112,7 +127,10 @@ def _verdicts(r: dict, method: str, path: Path, step_test: dict | None) -> np.nd
 def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str, list[float | None]]]:
     """(the tasks' runs (n,), per label the feasible flags (n,) of each seed, per label each seed's median
     trajectory score or None)."""
-    sources = SOURCES if args.judge == "chamfer" else TRACKED_SOURCES
+    if args.judge == "chamfer" and args.recipe != "preset":
+        raise CiganError(f"--recipe {args.recipe} is read by the tracked check only: add --judge tracked")
+    sources = (SOURCES if args.judge == "chamfer" else  # looked up here, so that a test can swap them
+               {"preset": TRACKED_SOURCES, "w32-code24-floor": W32_SOURCES}[args.recipe])
     step_test = None
     if args.judge == "tracked":
         if not args.step_test.is_file():

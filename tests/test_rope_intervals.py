@@ -101,3 +101,26 @@ def test_the_shuffled_control_is_also_read_among_the_shuffles_infeasible_on_thei
         ri.infeasible_shuffles(args, flags)
     path.write_text(json.dumps({}))
     assert ri.infeasible_shuffles(args, flags) is None
+
+
+def test_the_w32_recipe_reads_its_own_models_beside_the_presets_and_only_under_the_tracked_judge(tmp_path,
+                                                                                                monkeypatch):
+    """--recipe w32-code24-floor swaps the models' sources, keeps the controls, and pairs Causal InfoGAN with the
+    preset's models; the chamfer judge has no such recipe."""
+    monkeypatch.setattr(ri, "W32_SOURCES", {("Causal InfoGAN", 0): ("w", "Causal InfoGAN"),
+                                            ("Causal InfoGAN, preset", 0): ("p", "Causal InfoGAN")})
+    tasks = [[0, 5], [31, 40]]
+    for folder, feasible in (("w", [True, True]), ("p", [False, True])):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "results.json").write_text(json.dumps(
+            {"tasks": tasks, "per_task": {"Causal InfoGAN": {"feasible": feasible}}}))
+    step_test = tmp_path / "step_test.json"
+    step_test.write_text(json.dumps({"one_poke": 0.18, "replay_residual": 0.04, "gate": "either"}))
+    args = ri.Args(results=tmp_path, judge="tracked", step_test=step_test, recipe="w32-code24-floor")
+    runs, flags, _ = ri.load(args)
+    assert flags["Causal InfoGAN"][0].tolist() == [True, True] and flags["Causal InfoGAN, preset"][0].tolist() == [
+        False, True]
+    d = ri.bootstrap(runs, flags, 200, 0)["differences"]
+    assert d["Causal InfoGAN − Causal InfoGAN, preset"]["mean"] == pytest.approx(0.5)
+    with pytest.raises(CiganError, match="--recipe w32-code24-floor is read by the tracked check only"):
+        ri.load(ri.Args(results=tmp_path, recipe="w32-code24-floor"))
