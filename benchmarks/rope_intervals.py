@@ -75,7 +75,7 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
     ("replay graph (no learning)", 0): ("rope_plans_tracked/seed2_with_replay", "replay graph (no learning)"),
 }
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
-    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 1, 2)},
+    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 2)},  # seed 1: trained, its check not yet run
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
     # the preset's models on the same tasks, so that the recipe is read against them
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
@@ -100,7 +100,7 @@ class Args:
     """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
     recipe: Literal["preset", "w32-code24-floor"] = "preset"
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
-    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's three seeds, InfoGAN's seed 2),
+    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0 and 2, InfoGAN's seed 2),
     beside the preset's Causal InfoGAN and DCGAN."""
 
 
