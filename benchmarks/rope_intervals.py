@@ -74,13 +74,15 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
     ("stay then jump (control)", 0): (CONTROLS_TRACKED, "stay then jump", "rope_plans_tracked/seed2_with_replay"),
     ("replay graph (no learning)", 0): ("rope_plans_tracked/seed2_with_replay", "replay graph (no learning)"),
 }
+MODELS = ("Causal InfoGAN", "InfoGAN", "DCGAN")
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
-    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 2)},  # seed 1: trained, its check not yet run
+    # seed 1 is trained but not yet checked
+    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 2)},
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
-    # the preset's models on the same tasks, so that the recipe is read against them
+    # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
-    **{k: src for k, src in TRACKED_SOURCES.items() if k[0] not in ("Causal InfoGAN", "InfoGAN", "DCGAN")},
+    **{k: src for k, src in TRACKED_SOURCES.items() if k[0] not in MODELS},
 }
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
          ("Causal InfoGAN", "DCGAN, preset"))

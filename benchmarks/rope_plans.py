@@ -237,8 +237,9 @@ def load_data(args: Args, summary: dict):
 
 
 def cleared(ab: RopeAbstraction, frames: np.ndarray) -> np.ndarray:
-    """Frames decoded outside `RopeAbstraction.decode_scored` (trellis, bridge, redraw) with the model's haze floor
-    applied as decode_scored applies it."""
+    """Frames decoded outside `RopeAbstraction.decode_scored` (trellis, bridge, redraw) with the model's haze floor.
+    Applied to the frames those planners chose: their judges (D, the classifier, the gate) score G's frames as
+    drawn, where decode_scored's classifier scores the cleared ones."""
     return clear_haze(torch.as_tensor(frames), ab.haze_floor).numpy()
 
 

@@ -135,10 +135,11 @@ def q(a: np.ndarray) -> dict:
     return {f"p{x}": float(np.percentile(a, x)) for x in (10, 50, 90)} if len(a) else {}
 
 
-def gate_generated(args: Args, cal: check.Calibration, reference, area: int, x: np.ndarray, x_true: np.ndarray,
+def gate_generated(args: Args, cal: check.Calibration, reference, area: int, x_true: np.ndarray,
                    drawn: torch.Tensor, rec: torch.Tensor | None, codes: dict | None, floor: float) -> dict:
     """The samples' row of one model at one haze floor: prior samples `drawn` through the gate, and (when `rec`,
-    G's redraws of the real frames x, is given) whether each redraw is one rope within one poke of x's true state."""
+    G's redraws of real frames, is given) whether each redraw is one rope within one poke of the frame's true state
+    `x_true`."""
     frames = clear_haze(drawn, floor).numpy()[:, 0].astype(np.float32)
     t0 = time.perf_counter()
     p_s, r_s, u_s, st_s = gate(frames, reference, cal, area)
@@ -157,6 +158,8 @@ def gate_generated(args: Args, cal: check.Calibration, reference, area: int, x: 
 
 
 def main(args: Args) -> dict:
+    if args.pool not in ("test", "dev"):
+        raise SystemExit(f"error: --pool must be test or dev, got {args.pool!r}")
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     runs = {}
@@ -167,8 +170,6 @@ def main(args: Args) -> dict:
         runs[name] = d
     summary = _summary(next(iter(runs.values())))
     data, held, _ = load_data(args, summary)
-    if args.pool not in ("test", "dev"):
-        raise SystemExit(f"error: --pool must be test or dev, got {args.pool!r}")
     train_runs = np.setdiff1d(data.runs(), held)
     pool_runs = held if args.pool == "test" else dev_runs(train_runs, args.calib_share)
     reference = data.subset(np.setdiff1d(train_runs, pool_runs))
@@ -218,8 +219,7 @@ def main(args: Args) -> dict:
                 rec = refine(model.generator.first(codes["z"], codes["s"], s_next))
         for floor in args.haze_floors:  # the frames drawn once, each floor applied to the same frames
             key = name if floor == 0 else f"{name}, haze floor {floor:g}"
-            out["models"][key] = row = gate_generated(args, cal, reference, area, x, x_true, drawn, rec, codes,
-                                                      floor)
+            out["models"][key] = row = gate_generated(args, cal, reference, area, x_true, drawn, rec, codes, floor)
             row["encode_s_per_image"] = t_enc / len(x) if args.ends else None
             med = lambda k: row[k].get("p50", float("nan"))  # noqa: E731
             said = (f"{key}: samples one rope {100 * row['samples_pass_gate']:.0f}% (residual median "
