@@ -123,6 +123,35 @@ class Args:
     starts and half the goals of a few plans (fewer than 2: no plans)."""
     progress: bool = True
     """Show progress bars."""
+    resume: bool = False
+    """Finish a run whose GAN was trained but whose encoder, classifier or evaluation were not (its summary.json
+    still says "partial", e.g. the machine went away): G is read from its checkpoint/, not retrained. The other
+    arguments must name the same run (variant, width, seed, data, ...); only --threads and --progress may differ."""
+
+
+RESUME_FREE = ("resume", "threads", "progress")
+"""Arguments that may differ between a run and its --resume."""
+
+
+PARTIAL = "GAN trained; encoder, classifier and evaluation not done yet (finish with --resume)"
+
+
+def resumable(run_dir: Path, args: Args) -> dict:
+    """The summary.json of a run that --resume can finish, or a clear error saying why not."""
+    path = run_dir / "summary.json"
+    if not path.is_file() or not (run_dir / "checkpoint" / "config.json").is_file():
+        raise CiganError(f"{run_dir}: no summary.json and checkpoint/ to resume (train it first, without --resume)")
+    previous = json.loads(path.read_text())
+    if "partial" not in previous or "training" not in previous:
+        raise CiganError(f"{path}: the run is complete (no \"partial\" field): nothing to resume")
+    if (run_dir / "checkpoint_last").exists() or (previous["args"].get("g_ema") or 0) > 0:
+        raise CiganError(f"{run_dir}: a run with --g-ema cannot be resumed (G's last weights were not saved)")
+    now = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}
+    differ = [f"{k}: the run had {previous['args'].get(k)!r}, got {now[k]!r}" for k in now
+              if k not in RESUME_FREE and previous["args"].get(k) != now[k]]
+    if differ:
+        raise CiganError(f"{path}: --resume must name the same run; " + "; ".join(differ))
+    return previous
 
 
 def load_data(args):
@@ -208,6 +237,7 @@ def main(args: Args) -> dict:
     config = train_config(args) if args.iterations > 0 else None  # validated before the run folder is made
     run_dir = args.out / (f"{args.variant}_w{args.width}_s{args.seed}" if args.iterations > 0
                           else f"classifier_w{args.classifier_width}_s{args.seed}")
+    previous = resumable(run_dir, args) if args.resume else None  # checked before anything is read or written
     (run_dir / "grids").mkdir(parents=True, exist_ok=True)
     full = load_data(args)
     data_path = None
@@ -229,7 +259,12 @@ def main(args: Args) -> dict:
                      "data_path": None if data_path is None else str(data_path)}
 
     ab = None
-    if args.iterations > 0:
+    if previous is not None:
+        summary["training"] = previous["training"]
+        summary["resumed"] = "GAN read from checkpoint/ (trained by the first run); the rest done by --resume"
+        ab = RopeAbstraction.load(run_dir / "checkpoint")  # load sets progress=False
+        print(f"resumed {run_dir}: G of {summary['training'].get('iterations')} iterations read", flush=True)
+    elif args.iterations > 0:
         deadline = None if args.minutes is None else time.perf_counter() + 60 * args.minutes
         t_start = time.perf_counter()
         t_cb = [0.0]
@@ -256,15 +291,15 @@ def main(args: Args) -> dict:
         print(f"trained {done} iterations in {wall:.0f} s: {wall / max(done, 1):.3f} s/iteration", flush=True)
         ab = RopeAbstraction.from_model(model, progress=False)
         ab.save(run_dir / "checkpoint")  # now, and again with the encoder: a slow tail never leaves nothing
-        write_json(run_dir / "summary.json", jsonable({**summary, "partial": "GAN trained; encoder, classifier and "
-                                                                              "evaluation not done yet"}))
+        write_json(run_dir / "summary.json", jsonable({**summary, "partial": PARTIAL}))
+    if ab is not None:
         if args.encoder_iterations > 0:
             t0 = time.perf_counter()
             ab.fit_encoder(data.frames, iterations=args.encoder_iterations)
             summary["encoder"] = {"train_s": time.perf_counter() - t0,
                                   "final": {k: v[-1] for k, v in ab.encoder_history_.items()}}
         ab.save(run_dir / "checkpoint")
-        last = getattr(model, "last_generator_state", None)
+        last = None if previous is not None else getattr(model, "last_generator_state", None)
         if last is not None:  # G's last weights beside their average, with an encoder of their own
             averaged = {k: v.clone() for k, v in model.generator.state_dict().items()}
             model.generator.load_state_dict(last)

@@ -409,6 +409,44 @@ def test_benchmark_scripts_end_to_end(tmp_path):
         rp.main(rp.Args(runs=tmp_path, classifier=tmp_path / "nothing", out=tmp_path / "p2"))
 
 
+def test_rope_train_resume_finishes_a_run_cut_off_after_the_gan(tmp_path, monkeypatch):
+    """A run cut off while its encoder trains leaves G's checkpoint and a partial summary; --resume reads that G
+    (it does not retrain it) and does the rest; a complete run, or other arguments, are refused by name."""
+    from cigan.rope.model import RopeAbstraction
+
+    rt = load_benchmark("rope_train")
+    args = dict(iterations=2, width=4, n_runs=6, log_every=1, grid_every=2, encoder_iterations=2, eval_images=2,
+                out=tmp_path, progress=False)
+    fit_encoder = RopeAbstraction.fit_encoder
+
+    def cut_off(self, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(RopeAbstraction, "fit_encoder", cut_off)
+    with pytest.raises(KeyboardInterrupt):
+        rt.main(rt.Args(**args))
+    run = tmp_path / "causal_w4_s0"
+    assert "partial" in json.loads((run / "summary.json").read_text())
+    g = (run / "checkpoint" / "model.safetensors").read_bytes()
+    monkeypatch.setattr(RopeAbstraction, "fit_encoder", fit_encoder)
+    with pytest.raises(CiganError, match="--resume must name the same run; n_runs: the run had 6, got 7"):
+        rt.main(rt.Args(**{**args, "n_runs": 7}, resume=True))
+    with pytest.raises(CiganError, match="no summary.json and checkpoint/ to resume"):
+        rt.main(rt.Args(**{**args, "seed": 3}, resume=True))
+    assert not (tmp_path / "causal_w4_s3").exists()  # refused before the run folder is made
+    summary = rt.main(rt.Args(**args, resume=True, threads=2))
+    assert "partial" not in summary and "encoder" in summary and "resumed" in summary
+    assert summary["training"]["iterations"] == 2 and "search" in summary["encoding"]
+    ab = RopeAbstraction.load(run / "checkpoint")
+    assert ab.encoder_ is not None  # the encoder was trained on the G read back
+    assert g != (run / "checkpoint" / "model.safetensors").read_bytes()  # the encoder's tensors were added ...
+    from safetensors.numpy import load as st_load
+    old, new = st_load(g), st_load((run / "checkpoint" / "model.safetensors").read_bytes())
+    assert all(np.array_equal(old[k], new[k]) for k in old)  # ... and G's are the first run's
+    with pytest.raises(CiganError, match="the run is complete"):
+        rt.main(rt.Args(**args, resume=True))
+
+
 def test_gate_lower_bound_never_exceeds_the_true_residual():
     """The benchmark fails a plan without fitting only when no rope could pass the gate."""
     from cigan.rope import check, dataset
