@@ -46,7 +46,7 @@ class PanelView:
         Runs on viser's event loop, so it takes no lock. The sentence is also the state's message (one attribute
         store, atomic), so a redraw still in flight (the tab's first draw, a plan) shows it instead of the old one."""
         view = self.view
-        view.state.message = f"**{text}**"
+        view.state.message = f"**{text}**"  # a re-layout keeps it (View._lay_out)
         view.panel.status.content = view.state.message
 
     def update_notice(self) -> None:

@@ -323,6 +323,10 @@ def value_refusal(handle, value: Any) -> str | None:
     return "this element takes no input"
 
 
+REJECTED = "Rejected a value for"
+"""How the sentence of a refused GUI value begins (the tab's status keeps it through a re-layout: View._lay_out)."""
+
+
 @dataclass
 class GuiGuard:
     """The validator of one tab's GUI updates (see `guard_gui`)."""
@@ -341,7 +345,7 @@ class GuiGuard:
 
     def reject(self, handle, why: str) -> None:
         label = getattr(handle, "label", None) or type(handle).__name__
-        text = f"Rejected a value for “{label}”: {why}."
+        text = f"{REJECTED} “{label}”: {why}."
         self.rejected.append(text)
         del self.rejected[:-100]
         log.warning("explorer: client %s: %s", self.client.client_id, text)

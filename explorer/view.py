@@ -22,6 +22,7 @@ from explorer.observer import TabObserver
 from explorer.pane import MapPane
 from explorer.panel import build_panel
 from explorer.panel_view import PanelView
+from explorer.security import REJECTED
 from explorer.session import TabState
 from explorer.tab_planning import TabPlanning
 from explorer.training import LIVE_PREFIX
@@ -173,7 +174,10 @@ class ClientView:
             scene.draw_domain(sc, self.layout, p.i)
         for p in self.panes:
             p.drawing.title = scene.draw_title(sc, self.layout, p.i, "")
+        rejected = self.state.message if self.state.message.lstrip("*").startswith(REJECTED) else None
         self.state.clear()
+        if rejected is not None:  # a value refused while the maps were drawn (the tab's first draw) is still news
+            self.state.message = rejected
         keyed = len(self.layout.layers) > 1
         self.panel.show_key_layer.visible = keyed
         self.panel.click_layer.visible = keyed

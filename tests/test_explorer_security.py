@@ -180,6 +180,9 @@ def test_a_domain_that_is_a_file_path_is_never_opened(app, file_spy):
     reg = app.registry
     assert not any(str(trap) in str(k) or "/dev/zero" in str(k) for k in reg.opened())
     assert "Rejected" in p.status.content  # the tab is told
+    with view.state.lock:  # and a re-layout (the tab's first draw may still be under way) does not erase it
+        view._lay_out()
+    assert view.state.message.startswith("**Rejected")
     # the registry itself opens only what it offered, whoever asks
     with pytest.raises(CiganError, match="not offered"):
         reg.domain(hostile)
