@@ -75,9 +75,17 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
     ("replay graph (no learning)", 0): ("rope_plans_tracked/seed2_with_replay", "replay graph (no learning)"),
 }
 MODELS = ("Causal InfoGAN", "InfoGAN", "DCGAN")
+SEARCH = "Causal InfoGAN, latent search"
+SEARCH_PAIR = "Causal InfoGAN, hybrid, the latent search's seeds"
+"""The hybrid encoder's plans of the very seeds the latent search has: their difference pairs G with itself."""
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
-    # seed 1 is trained but not yet checked
-    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 2)},
+    # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
+    # encoder was trained after its GAN, by rope_train --resume
+    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 1, 2)},
+    # the same G, the ends encoded by the paper's latent search (16 restarts × 200 steps; the preset DCGAN's
+    # encoder): seed 1 only so far (its check ran before its encoder existed, so "hybrid" fell back to the search)
+    **{(SEARCH, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_search", "Causal InfoGAN") for s in (1,)},
+    (SEARCH_PAIR, 1): ("rope_plans_tracked/w32code24_seed1_floor", "Causal InfoGAN"),  # the same G, hybrid
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
@@ -85,7 +93,8 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     **{k: src for k, src in TRACKED_SOURCES.items() if k[0] not in MODELS},
 }
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
-         ("Causal InfoGAN", "DCGAN, preset"))
+         ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
+         (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"))
 
 
 @dataclass
@@ -102,8 +111,8 @@ class Args:
     """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
     recipe: Literal["preset", "w32-code24-floor"] = "preset"
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
-    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0 and 2, InfoGAN's seed 2),
-    beside the preset's Causal InfoGAN and DCGAN."""
+    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the hybrid
+    encoder and seed 1 with the latent search, InfoGAN's seed 2), beside the preset's Causal InfoGAN and DCGAN."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:

@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/rope_train.py --variant infogan --iterations 300 --n-runs 40
     .venv/bin/python benchmarks/rope_train.py --classifier --iterations 0                    # classifier only
     .venv/bin/python benchmarks/rope_train.py --data runs/rope-data --width 32 --seed 1 --out runs/rope
+    .venv/bin/python benchmarks/rope_train.py --data runs/rope-data --width 32 --seed 1 --out runs/rope --resume
+                                                # finish that run if it was cut off after the GAN (summary "partial")
 
 Data: `--data` (a file written by cigan.rope.dataset.save) or a fresh `cigan.rope.dataset.generate(n_runs, ...)`.
 The last --hold-out share of the runs is kept out of all training (benchmarks/rope_plans.py takes its tasks from
