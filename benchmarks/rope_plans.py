@@ -84,6 +84,10 @@ class Args:
     """Frames per plan, start and goal included (the paper: 10)."""
     encoder: str = "hybrid"
     """search (the paper's latent search), amortised or hybrid (the checkpoint's encoder + a short search)."""
+    hybrid_restarts: int | None = None
+    """--encoder hybrid: restarts of its search, restart 0 from the encoder's code (None: the checkpoint's, 4)."""
+    hybrid_steps: int | None = None
+    """--encoder hybrid: Adam steps of its search (None: the checkpoint's, 50; the full search takes 200)."""
     noise: str | None = None
     """A plan's noise z (`cigan.rope.model.NOISES`): sampled (the paper: one z per plan, best of --samples by the
     classifier) or encoded (z runs from the encoded start's noise to the goal's; --samples is then unused); None:
@@ -189,7 +193,9 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
             ab = RopeAbstraction.load(run_dir / args.checkpoint, classifier=clf, n_samples=args.samples,
                                       n_frames=args.n_frames, encoder=args.encoder,
                                       **({} if args.noise is None else {"noise": args.noise}),
-                                      **({} if args.haze_floor is None else {"haze_floor": args.haze_floor}))
+                                      **({} if args.haze_floor is None else {"haze_floor": args.haze_floor}),
+                                      **{k: getattr(args, k) for k in ("hybrid_restarts", "hybrid_steps")
+                                         if getattr(args, k) is not None})
             if args.refiner is not None:
                 ab.refiner_ = FrameRefiner.load(run_dir / args.refiner)
         except CiganError as e:

@@ -372,8 +372,9 @@ def test_benchmark_scripts_end_to_end(tmp_path):
               "grids/it_000004.png"):
         assert (run / f).is_file(), f
     res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0", "gan_w4_s0"), n_tasks=2, samples=2, exact=False,
-                          min_distance=0.0, strips=1, out=tmp_path / "plans"))
+                          min_distance=0.0, strips=1, hybrid_restarts=2, hybrid_steps=3, out=tmp_path / "plans"))
     assert res["missing"] == ["gan_w4_s0"] and set(res["methods"]) == {"Causal InfoGAN", rp.REFERENCE, *rp.CONTROLS}
+    assert (res["args"]["hybrid_restarts"], res["args"]["hybrid_steps"]) == (2, 3)
     assert all(np.isin(np.asarray(res["tasks"]) // 31, [6, 7]).ravel())  # tasks from the held-out runs only
     for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
         assert (tmp_path / "plans" / f).is_file(), f
@@ -390,6 +391,8 @@ def test_benchmark_scripts_end_to_end(tmp_path):
                         min_distance=0.0, bridge=2, noise="sampled", replay=False, out=tmp_path / "b2"))
     with pytest.raises(CiganError, match="--bridge-judge must be discriminator or classifier, got 'gate'"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), bridge=2, bridge_judge="gate", out=tmp_path / "b4"))
+    with pytest.raises(SystemExit, match="hybrid_restarts must be ≥ 1 and hybrid_steps ≥ 0; got 0, 50"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), hybrid_restarts=0, out=tmp_path / "b5"))
     with pytest.raises(CiganError, match="--refiner applies to the straight line's plans only"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner", redrawn=True, out=tmp_path / "b3"))
     rs = load_benchmark("rope_samples")

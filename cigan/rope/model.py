@@ -401,6 +401,8 @@ class RopeAbstraction:
         if n_frames < 2 or n_samples < 1 or restarts < 1:
             raise CiganError(f"n_frames must be ≥ 2, n_samples and restarts ≥ 1; got {n_frames}, {n_samples}, "
                              f"{restarts}")
+        if hybrid_restarts < 1 or hybrid_steps < 0:
+            raise CiganError(f"hybrid_restarts must be ≥ 1 and hybrid_steps ≥ 0; got {hybrid_restarts}, {hybrid_steps}")
         self.variant, self.seed, self.encoder = variant, seed, encoder
         self.restarts, self.steps, self.lr = restarts, steps, lr
         self.hybrid_restarts, self.hybrid_steps = hybrid_restarts, hybrid_steps
