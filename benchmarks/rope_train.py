@@ -138,6 +138,11 @@ RESUME_FREE = ("resume", "threads", "progress")
 PARTIAL = "GAN trained; encoder, classifier and evaluation not done yet (finish with --resume)"
 
 
+def args_json(args: Args) -> dict:
+    """The arguments as summary.json holds them (paths as strings), so --resume compares like with like."""
+    return {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}
+
+
 def resumable(run_dir: Path, args: Args) -> dict:
     """The summary.json of a run that --resume can finish, or a clear error saying why not."""
     path = run_dir / "summary.json"
@@ -148,7 +153,7 @@ def resumable(run_dir: Path, args: Args) -> dict:
         raise CiganError(f"{path}: the run is complete (no \"partial\" field): nothing to resume")
     if (run_dir / "checkpoint_last").exists() or (previous["args"].get("g_ema") or 0) > 0:
         raise CiganError(f"{run_dir}: a run with --g-ema cannot be resumed (G's last weights were not saved)")
-    now = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}
+    now = args_json(args)
     differ = [f"{k}: the run had {previous['args'].get(k)!r}, got {now[k]!r}" for k in now
               if k not in RESUME_FREE and previous["args"].get(k) != now[k]]
     if differ:
@@ -254,7 +259,7 @@ def main(args: Args) -> dict:
     pairs = data.pairs(1, moved_only=True)
     pick = np.random.default_rng(0).choice(len(pairs), 8, replace=False)
     real_o, real_o_next = data.frames[pairs[pick, 0]], data.frames[pairs[pick, 1]]
-    summary: dict = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
+    summary: dict = {"args": args_json(args),
                      "cuda_available": torch.cuda.is_available(), "torch_threads": args.threads,
                      "note": "fit_pairs trains on the CPU (its torch.Generator is a CPU one); no GPU timing",
                      "held_out_runs": held.tolist(), "train_runs": data.runs().tolist(),
