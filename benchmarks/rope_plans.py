@@ -52,7 +52,7 @@ import torch
 import tyro
 
 from cigan.errors import CiganError
-from cigan.io import jsonable, write_json, write_npz
+from cigan.io import hash_checkpoint, jsonable, sha256, write_json, write_npz
 from cigan.rope import check
 from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
@@ -88,6 +88,10 @@ class Args:
     """--encoder hybrid: restarts of its search, restart 0 from the encoder's code (None: the checkpoint's, 4)."""
     hybrid_steps: int | None = None
     """--encoder hybrid: Adam steps of its search (None: the checkpoint's, 50; the full search takes 200)."""
+    reuse_encodings: Path | None = None
+    """An earlier run's --out: each model's start and goal encodings are read from its encodings/MODEL.npz (every
+    run writes them) instead of encoded again — refused, by name, unless they came from the same checkpoint, tasks
+    and encoder settings. For trying planners on the latent search's ends (~50 min of encoding at w = 32) at once."""
     noise: str | None = None
     """A plan's noise z (`cigan.rope.model.NOISES`): sampled (the paper: one z per plan, best of --samples by the
     classifier) or encoded (z runs from the encoded start's noise to the goal's; --samples is then unused); None:
@@ -296,6 +300,37 @@ def plan_replay(args: Args, clf: CausalClassifier, reference, starts: np.ndarray
 
 
 # ---------------------------------------------------------------------------------------------- exact check
+def encoding_key(ab: RopeAbstraction, checkpoint: Path, encoder: str, images: np.ndarray) -> dict:
+    """What a model's encodings of `images` depend on: the checkpoint's bytes, the encoder and its search sizes, the
+    images' bytes."""
+    used = "search" if encoder == "hybrid" and getattr(ab, "encoder_", None) is None else encoder
+    return {"checkpoint_sha256": hash_checkpoint(checkpoint).hexdigest(), "encoder": used,
+            **{k: getattr(ab, k) for k in ("restarts", "steps", "lr", "hybrid_restarts", "hybrid_steps", "seed")},
+            "images_sha256": sha256(np.ascontiguousarray(images, np.float32).tobytes())}
+
+
+def save_encodings(path: Path, codes: dict, key: dict, seconds: float) -> None:
+    write_npz(path, **{k: v.numpy() for k, v in codes.items()}, key=np.array(json.dumps(key, sort_keys=True)),
+              seconds=np.float64(seconds))
+
+
+def load_encodings(path: Path, key: dict) -> tuple[dict, float]:
+    """`save_encodings`' codes and seconds, if `key` matches the saved one (CiganError naming the first field that
+    differs otherwise)."""
+    if not path.is_file():
+        raise CiganError(f"--reuse-encodings: {path} not found (an earlier rope_plans.py run of this model writes it)")
+    with np.load(path, allow_pickle=False) as f:
+        saved = json.loads(str(f["key"]))
+        for k, v in key.items():
+            if saved.get(k) != v:
+                what = "the checkpoint's bytes" if k == "checkpoint_sha256" else (
+                    "the tasks' images" if k == "images_sha256" else k)
+                raise CiganError(f"--reuse-encodings: {path} was encoded with other {what} "
+                                 f"(saved {saved.get(k)!r}, this run {v!r})")
+        codes = {k: torch.from_numpy(f[k]) for k in f.files if k not in ("key", "seconds")}
+        return codes, float(f["seconds"])
+
+
 def make_checker(step_test: Path | None, data, seed: int = 0):
     """check.check_plans, or with a step-test file the tracked check (`cigan.rope.tracked_check`) at its
     thresholds and the data's rope parameters; same arguments either way."""
@@ -490,6 +525,12 @@ def main(args: Args) -> dict:
         return cal_cache["cal"]
 
     # ------------------------------------------------------------------ generated plans
+    ends_images = np.concatenate([starts, goals])
+    (args.out / "encodings").mkdir(exist_ok=True)
+    keys = {name: encoding_key(ab, args.runs / name / args.checkpoint, args.encoder, ends_images)
+            for name, (ab, _) in models.items()}
+    reused = {} if args.reuse_encodings is None else {  # every model's refused or read before any is planned
+        name: load_encodings(args.reuse_encodings / "encodings" / f"{name}.npz", key) for name, key in keys.items()}
     labels = {}
     extra_generated: list[tuple[str, str]] = []  # (model, method) of the imagined-graph plans
     hallucinated_info: dict[str, dict] = {}
@@ -498,9 +539,14 @@ def main(args: Args) -> dict:
         if label in labels.values():
             label = f"{label} ({name})"
         labels[name] = label
-        t0 = time.perf_counter()
-        codes = ab.encode_full(np.concatenate([starts, goals]), args.encoder)
-        t_enc = time.perf_counter() - t0
+        if name in reused:
+            codes, t_enc = reused[name]
+            notes.append(f"{label}: start and goal encodings reused from {args.reuse_encodings} (its encoding time)")
+        else:
+            t0 = time.perf_counter()
+            codes = ab.encode_full(ends_images, args.encoder)
+            t_enc = time.perf_counter() - t0
+        save_encodings(args.out / "encodings" / f"{name}.npz", codes, keys[name], t_enc)
         s = codes["s"].numpy().astype(np.float64)
         ends = ab.noise_ends(codes, len(tk))
         t0 = time.perf_counter()

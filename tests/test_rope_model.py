@@ -175,6 +175,26 @@ def test_latent_search_two_channel_infogan_searches_a_free_next_code():
     assert "s_next" not in out
 
 
+def test_latent_search_trace_reads_each_restart_as_if_searched_alone():
+    # benchmarks/rope_encoding_budget.py reads smaller budgets off one long search: that holds only if restart 0
+    # moves the same in a batch of 4 as alone (G in eval mode, Adam elementwise, the loss a sum over restarts)
+    model = sharp_model()
+    g = torch.Generator().manual_seed(4)
+    with torch.no_grad():
+        s = torch.rand(2, 3, generator=g) * 2 - 1
+        target = model.generator.first(torch.randn(2, 2, generator=g), s, s)
+    init = (torch.rand(2, 3, generator=g) * 2 - 1, torch.randn(2, 2, generator=g), None)
+    many = latent_search(model, target, restarts=4, steps=12, init=init, record_at=(0, 5, 12))
+    alone = latent_search(model, target, restarts=1, steps=12, init=init, record_at=(0, 5, 12))
+    assert many["trace"].shape == (3, 2, 4) and alone["trace"].shape == (3, 2, 1)
+    torch.testing.assert_close(many["trace"][:, :, 0], alone["trace"][:, :, 0], rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(many["trace"][-1].min(1).values, many["rmse"], rtol=1e-5, atol=1e-7)
+    assert (many["trace"][-1, :, 0] < many["trace"][0, :, 0]).all()  # the descent lowered restart 0's error
+    assert "trace" not in latent_search(model, target, restarts=1, steps=2)
+    with pytest.raises(CiganError, match="record_at"):
+        latent_search(model, target, restarts=1, steps=2, record_at=(3,))
+
+
 def test_amortised_encoder_learns_the_inverse_of_g():
     from cigan.rope.model import train_encoder
 
@@ -379,6 +399,22 @@ def test_benchmark_scripts_end_to_end(tmp_path):
     for f in ("boxplot.png", "strips.png", "table.md", "results.json"):
         assert (tmp_path / "plans" / f).is_file(), f
     assert "missing run folder: gan_w4_s0" in (tmp_path / "plans" / "table.md").read_text()
+    # --reuse-encodings: the first run's encodings give the same plans; other encoder settings are refused by name
+    again = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                            min_distance=0.0, strips=1, hybrid_restarts=2, hybrid_steps=3, replay=False,
+                            reuse_encodings=tmp_path / "plans", out=tmp_path / "again"))
+    first, second = (np.load(d / "encodings" / "causal_w4_s0.npz") for d in (tmp_path / "plans", tmp_path / "again"))
+    assert np.array_equal(first["s"], second["s"]) and np.array_equal(first["z"], second["z"])
+    assert again["per_task"]["Causal InfoGAN"]["trajectory_score"] == res["per_task"]["Causal InfoGAN"][
+        "trajectory_score"]
+    assert any("reused from" in n for n in again["notes"])
+    with pytest.raises(CiganError, match="encoded with other hybrid_steps \\(saved 3, this run 4\\)"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                        min_distance=0.0, hybrid_restarts=2, hybrid_steps=4, replay=False,
+                        reuse_encodings=tmp_path / "plans", out=tmp_path / "b6"))
+    with pytest.raises(CiganError, match="encodings/causal_w4_s0.npz not found"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                        min_distance=0.0, replay=False, reuse_encodings=tmp_path / "bridge0", out=tmp_path / "b7"))
     # the planners beside the line: T's bridge and the diagnostic redraw of the real paths
     res = rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                           min_distance=0.0, strips=1, noise="encoded", bridge=3, redrawn=True, encoder="amortised",

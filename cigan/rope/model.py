@@ -241,13 +241,16 @@ class _FrozenEval:
 
 
 def latent_search(model: CausalInfoGANModel, images: np.ndarray | Tensor, *, restarts: int = 16, steps: int = 200,
-                  lr: float = 0.05, init: tuple[Tensor, Tensor, Tensor | None] | None = None, seed: int = 0
-                  ) -> dict[str, Tensor]:
+                  lr: float = 0.05, init: tuple[Tensor, Tensor, Tensor | None] | None = None, seed: int = 0,
+                  record_at: tuple[int, ...] = ()) -> dict[str, Tensor]:
     """The paper's encoding: argmin over (s, z) (and s' for InfoGAN/GAN) of the pixel MSE between G's o and each
     image, by Adam from `restarts` random starts (s ~ U(-1,1), z ~ N(0, 1)); s is kept in [-1, 1], z in [-3, 3].
     All restarts of all images run as one batch. `init` = (s, z, s' or None), each (n, ·): replaces restart 0
     (e.g. the amortised encoder's answer). Returns {"s", "z", "s_next" (or absent), "rmse"} of the best restart
-    per image. The paper: 400 restarts × 1000 steps at lr 1e-2; the default is sized for a CPU."""
+    per image. The paper: 400 restarts × 1000 steps at lr 1e-2; the default is sized for a CPU.
+    `record_at`: steps (≤ `steps`) after which every restart's RMSE is kept, as out["trace"] (len(record_at), n, r):
+    Adam is elementwise and the loss a sum, so restart j evolves as if searched alone and one long search answers
+    "what would fewer restarts or steps have reached" (`benchmarks/rope_encoding_budget.py`)."""
     target = _frames_tensor(images)
     n, r = len(target), int(restarts)
     if r < 1 or steps < 0:
@@ -264,11 +267,17 @@ def latent_search(model: CausalInfoGANModel, images: np.ndarray | Tensor, *, res
             s2[:, 0] = init[2]
     params = [p.reshape(n * r, -1).clone().requires_grad_(True) for p in (s, z, s2) if p is not None]
     tgt = target.repeat_interleave(r, 0)
+    if any(not 0 <= k <= steps for k in record_at):
+        raise CiganError(f"record_at must lie in [0, steps={steps}], got {list(record_at)}")
+    trace = {}
     with _FrozenEval(model.generator):
         opt = torch.optim.Adam(params, lr=lr)
-        for _ in range(steps):
+        for i in range(steps):
             o = _decode_first(model, params[0], params[1], None if tie else params[2])
-            loss = (o - tgt).pow(2).mean((1, 2, 3)).sum()
+            err_i = (o - tgt).pow(2).mean((1, 2, 3))
+            if i in record_at:  # the error of the codes before step i, i.e. after i steps
+                trace[i] = err_i.detach().reshape(n, r).sqrt()
+            loss = err_i.sum()
             grads = torch.autograd.grad(loss, params)
             for p, g in zip(params, grads):
                 p.grad = g
@@ -281,12 +290,16 @@ def latent_search(model: CausalInfoGANModel, images: np.ndarray | Tensor, *, res
         with torch.no_grad():
             o = _decode_first(model, params[0], params[1], None if tie else params[2])
             err = (o - tgt).pow(2).mean((1, 2, 3)).reshape(n, r)
+    if steps in record_at:
+        trace[steps] = err.sqrt()
     best = err.argmin(1)
     rows = torch.arange(n)
     out = {"s": params[0].detach().reshape(n, r, d)[rows, best], "z": params[1].detach().reshape(n, r, nz)[rows, best],
            "rmse": err[rows, best].sqrt()}
     if not tie:
         out["s_next"] = params[2].detach().reshape(n, r, d)[rows, best]
+    if record_at:
+        out["trace"] = torch.stack([trace[k] for k in record_at])
     return out
 
 
