@@ -78,6 +78,13 @@ MODELS = ("Causal InfoGAN", "InfoGAN", "DCGAN")
 SEARCH = "Causal InfoGAN, latent search"
 SEARCH_PAIR = "Causal InfoGAN, hybrid, the latent search's seeds"
 """The hybrid encoder's plans of the very seeds the latent search has: their difference pairs G with itself."""
+LONG = "Causal InfoGAN, hybrid 2 × 400"
+"""The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
+one random restart, 400 Adam steps (`rope_plans.py --hybrid-restarts 2 --hybrid-steps 400`)."""
+INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
+LONG_SEEDS = (1,)
+"""The seeds whose 2 × 400 checks exist; "Causal InfoGAN" of the same seeds is their pair (the same G)."""
+LONG_PAIR = "Causal InfoGAN, hybrid 4 × 50, the 2 × 400 seeds"
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
     # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
     # encoder was trained after its GAN, by rope_train --resume
@@ -87,6 +94,9 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     **{(SEARCH, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_search", "Causal InfoGAN") for s in (1,)},
     (SEARCH_PAIR, 1): ("rope_plans_tracked/w32code24_seed1_floor", "Causal InfoGAN"),  # the same G, hybrid
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
+    # the same G, the ends encoded by the hybrid sized on dev (2 restarts × 400 steps): 8 s an image on one thread
+    **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in LONG_SEEDS},
+    **{(LONG_PAIR, s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in LONG_SEEDS},
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
@@ -94,7 +104,8 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
 }
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
          ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
-         (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"))
+         (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, LONG_PAIR), (LONG, "DCGAN, preset"),
+         (LONG, INFOGAN_LONG), (LONG, "replay graph (no learning)"))
 
 
 @dataclass

@@ -42,6 +42,7 @@ import json
 import platform
 import sys
 import time
+import zipfile
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -299,13 +300,18 @@ def plan_replay(args: Args, clf: CausalClassifier, reference, starts: np.ndarray
     return np.stack(frames), info, {"plan_s_per_task": t_plan / len(starts), "fit_s": t_fit}
 
 
-# ---------------------------------------------------------------------------------------------- exact check
+# ---------------------------------------------------------------------------------------------- encodings
+SEARCH_SIZES = {"search": ("restarts", "steps", "lr", "seed"),
+                "hybrid": ("hybrid_restarts", "hybrid_steps", "lr", "seed"), "amortised": ()}
+"""The options of RopeAbstraction that each encoder's answer depends on."""
+
+
 def encoding_key(ab: RopeAbstraction, checkpoint: Path, encoder: str, images: np.ndarray) -> dict:
     """What a model's encodings of `images` depend on: the checkpoint's bytes, the encoder and its search sizes, the
     images' bytes."""
     used = "search" if encoder == "hybrid" and getattr(ab, "encoder_", None) is None else encoder
     return {"checkpoint_sha256": hash_checkpoint(checkpoint).hexdigest(), "encoder": used,
-            **{k: getattr(ab, k) for k in ("restarts", "steps", "lr", "hybrid_restarts", "hybrid_steps", "seed")},
+            **{k: getattr(ab, k) for k in SEARCH_SIZES.get(used, ())},
             "images_sha256": sha256(np.ascontiguousarray(images, np.float32).tobytes())}
 
 
@@ -316,21 +322,28 @@ def save_encodings(path: Path, codes: dict, key: dict, seconds: float) -> None:
 
 def load_encodings(path: Path, key: dict) -> tuple[dict, float]:
     """`save_encodings`' codes and seconds, if `key` matches the saved one (CiganError naming the first field that
-    differs otherwise)."""
+    differs otherwise, or a file that is not one)."""
     if not path.is_file():
         raise CiganError(f"--reuse-encodings: {path} not found (an earlier rope_plans.py run of this model writes it)")
-    with np.load(path, allow_pickle=False) as f:
-        saved = json.loads(str(f["key"]))
-        for k, v in key.items():
-            if saved.get(k) != v:
-                what = "the checkpoint's bytes" if k == "checkpoint_sha256" else (
-                    "the tasks' images" if k == "images_sha256" else k)
-                raise CiganError(f"--reuse-encodings: {path} was encoded with other {what} "
-                                 f"(saved {saved.get(k)!r}, this run {v!r})")
-        codes = {k: torch.from_numpy(f[k]) for k in f.files if k not in ("key", "seconds")}
-        return codes, float(f["seconds"])
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            saved = json.loads(str(f["key"]))
+            codes = {k: torch.from_numpy(f[k]) for k in f.files if k not in ("key", "seconds")}
+            seconds = float(f["seconds"])
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        raise CiganError(f"--reuse-encodings: {path} is not an encodings file of rope_plans.py "
+                         f"({type(e).__name__}: {e})") from None
+    for k, v in key.items():
+        if saved.get(k) != v:
+            what = {"checkpoint_sha256": "the checkpoint's bytes", "images_sha256": "the tasks' images"}.get(k, k)
+            raise CiganError(f"--reuse-encodings: {path} was encoded with other {what} "
+                             f"(saved {saved.get(k)!r}, this run {v!r})")
+    if not {"s", "z", "rmse"} <= set(codes):
+        raise CiganError(f"--reuse-encodings: {path} has no {', '.join(sorted({'s', 'z', 'rmse'} - set(codes)))}")
+    return codes, seconds
 
 
+# ---------------------------------------------------------------------------------------------- exact check
 def make_checker(step_test: Path | None, data, seed: int = 0):
     """check.check_plans, or with a step-test file the tracked check (`cigan.rope.tracked_check`) at its
     thresholds and the data's rope parameters; same arguments either way."""

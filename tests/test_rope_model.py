@@ -412,6 +412,11 @@ def test_benchmark_scripts_end_to_end(tmp_path):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                         min_distance=0.0, hybrid_restarts=2, hybrid_steps=4, replay=False,
                         reuse_encodings=tmp_path / "plans", out=tmp_path / "b6"))
+    (tmp_path / "broken" / "encodings").mkdir(parents=True)
+    (tmp_path / "broken" / "encodings" / "causal_w4_s0.npz").write_bytes(b"not a zip")
+    with pytest.raises(CiganError, match="is not an encodings file of rope_plans.py"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
+                        min_distance=0.0, replay=False, reuse_encodings=tmp_path / "broken", out=tmp_path / "b8"))
     with pytest.raises(CiganError, match="encodings/causal_w4_s0.npz not found"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), n_tasks=2, samples=2, exact=False,
                         min_distance=0.0, replay=False, reuse_encodings=tmp_path / "bridge0", out=tmp_path / "b7"))
