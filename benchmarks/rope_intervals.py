@@ -77,6 +77,8 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
 MODELS = ("Causal InfoGAN", "InfoGAN", "DCGAN")
 SEARCH = "Causal InfoGAN, latent search"
 SEARCH_PAIR = "Causal InfoGAN, hybrid, the latent search's seeds"
+SEARCH_SEEDS = (0, 1)
+"""The seeds whose latent-search checks exist."""
 """The hybrid encoder's plans of the very seeds the latent search has: their difference pairs G with itself."""
 LONG = "Causal InfoGAN, hybrid 2 × 400"
 """The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
@@ -90,9 +92,9 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     # encoder was trained after its GAN, by rope_train --resume
     **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 1, 2)},
     # the same G, the ends encoded by the paper's latent search (16 restarts × 200 steps; the preset DCGAN's
-    # encoder): seed 1 only so far (its check ran before its encoder existed, so "hybrid" fell back to the search)
-    **{(SEARCH, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_search", "Causal InfoGAN") for s in (1,)},
-    (SEARCH_PAIR, 1): ("rope_plans_tracked/w32code24_seed1_floor", "Causal InfoGAN"),  # the same G, hybrid
+    # encoder): seeds 0 and 1 (seed 1's check ran before its encoder existed, so "hybrid" fell back to the search)
+    **{(SEARCH, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_search", "Causal InfoGAN") for s in SEARCH_SEEDS},
+    **{(SEARCH_PAIR, s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in SEARCH_SEEDS},
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
     # the same G, the ends encoded by the hybrid sized on dev (2 restarts × 400 steps): 8 s an image on one thread
     **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in LONG_SEEDS},
