@@ -99,6 +99,7 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     # the same G, the ends encoded by the hybrid sized on dev (2 restarts × 400 steps): 8 s an image on one thread
     **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in LONG_SEEDS},
     **{(LONG_PAIR, s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in LONG_SEEDS},
+    (INFOGAN_LONG, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400", "InfoGAN"),  # the fair control
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
