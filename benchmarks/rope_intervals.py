@@ -84,7 +84,7 @@ LONG = "Causal InfoGAN, hybrid 2 × 400"
 """The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
 one random restart, 400 Adam steps (`rope_plans.py --hybrid-restarts 2 --hybrid-steps 400`)."""
 INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
-LONG_SEEDS = (1, 2)
+LONG_SEEDS = (0, 1, 2)
 """The seeds whose 2 × 400 checks exist; "Causal InfoGAN" of the same seeds is their pair (the same G)."""
 LONG_PAIR = "Causal InfoGAN, hybrid 4 × 50, the 2 × 400 seeds"
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
