@@ -125,8 +125,9 @@ class Args:
     """--judge tracked: the thresholds (one poke, replay residual, gate) at which the controls' saved fits pass."""
     recipe: Literal["preset", "w32-code24-floor"] = "preset"
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
-    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the hybrid
-    encoder and seed 1 with the latent search, InfoGAN's seed 2), beside the preset's Causal InfoGAN and DCGAN."""
+    w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
+    the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with both hybrids), beside
+    the preset's Causal InfoGAN and DCGAN."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
