@@ -53,8 +53,9 @@ class Args:
     """Restarts of the one long search (restart 0 from the amortised encoder)."""
     steps: int = 400
     """Steps of the one long search."""
-    record: list[int] = field(default_factory=lambda: [0, 25, 50, 100, 200, 400])
-    """Steps at which every restart's error is read (0: the starting codes; restart 0's is the amortised encoder's)."""
+    record: list[int] | None = None
+    """Steps at which every restart's error is read (0: the starting codes; restart 0's is the amortised encoder's);
+    None: 0, 25, 50, 100, 200, 400 up to --steps. --steps itself is always read."""
     calib_share: float = 0.2
     """As rope_plans.py: the share of training runs that calibrate the check; the dev runs are as many before them."""
     seed: int = 0
@@ -93,7 +94,8 @@ def budgets(trace: np.ndarray, record: list[int]) -> list[dict]:
 
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
-    rec = sorted(set(args.record) | {args.steps})
+    asked = [k for k in (0, 25, 50, 100, 200, 400) if k <= args.steps] if args.record is None else args.record
+    rec = sorted(set(asked) | {args.steps})
     if rec[0] < 0 or rec[-1] > args.steps:
         raise CiganError(f"--record must lie in [0, --steps={args.steps}], got {args.record}")
     data = dataset.load(args.data)
