@@ -77,28 +77,27 @@ TRACKED_SOURCES = {  # (label, seed): (folder, method[, folder whose per_task ho
 MODELS = ("Causal InfoGAN", "InfoGAN", "DCGAN")
 SEARCH = "Causal InfoGAN, latent search"
 SEARCH_PAIR = "Causal InfoGAN, hybrid, the latent search's seeds"
+"""The hybrid encoder's plans of the very seeds the latent search has: their difference pairs G with itself."""
 SEARCH_SEEDS = (0, 1)
 """The seeds whose latent-search checks exist."""
-"""The hybrid encoder's plans of the very seeds the latent search has: their difference pairs G with itself."""
+W32_SEEDS = (0, 1, 2)
+"""The recipe's Causal InfoGAN seeds, checked with both hybrid encoders: "Causal InfoGAN" (4 × 50) pairs LONG's G
+with itself."""
 LONG = "Causal InfoGAN, hybrid 2 × 400"
 """The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
 one random restart, 400 Adam steps (`rope_plans.py --hybrid-restarts 2 --hybrid-steps 400`)."""
 INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
-LONG_SEEDS = (0, 1, 2)
-"""The seeds whose 2 × 400 checks exist; "Causal InfoGAN" of the same seeds is their pair (the same G)."""
-LONG_PAIR = "Causal InfoGAN, hybrid 4 × 50, the 2 × 400 seeds"
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
     # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
     # encoder was trained after its GAN, by rope_train --resume
-    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in (0, 1, 2)},
+    **{("Causal InfoGAN", s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in W32_SEEDS},
     # the same G, the ends encoded by the paper's latent search (16 restarts × 200 steps; the preset DCGAN's
     # encoder): seeds 0 and 1 (seed 1's check ran before its encoder existed, so "hybrid" fell back to the search)
     **{(SEARCH, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_search", "Causal InfoGAN") for s in SEARCH_SEEDS},
     **{(SEARCH_PAIR, s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in SEARCH_SEEDS},
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
     # the same G, the ends encoded by the hybrid sized on dev (2 restarts × 400 steps): 8 s an image on one thread
-    **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in LONG_SEEDS},
-    **{(LONG_PAIR, s): (f"rope_plans_tracked/w32code24_seed{s}_floor", "Causal InfoGAN") for s in LONG_SEEDS},
+    **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in W32_SEEDS},
     (INFOGAN_LONG, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400", "InfoGAN"),  # the fair control
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
@@ -107,7 +106,7 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
 }
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
          ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
-         (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, LONG_PAIR), (LONG, "DCGAN, preset"),
+         (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, "Causal InfoGAN"), (LONG, "DCGAN, preset"),
          (LONG, INFOGAN_LONG), (LONG, "replay graph (no learning)"))
 
 

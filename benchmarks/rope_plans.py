@@ -306,10 +306,16 @@ SEARCH_SIZES = {"search": ("restarts", "steps", "lr", "seed"),
 """The options of RopeAbstraction that each encoder's answer depends on."""
 
 
+def encoder_used(ab: RopeAbstraction, encoder: str) -> str:
+    """The encoder `RopeAbstraction.encode_full` runs when asked for `encoder`: "hybrid" without a fitted
+    amortised encoder falls back to the search."""
+    return "search" if encoder == "hybrid" and getattr(ab, "encoder_", None) is None else encoder
+
+
 def encoding_key(ab: RopeAbstraction, checkpoint: Path, encoder: str, images: np.ndarray) -> dict:
     """What a model's encodings of `images` depend on: the checkpoint's bytes, the encoder and its search sizes, the
     images' bytes."""
-    used = "search" if encoder == "hybrid" and getattr(ab, "encoder_", None) is None else encoder
+    used = encoder_used(ab, encoder)
     return {"checkpoint_sha256": hash_checkpoint(checkpoint).hexdigest(), "encoder": used,
             **{k: getattr(ab, k) for k in SEARCH_SIZES.get(used, ())},
             "images_sha256": sha256(np.ascontiguousarray(images, np.float32).tobytes())}
@@ -567,7 +573,7 @@ def main(args: Args) -> dict:
         t_dec = time.perf_counter() - t0
         plans[label] = np.stack(frames)
         tr = summ.get("training", {})
-        used = "search" if args.encoder == "hybrid" and getattr(ab, "encoder_", None) is None else args.encoder
+        used = encoder_used(ab, args.encoder)
         if used != args.encoder:
             notes.append(f"{label}: the checkpoint has no amortised encoder, so 'hybrid' encoding fell back to the "
                          f"latent search")
