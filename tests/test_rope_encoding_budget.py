@@ -46,7 +46,9 @@ def run_dir(tmp_path_factory):
     model = CausalInfoGANModel(rope_config(width=4, code_dim=3), domain_name="rope", obs_dim=64 * 64).eval()
     RopeAbstraction.from_model(model, RopeEncoder(3, model.config.noise_dim, 4).eval()).save(
         root / "runs" / "tiny" / "checkpoint")
+    RopeAbstraction.from_model(model).save(root / "runs" / "no_encoder" / "checkpoint")
     dataset.save(dataset.generate(12, pokes_per_run=3, seed=0), root / "data")
+    dataset.save(dataset.generate(2, pokes_per_run=3, seed=0), root / "few")
     return root
 
 
@@ -63,5 +65,9 @@ def test_rope_encoding_budget_end_to_end(run_dir, tmp_path):
     with pytest.raises(CiganError, match="record"):
         eb.main(eb.Args(runs=run_dir / "runs", models=["tiny"], data=run_dir / "data", steps=4, record=[5],
                         out=out))
+    with pytest.raises(CiganError, match="no amortised encoder"):
+        eb.main(eb.Args(runs=run_dir / "runs", models=["no_encoder"], data=run_dir / "data", out=out))
+    with pytest.raises(CiganError, match="no dev runs \\(2 runs, 1 held out"):
+        eb.main(eb.Args(runs=run_dir / "runs", models=["tiny"], data=run_dir / "few", out=out))
     with pytest.raises(CiganError, match="not found"):
         eb.main(eb.Args(runs=run_dir / "runs", models=["absent"], data=run_dir / "data", out=out))
