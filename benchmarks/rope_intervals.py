@@ -87,6 +87,10 @@ LONG = "Causal InfoGAN, hybrid 2 × 400"
 """The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
 one random restart, 400 Adam steps (`rope_plans.py --hybrid-restarts 2 --hybrid-steps 400`)."""
 INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
+TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis"
+"""LONG's ends (`rope_plans.py --reuse-encodings`), decoded by the trellis judged by the causal classifier (16
+candidates a step, σ 0.05 / 0.2, the ends too)."""
+INFOGAN_TRELLIS = "InfoGAN, 2 × 400, classifier trellis"
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
     # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
     # encoder was trained after its GAN, by rope_train --resume
@@ -98,7 +102,13 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     ("InfoGAN", 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor", "InfoGAN"),
     # the same G, the ends encoded by the hybrid sized on dev (2 restarts × 400 steps): 8 s an image on one thread
     **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in W32_SEEDS},
-    (INFOGAN_LONG, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400", "InfoGAN"),  # the fair control
+    # the fair control: InfoGAN of the same recipe and encoder, three seeds (seeds 0 and 1 trained in session 39)
+    **{(INFOGAN_LONG, s): (f"rope_plans_tracked/infogan_w32code24_seed{s}_floor_h2x400", "InfoGAN") for s in W32_SEEDS},
+    # the same ends (reused), the line's inner frames and its ends chosen by the causal classifier's trellis
+    (TRELLIS, 2): ("rope_plans_tracked/w32code24_seed2_floor_h2x400_trellis_classifier",
+                   "Causal InfoGAN, classifier trellis"),
+    (INFOGAN_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier",
+                           "InfoGAN, classifier trellis"),
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
@@ -107,7 +117,11 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
          ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
          (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, "Causal InfoGAN"), (LONG, "DCGAN, preset"),
-         (LONG, INFOGAN_LONG), (LONG, "replay graph (no learning)"))
+         (LONG, INFOGAN_LONG), (LONG, "replay graph (no learning)"), (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG),
+         (TRELLIS, INFOGAN_TRELLIS))
+SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG)}
+"""Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
+rows have (seed-matched), not between the means of all of each row's seeds."""
 
 
 @dataclass
@@ -125,7 +139,8 @@ class Args:
     recipe: Literal["preset", "w32-code24-floor"] = "preset"
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
-    the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with both hybrids), beside
+    the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
+    0, 1, 2 with the 2 × 400, and both models' seed 2 decoded by the classifier trellis on the 2 × 400 ends), beside
     the preset's Causal InfoGAN and DCGAN."""
 
 
@@ -149,13 +164,25 @@ def _verdicts(r: dict, method: str, path: Path, step_test: dict | None) -> np.nd
     raise CiganError(f"{path}: no per-task exact-check verdicts for {method!r}")
 
 
+def _sources(args: Args) -> dict:
+    return (SOURCES if args.judge == "chamfer" else  # looked up here, so that a test can swap them
+            {"preset": TRACKED_SOURCES, "w32-code24-floor": W32_SOURCES}[args.recipe])
+
+
+def label_seeds(args: Args) -> dict[str, list[int]]:
+    """Per label, the seed of each of load()'s flags, in their order."""
+    seeds = {}
+    for label, s in _sources(args):
+        seeds.setdefault(label, []).append(s)
+    return seeds
+
+
 def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str, list[float | None]]]:
     """(the tasks' runs (n,), per label the feasible flags (n,) of each seed, per label each seed's median
     trajectory score or None)."""
     if args.judge == "chamfer" and args.recipe != "preset":
         raise CiganError(f"--recipe {args.recipe} is read by the tracked check only: add --judge tracked")
-    sources = (SOURCES if args.judge == "chamfer" else  # looked up here, so that a test can swap them
-               {"preset": TRACKED_SOURCES, "w32-code24-floor": W32_SOURCES}[args.recipe])
+    sources = _sources(args)
     step_test = None
     if args.judge == "tracked":
         if not args.step_test.is_file():
@@ -187,9 +214,11 @@ def load(args: Args) -> tuple[np.ndarray, dict[str, list[np.ndarray]], dict[str,
     return tasks[:, 0] // FRAMES_PER_RUN, flags, scores
 
 
-def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed: int) -> dict:
+def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed: int,
+              seeds: dict[str, list[int]] | None = None) -> dict:
     """Per label: the mean over seeds of the pass rate and its 95% interval over resampled runs; per pair of
-    PAIRS the difference of the means and its interval, with the same resampled runs."""
+    PAIRS the difference of the means and its interval, with the same resampled runs. `seeds`: per label, the seed
+    of each of its flags; a pair of SAME_G then differs over the seeds both labels have."""
     ids, inv = np.unique(runs, return_inverse=True)
     R = len(ids)
     rng = np.random.default_rng(seed)
@@ -198,18 +227,30 @@ def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed
     means = {}
     out = {"n_tasks": int(len(runs)), "n_runs": int(R), "tasks_per_run_max": int(np.bincount(inv).max()),
            "resamples": n, "rows": {}, "differences": {}}
-    for label, seeds in flags.items():
-        f = np.stack(seeds).astype(np.float64)  # (S, tasks)
-        boot = (w @ f.T / w.sum(1, keepdims=True)).mean(1)  # (n,) mean over seeds of the resampled rates
+    per_seed = {}  # label → (n, S) resampled rates of each seed
+    for label, fs in flags.items():
+        f = np.stack(fs).astype(np.float64)  # (S, tasks)
+        per_seed[label] = w @ f.T / w.sum(1, keepdims=True)
+        boot = per_seed[label].mean(1)  # (n,) mean over seeds of the resampled rates
         means[label] = boot
-        out["rows"][label] = {"seeds": len(seeds), "per_seed": f.mean(1).tolist(), "mean": float(f.mean()),
+        out["rows"][label] = {"seeds": len(fs), "per_seed": f.mean(1).tolist(), "mean": float(f.mean()),
                               "low": float(np.percentile(boot, 2.5)), "high": float(np.percentile(boot, 97.5))}
     for a, b in PAIRS:
-        if a in means and b in means:
-            d = means[a] - means[b]
-            point = out["rows"][a]["mean"] - out["rows"][b]["mean"]
-            out["differences"][f"{a} − {b}"] = {"mean": point, "low": float(np.percentile(d, 2.5)),
-                                                "high": float(np.percentile(d, 97.5))}
+        if a not in means or b not in means:
+            continue
+        name, d = f"{a} − {b}", means[a] - means[b]
+        point = out["rows"][a]["mean"] - out["rows"][b]["mean"]
+        if (a, b) in SAME_G and seeds is not None:
+            common = sorted(set(seeds[a]) & set(seeds[b]))
+            if not common:
+                continue
+            ia, ib = ([seeds[x].index(c) for c in common] for x in (a, b))
+            d = per_seed[a][:, ia].mean(1) - per_seed[b][:, ib].mean(1)
+            point = float(np.mean([out["rows"][a]["per_seed"][i] for i in ia])
+                          - np.mean([out["rows"][b]["per_seed"][i] for i in ib]))
+            name += f" (seed{'s' if len(common) > 1 else ''} {', '.join(map(str, common))}, the same G)"
+        out["differences"][name] = {"mean": point, "low": float(np.percentile(d, 2.5)),
+                                    "high": float(np.percentile(d, 97.5))}
     return out
 
 
@@ -261,7 +302,7 @@ def infeasible_shuffles(args: Args, flags: dict[str, list[np.ndarray]]) -> dict 
 
 def main(args: Args) -> dict:
     runs, flags, scores = load(args)
-    r = bootstrap(runs, flags, args.resamples, args.seed)
+    r = bootstrap(runs, flags, args.resamples, args.seed, label_seeds(args))
     r["trajectory_score_median"] = scores
     text = table(r, "python benchmarks/rope_intervals.py" + "".join(f" {a}" for a in sys.argv[1:]), scores, args.judge)
     if (sh := infeasible_shuffles(args, flags)) is not None:

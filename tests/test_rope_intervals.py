@@ -124,3 +124,20 @@ def test_the_w32_recipe_reads_its_own_models_beside_the_presets_and_only_under_t
     assert d["Causal InfoGAN − Causal InfoGAN, preset"]["mean"] == pytest.approx(0.5)
     with pytest.raises(CiganError, match="--recipe w32-code24-floor is read by the tracked check only"):
         ri.load(ri.Args(results=tmp_path, recipe="w32-code24-floor"))
+
+
+def test_a_same_g_pair_differs_over_the_seeds_both_rows_have(monkeypatch):
+    """A planner run on one seed's G against the line on three seeds: the difference pairs seed 2 with seed 2, not
+    with the mean of all three; without seeds the means are differenced as for any pair."""
+    monkeypatch.setattr(ri, "PAIRS", (("planner", "line"),))
+    monkeypatch.setattr(ri, "SAME_G", {("planner", "line")})
+    runs = np.arange(4)
+    line = [np.array([False] * 4), np.array([False] * 4), np.array([True, True, False, False])]  # seeds 0, 1, 2
+    flags = {"planner": [np.array([True, True, True, False])], "line": line}
+    d = ri.bootstrap(runs, flags, 500, 0, {"planner": [2], "line": [0, 1, 2]})["differences"]
+    assert list(d) == ["planner − line (seed 2, the same G)"]
+    assert d["planner − line (seed 2, the same G)"]["mean"] == pytest.approx(0.75 - 0.5)
+    plain = ri.bootstrap(runs, flags, 500, 0)["differences"]["planner − line"]
+    assert plain["mean"] == pytest.approx(0.75 - 0.5 / 3)
+    none = ri.bootstrap(runs, flags, 500, 0, {"planner": [2], "line": [0, 1]})["differences"]
+    assert none == {}  # no seed in common: no difference
