@@ -87,10 +87,19 @@ LONG = "Causal InfoGAN, hybrid 2 × 400"
 """The hybrid encoder sized on dev (`benchmarks/rope_encoding_budget.py`): restart 0 from the amortised encoder and
 one random restart, 400 Adam steps (`rope_plans.py --hybrid-restarts 2 --hybrid-steps 400`)."""
 INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
+DCGAN_LONG = "DCGAN, hybrid 2 × 400"
+"""The plain GAN of the recipe (w = 32, a 24-d code, no MI or coverage term: it has no Q), with an amortised encoder
+trained after it as the others' (session 40) and the same 2 × 400 hybrid."""
+DCGAN_SEEDS = (0, 1)
+"""The recipe's DCGAN seeds trained and checked."""
 TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis"
 """LONG's ends (`rope_plans.py --reuse-encodings`), decoded by the trellis judged by the causal classifier (16
 candidates a step, σ 0.05 / 0.2, the ends too)."""
 INFOGAN_TRELLIS = "InfoGAN, 2 × 400, classifier trellis"
+GATE_TRELLIS = "Causal InfoGAN, 2 × 400, gate + classifier trellis (not imagined)"
+"""LONG's ends, the trellis choosing frames first by the check's gate (`cigan.rope.gate_score`, on the frames after
+the haze floor) and then by the classifier: the gate's fits start from training frames, so not the imagined
+protocol — a measure of what a judge of single frames could buy (session 40, seed 0)."""
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
     # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
     # encoder was trained after its GAN, by rope_train --resume
@@ -104,11 +113,15 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     **{(LONG, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400", "Causal InfoGAN") for s in W32_SEEDS},
     # the fair control: InfoGAN of the same recipe and encoder, three seeds (seeds 0 and 1 trained in session 39)
     **{(INFOGAN_LONG, s): (f"rope_plans_tracked/infogan_w32code24_seed{s}_floor_h2x400", "InfoGAN") for s in W32_SEEDS},
+    # and the plain GAN of the same recipe and encoder (session 40)
+    **{(DCGAN_LONG, s): (f"rope_plans_tracked/dcgan_w32code24_seed{s}_floor_h2x400", "DCGAN") for s in DCGAN_SEEDS},
     # the same ends (reused), the line's inner frames and its ends chosen by the causal classifier's trellis
     (TRELLIS, 2): ("rope_plans_tracked/w32code24_seed2_floor_h2x400_trellis_classifier",
                    "Causal InfoGAN, classifier trellis"),
     (INFOGAN_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier",
                            "InfoGAN, classifier trellis"),
+    (GATE_TRELLIS, 0): ("rope_plans_tracked/w32code24_seed0_floor_h2x400_trellis_gate",
+                        "Causal InfoGAN, gate + classifier trellis"),
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
@@ -117,9 +130,17 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
 PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal InfoGAN", "Causal InfoGAN, preset"),
          ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
          (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, "Causal InfoGAN"), (LONG, "DCGAN, preset"),
-         (LONG, INFOGAN_LONG), (LONG, "replay graph (no learning)"), (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG),
-         (TRELLIS, INFOGAN_TRELLIS))
-SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG)}
+         (LONG, INFOGAN_LONG), (LONG, DCGAN_LONG), (INFOGAN_LONG, DCGAN_LONG), (LONG, "replay graph (no learning)"),
+         (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG))
+SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG)}
+ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
+                                 "InfoGAN, 2 × 400, any seed": (INFOGAN_LONG,),
+                                 "DCGAN, 2 × 400, any seed": (DCGAN_LONG,),
+                                 "Causal InfoGAN or InfoGAN, 2 × 400, any seed": (LONG, INFOGAN_LONG),
+                                 "any of the three models, 2 × 400, any seed": (LONG, INFOGAN_LONG, DCGAN_LONG)}}
+"""Per recipe, rows whose task passes when any seed of any of their labels passes it: an oracle's choice, per
+task, among the plans of the generators trained — the ceiling of picking among them by a perfect judge (no
+planner has one), not a method."""
 """Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
 rows have (seed-matched), not between the means of all of each row's seeds."""
 
@@ -140,8 +161,9 @@ class Args:
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
-    0, 1, 2 with the 2 × 400, and both models' seed 2 decoded by the classifier trellis on the 2 × 400 ends), beside
-    the preset's Causal InfoGAN and DCGAN."""
+    0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1 with the 2 × 400, and both InfoGANs' seed 2 decoded by the
+    classifier trellis on the 2 × 400 ends), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed
+    passes (ANY_SEED)."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
@@ -300,11 +322,27 @@ def infeasible_shuffles(args: Args, flags: dict[str, list[np.ndarray]]) -> dict 
             "true_passes": np.flatnonzero(passed & feasible).tolist(), "feasible": np.flatnonzero(feasible).tolist()}
 
 
+def any_seed(flags: dict[str, list[np.ndarray]], groups: dict[str, tuple[str, ...]]) -> dict[str, list[np.ndarray]]:
+    """Per group of ANY_SEED whose labels are all in `flags`: one row of flags, a task passing when any seed of any
+    of the group's labels passes it."""
+    return {name: [np.any([f for label in labels for f in flags[label]], axis=0)]
+            for name, labels in groups.items() if all(label in flags for label in labels)}
+
+
 def main(args: Args) -> dict:
     runs, flags, scores = load(args)
     r = bootstrap(runs, flags, args.resamples, args.seed, label_seeds(args))
     r["trajectory_score_median"] = scores
     text = table(r, "python benchmarks/rope_intervals.py" + "".join(f" {a}" for a in sys.argv[1:]), scores, args.judge)
+    oracle = any_seed(flags, ANY_SEED.get(args.recipe, {}) if args.judge == "tracked" else {})
+    if oracle:  # the same resamples of the runs (same seed), so its intervals read beside the table's
+        r["any_seed"] = bootstrap(runs, oracle, args.resamples, args.seed)["rows"]
+        text += ("\nTasks that some seed passes — an oracle's pick per task among the trained generators' plans, "
+                 "the ceiling of choosing among them by a perfect judge, not a method:\n\n"
+                 "| tasks passed by any seed of | tasks | share | 95% interval (runs resampled) |\n|---|---|---|---|\n"
+                 + "".join(f"| {name} | {int(round(row['mean'] * len(runs)))} of {len(runs)} | "
+                           f"{100 * row['mean']:.1f}% | {100 * row['low']:.1f}% – {100 * row['high']:.1f}% |\n"
+                           for name, row in r["any_seed"].items()))
     if (sh := infeasible_shuffles(args, flags)) is not None:
         r["infeasible_shuffles"] = sh
         text += (f"\nShuffled plans infeasible on their true states: {sh['infeasible']} of {len(runs)}; the judge "

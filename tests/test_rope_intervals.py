@@ -141,3 +141,12 @@ def test_a_same_g_pair_differs_over_the_seeds_both_rows_have(monkeypatch):
     assert plain["mean"] == pytest.approx(0.75 - 0.5 / 3)
     none = ri.bootstrap(runs, flags, 500, 0, {"planner": [2], "line": [0, 1]})["differences"]
     assert none == {}  # no seed in common: no difference
+
+
+def test_any_seed_passes_a_task_that_one_seed_of_one_label_passes():
+    flags = {"a": [np.array([True, False, False, False]), np.array([False, True, False, False])],
+             "b": [np.array([False, False, True, False])]}
+    rows = ri.any_seed(flags, {"a": ("a",), "a or b": ("a", "b"), "a or c": ("a", "c")})
+    assert set(rows) == {"a", "a or b"}  # a group with a label not read is left out, not half-counted
+    assert rows["a"][0].tolist() == [True, True, False, False]
+    assert rows["a or b"][0].tolist() == [True, True, True, False]
