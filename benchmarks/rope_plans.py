@@ -614,7 +614,10 @@ def main(args: Args) -> dict:
                 from cigan.rope.gate_score import GateScore
 
                 cal = get_calibration()
-                frame_cost = GateScore(reference, cal)
+                gate = GateScore(reference, cal)
+                # the gate scores each candidate as the check will see it: after the haze floor (a hazy frame the
+                # floor makes one rope would otherwise be scored off the gate, and the reverse)
+                frame_cost = gate if not ab.haze_floor else (lambda f: gate(cleared(ab, f)))
             tl = f"{label}, {judges[args.trellis_judge]} trellis"
             t0 = time.perf_counter()
             out, dsc = [], []
