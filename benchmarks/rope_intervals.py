@@ -133,6 +133,8 @@ PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal In
          (LONG, INFOGAN_LONG), (LONG, DCGAN_LONG), (INFOGAN_LONG, DCGAN_LONG), (LONG, "replay graph (no learning)"),
          (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG))
 SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG)}
+"""Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
+rows have (seed-matched), not between the means of all of each row's seeds."""
 ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
                                  "InfoGAN, 2 × 400, any seed": (INFOGAN_LONG,),
                                  "DCGAN, 2 × 400, any seed": (DCGAN_LONG,),
@@ -141,8 +143,6 @@ ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
 """Per recipe, rows whose task passes when any seed of any of their labels passes it: an oracle's choice, per
 task, among the plans of the generators trained — the ceiling of picking among them by a perfect judge (no
 planner has one), not a method."""
-"""Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
-rows have (seed-matched), not between the means of all of each row's seeds."""
 
 
 @dataclass
@@ -162,8 +162,8 @@ class Args:
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
     0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1 with the 2 × 400, and both InfoGANs' seed 2 decoded by the
-    classifier trellis on the 2 × 400 ends), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed
-    passes (ANY_SEED)."""
+    classifier trellis on the 2 × 400 ends and Causal InfoGAN's seed 0 by the gate trellis), beside the preset's
+    Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
