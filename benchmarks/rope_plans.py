@@ -156,6 +156,10 @@ class Args:
     RMSE to the task's start or goal image (× 20); otherwise the ends are the encoded start and goal."""
     trellis_log_floor: float | None = None
     """Trellis: clamp the judge's log σ per transition from below (None: not)."""
+    trellis_cleared: bool = False
+    """Trellis: the pair judges (classifier, frame critic) score the candidates after the haze floor, as the check
+    sees them; off (the runs before session 40): as G drew them. The gate always scores them after it; D (judge
+    discriminator) always as drawn, as it was trained."""
     bridge: int = 0
     """Also plan each model along T's transitions: the best of this many random-walk bridges from the encoded start
     to the encoded goal (`cigan.rope.bridge`; candidate 0 the straight line; needs the encoded noise); 0: not."""
@@ -252,6 +256,17 @@ def cleared(ab: RopeAbstraction, frames: np.ndarray) -> np.ndarray:
     Applied to the frames those planners chose: their judges (D, the classifier, the gate) score G's frames as
     drawn, where decode_scored's classifier scores the cleared ones."""
     return clear_haze(torch.as_tensor(frames), ab.haze_floor).numpy()
+
+
+class ClearedJudge(torch.nn.Module):
+    """A pair judge (o, o_next) → logit that scores the frames after a haze floor (`--trellis-cleared`)."""
+
+    def __init__(self, judge: torch.nn.Module, floor: float) -> None:
+        super().__init__()
+        self.judge, self.floor = judge, floor
+
+    def forward(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return self.judge(clear_haze(a, self.floor), clear_haze(b, self.floor))
 
 
 def calibration_runs(train_runs: np.ndarray, share: float) -> np.ndarray:
@@ -609,6 +624,8 @@ def main(args: Args) -> dict:
                       f"{100 * chist['accuracy_real_last50']:.0f}% / G's {100 * chist['accuracy_fake_last50']:.0f}% "
                       f"right)", flush=True)
                 judge = [critic.pair(), clf] if args.trellis_judge == "critic+classifier" else critic.pair()
+            if args.trellis_cleared and judge is not None and ab.haze_floor:
+                judge = [ClearedJudge(j, ab.haze_floor) for j in (judge if isinstance(judge, list) else [judge])]
             frame_cost = None
             if args.trellis_judge.startswith("gate"):  # the check's gate chooses frames: reads its reference data
                 from cigan.rope.gate_score import GateScore

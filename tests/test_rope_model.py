@@ -703,3 +703,25 @@ def test_the_trellis_follows_a_frame_cost_and_moves_its_ends_only_when_asked(fit
     np.testing.assert_allclose(ends[[0, -1]], line[[0, -1]], atol=1e-6)
     with pytest.raises(CiganError, match="end_images"):
         trellis_decode(m, codes, z, k=6, end_images=line[:1])
+
+
+def test_a_cleared_judge_scores_the_frames_after_the_haze_floor():
+    """rope_plans --trellis-cleared: the pair judge sees what the check will (pixels under the floor → background)."""
+    rp = load_benchmark("rope_plans")
+    seen = []
+
+    class Record(torch.nn.Module):
+        def forward(self, a, b):
+            seen.append((a.clone(), b.clone()))
+            return torch.zeros(len(a))
+
+    a = torch.full((2, 1, 4, 4), -1.0)
+    a[:, :, 0, 0] = -0.6  # brightness 0.2: under a floor of 0.3
+    a[:, :, 1, 1] = 0.0   # 0.5: over it
+    judge = rp.ClearedJudge(Record(), 0.3)
+    judge.eval()
+    assert not judge.judge.training  # the wrapped judge follows the trellis's eval()
+    judge(a, a.clone())
+    for x in seen[0]:
+        assert (x[:, :, 0, 0] == -1.0).all() and (x[:, :, 1, 1] == 0.0).all()
+    assert (a[:, :, 0, 0] == -0.6).all()  # the caller's frames are left as they were
