@@ -96,6 +96,10 @@ TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis"
 """LONG's ends (`rope_plans.py --reuse-encodings`), decoded by the trellis judged by the causal classifier (16
 candidates a step, σ 0.05 / 0.2, the ends too)."""
 INFOGAN_TRELLIS = "InfoGAN, 2 × 400, classifier trellis"
+CLEARED_TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis on cleared frames"
+"""TRELLIS with the classifier scoring the candidates after the haze floor, as the check sees them
+(`rope_plans.py --trellis-cleared`; session 40): TRELLIS's classifier scored G's frames as drawn, haze and all."""
+INFOGAN_CLEARED_TRELLIS = "InfoGAN, 2 × 400, classifier trellis on cleared frames"
 GATE_TRELLIS = "Causal InfoGAN, 2 × 400, gate + classifier trellis (not imagined)"
 """LONG's ends, the trellis choosing frames first by the check's gate (`cigan.rope.gate_score`, on the frames after
 the haze floor) and then by the classifier: the gate's fits start from training frames, so not the imagined
@@ -120,6 +124,10 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
                    "Causal InfoGAN, classifier trellis"),
     (INFOGAN_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier",
                            "InfoGAN, classifier trellis"),
+    (CLEARED_TRELLIS, 2): ("rope_plans_tracked/w32code24_seed2_floor_h2x400_trellis_classifier_cleared",
+                           "Causal InfoGAN, classifier trellis"),
+    (INFOGAN_CLEARED_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier_cleared",
+                                   "InfoGAN, classifier trellis"),
     (GATE_TRELLIS, 0): ("rope_plans_tracked/w32code24_seed0_floor_h2x400_trellis_gate",
                         "Causal InfoGAN, gate + classifier trellis"),
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
@@ -131,8 +139,10 @@ PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal In
          ("Causal InfoGAN", "DCGAN, preset"), (SEARCH, SEARCH_PAIR), (SEARCH, "DCGAN, preset"),
          (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, "Causal InfoGAN"), (LONG, "DCGAN, preset"),
          (LONG, INFOGAN_LONG), (LONG, DCGAN_LONG), (INFOGAN_LONG, DCGAN_LONG), (LONG, "replay graph (no learning)"),
-         (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG))
-SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG)}
+         (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG),
+         (CLEARED_TRELLIS, LONG), (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (CLEARED_TRELLIS, TRELLIS))
+SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG), (CLEARED_TRELLIS, LONG),
+          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG)}
 """Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
 rows have (seed-matched), not between the means of all of each row's seeds."""
 ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
@@ -162,7 +172,8 @@ class Args:
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
     0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1 with the 2 × 400, and both InfoGANs' seed 2 decoded by the
-    classifier trellis on the 2 × 400 ends and Causal InfoGAN's seed 0 by the gate trellis), beside the preset's
+    classifier trellis on the 2 × 400 ends, on G's frames and on the cleared ones, and Causal InfoGAN's seed 0 by the
+    gate trellis), beside the preset's
     Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
 
 
