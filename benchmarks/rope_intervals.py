@@ -173,8 +173,7 @@ class Args:
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
     0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1 with the 2 × 400, and both InfoGANs' seed 2 decoded by the
     classifier trellis on the 2 × 400 ends, on G's frames and on the cleared ones, and Causal InfoGAN's seed 0 by the
-    gate trellis), beside the preset's
-    Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
+    gate trellis), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
