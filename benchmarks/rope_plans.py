@@ -511,6 +511,9 @@ def main(args: Args) -> dict:
     if args.refiner is not None and (args.trellis > 0 or args.bridge > 0 or args.redrawn):
         raise CiganError("--refiner applies to the straight line's plans only; --trellis, --bridge and --redrawn "
                          "decode with G alone: drop --refiner or those options")
+    if args.trellis_cleared and (args.trellis == 0 or args.trellis_judge == "discriminator"):
+        raise CiganError("--trellis-cleared clears the frames the trellis's classifier or critic scores: it needs "
+                         "--trellis K and a --trellis-judge other than discriminator (D judges G's frames as drawn)")
     if args.bridge_judge not in ("discriminator", "classifier"):  # before minutes of encoding, not after
         raise CiganError(f"--bridge-judge must be discriminator or classifier, got {args.bridge_judge!r}")
     if args.max_pokes > args.n_frames - 1:

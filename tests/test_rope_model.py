@@ -436,6 +436,10 @@ def test_benchmark_scripts_end_to_end(tmp_path):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), hybrid_restarts=0, out=tmp_path / "b5"))
     with pytest.raises(CiganError, match="--refiner applies to the straight line's plans only"):
         rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), refiner="refiner", redrawn=True, out=tmp_path / "b3"))
+    with pytest.raises(CiganError, match="--trellis-cleared clears the frames .* needs --trellis K"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), trellis_cleared=True, out=tmp_path / "b6"))
+    with pytest.raises(CiganError, match="other than discriminator"):
+        rp.main(rp.Args(runs=tmp_path, models=("causal_w4_s0",), trellis=4, trellis_cleared=True, out=tmp_path / "b7"))
     rs = load_benchmark("rope_samples")
     args = rs.Args(runs=tmp_path, models=("causal_w4_s0",), n=3, calib_pairs=8, calibration=tmp_path / "cal.json",
                    haze_floors=(0.0, 0.2), out=tmp_path / "samples")
