@@ -4,7 +4,8 @@
     python benchmarks/rope_intervals.py --out benchmarks/results/rope_intervals.md
     python benchmarks/rope_intervals.py --judge tracked --out benchmarks/results/rope_intervals_tracked.md
     python benchmarks/rope_intervals.py --judge tracked --recipe w32-code24-floor \
-        --out benchmarks/results/rope_intervals_w32code24_floor.md
+        --out benchmarks/results/rope_intervals_w32code24_floor.md \
+        --figure benchmarks/results/rope_intervals_w32code24_floor.png
 
 The 57 tasks of `benchmarks/rope_plans.py` come from few held-out runs (17 of 60: a task needs 5–9 hits and ≥ 0.25
 between its ends), and tasks of one run overlap, so they pass or fail together. Each interval here is a 95%
@@ -22,6 +23,7 @@ a `rope_plans.py` run on the same tasks).
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 from dataclasses import dataclass
@@ -163,6 +165,8 @@ class Args:
     seed: int = 0
     out: Path | None = None
     """Also write the table here (markdown)."""
+    figure: Path | None = None
+    """Also draw the FIGURE_ROWS of the recipe here (PNG): each row's mean with its interval and every seed."""
     judge: Literal["chamfer", "tracked"] = "chamfer"
     """Whose verdicts: the chamfer check's (SOURCES) or the tracked check's (TRACKED_SOURCES)."""
     step_test: Path = RESULTS / "rope_subpixel_gate/dev/step_test.json"
@@ -339,6 +343,55 @@ def any_seed(flags: dict[str, list[np.ndarray]], groups: dict[str, tuple[str, ..
             for name, labels in groups.items() if all(label in flags for label in labels)}
 
 
+FIGURE_ROWS = {"w32-code24-floor": {
+    "real path (control)": "real path (control)",
+    "replay graph (no learning)": "replay graph over training frames (no learning)",
+    LONG: "Causal InfoGAN, w32 / code 24, 2 × 400 encoding",
+    INFOGAN_LONG: "InfoGAN, w32 / code 24, 2 × 400 encoding",
+    DCGAN_LONG: "DCGAN, w32 / code 24, 2 × 400 encoding",
+    "Causal InfoGAN": "Causal InfoGAN, w32 / code 24, 4 × 50 encoding",
+    "Causal InfoGAN, preset": "Causal InfoGAN, preset (w16 / code 7)",
+    "DCGAN, preset": "DCGAN, preset (w16 / code 7)",
+    "shuffled (control)": "real frames shuffled (control)",
+    "crossfade (control)": "crossfade (control)"}}
+"""Per recipe, the rows --figure draws, top to bottom, with their names on the figure (a recipe not listed: every
+row, by its label)."""
+FLOOR = 0.5
+"""Issue 14's floor for Causal InfoGAN's imagined plans (mean over 3 seeds), drawn on the figure."""
+
+
+def figure(r: dict, names: dict[str, str], path: Path, title: str) -> None:
+    """Horizontal bars of the rows' mean pass rates with their 95% intervals over resampled runs, each seed a dot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [k for k in names if k in r["rows"]]
+    rows = [r["rows"][k] for k in labels]
+    y = np.arange(len(rows))[::-1]
+    fig, ax = plt.subplots(figsize=(9, 0.42 * len(rows) + 1.5))
+    means = np.array([row["mean"] for row in rows]) * 100
+    err = np.array([[row["mean"] - row["low"], row["high"] - row["mean"]] for row in rows]).T * 100
+    ax.barh(y, means, xerr=err, color="#9ecae1", edgecolor="#3182bd", capsize=3, error_kw={"lw": 1})
+    for yi, row in zip(y, rows):
+        ax.plot(np.array(row["per_seed"]) * 100, np.full(len(row["per_seed"]), yi), "o", ms=4, color="#08306b")
+    seeds = lambda k: "" if r["rows"][k]["seeds"] == 1 else f" ({r['rows'][k]['seeds']} seeds)"
+    ax.set_yticks(y, [names[k] + seeds(k) for k in labels], fontsize=8)
+    ax.axvline(100 * FLOOR, color="#d62728", ls="--", lw=1)
+    ax.text(100 * FLOOR + 1, y[-1] - 0.6, "issue 14's floor", color="#d62728", fontsize=7, va="top")
+    ax.set_xlim(0, 100)
+    ax.set_xlabel(f"plans that pass the check, % of the {r['n_tasks']} tasks\n(bar: mean over seeds; line: 95% "
+                  "interval, runs resampled; dots: each seed)", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_atomic(path, buf.getvalue())
+
+
 def main(args: Args) -> dict:
     runs, flags, scores = load(args)
     r = bootstrap(runs, flags, args.resamples, args.seed, label_seeds(args))
@@ -361,6 +414,10 @@ def main(args: Args) -> dict:
     print(text)
     if args.out is not None:
         write_atomic(args.out, text.encode())
+    if args.figure is not None:
+        names = FIGURE_ROWS.get(args.recipe if args.judge == "tracked" else "", {k: k for k in r["rows"]})
+        figure(r, names, args.figure,
+               f"Rope, {args.judge} check, recipe {args.recipe}: imagined plans and the controls")
     return r
 
 

@@ -207,3 +207,34 @@ def test_rope_encodings_refuses_a_folder_that_is_not_a_checkpoint(tmp_path):
 
     with pytest.raises(CiganError, match="not a rope checkpoint folder"):
         rope_encodings.main(tmp_path)
+
+
+def test_ship_rope_puts_a_run_in_place_with_its_planning_settings_and_leaves_the_old_one_on_failure(run_dir, tmp_path):
+    """benchmarks/ship_rope.py: the run's model saved at float16 with the given planning settings in its config
+    (what the explorer and the benchmark read back), the summary's data path cleared, the classifier folder kept;
+    a run without a checkpoint is refused by name and the shipped model stays as it was."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import ship_rope
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir / "checkpoint", run / "checkpoint")
+    (run / "summary.json").write_text(json.dumps({"args": {"data": "/somewhere/data", "data_seed": 3}}))
+    out = tmp_path / "rope-cigan"
+    (out / "classifier").mkdir(parents=True)
+    (out / "classifier" / "classifier.json").write_text("{}")
+    ship_rope.main(ship_rope.Args(run=run, out=out, hybrid_restarts=1, hybrid_steps=5, haze_floor=0.3))
+    shipped = RopeAbstraction.load(out / "checkpoint")
+    assert (shipped.hybrid_restarts, shipped.hybrid_steps, shipped.haze_floor) == (1, 5, 0.3)
+    assert json.loads((out / "checkpoint" / "config.json").read_text())["storage"] == "float16"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["args"] == {"data": None, "data_seed": 3} and summary["shipped_from"]["storage"] == "float16"
+    assert (out / "classifier" / "classifier.json").is_file()
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "classifier", "summary.json"]
+    before = (out / "checkpoint" / "model.safetensors").read_bytes()
+    shutil.rmtree(run / "checkpoint")
+    with pytest.raises(CiganError, match="has no checkpoint/config.json"):
+        ship_rope.main(ship_rope.Args(run=run, out=out))
+    assert (out / "checkpoint" / "model.safetensors").read_bytes() == before

@@ -122,6 +122,40 @@ def test_stale_temporaries_are_removed_by_the_next_save(tmp_path):
     assert _same(model, checkpoint.load(tmp_path).model)
 
 
+def test_a_float16_checkpoint_stores_the_matrices_at_half_and_loads_at_float32(tmp_path):
+    """storage="float16" (the shipped rope model's): matrices on disk at half precision, biases and 1-d tensors
+    as they were; loaded back at float32 within float16's rounding; a wrong storage is refused by name."""
+    model = _model(0, True)
+    checkpoint.save(model, tmp_path / "full")
+    checkpoint.save(model, tmp_path / "half", storage="float16", extras={"table": torch.ones(3, 2)})
+    stored = st_load((tmp_path / "half" / "model.safetensors").read_bytes())
+    state = model.state_dict()
+    assert {k: v.dtype for k, v in stored.items() if not k.startswith("extra.")} == {
+        k: torch.float16 if v.dtype == torch.float32 and v.ndim >= 2 else v.dtype for k, v in state.items()}
+    assert stored["extra.table"].dtype == torch.float16
+    info = json.loads((tmp_path / "half" / "config.json").read_text())
+    assert info["storage"] == "float16" and "storage" not in json.loads((tmp_path / "full" / "config.json").read_text())
+    loaded = checkpoint.load(tmp_path / "half", "tunnels")
+    back = loaded.model.state_dict()
+    assert all(back[k].dtype == v.dtype for k, v in state.items())
+    assert loaded.extras["table"].dtype == torch.float32
+    for k, v in state.items():
+        if v.is_floating_point():
+            torch.testing.assert_close(back[k], v, rtol=1e-3, atol=1e-4, msg=k)
+    assert not all(torch.equal(back[k], v) for k, v in state.items())  # it did round
+    with pytest.raises(CiganError, match="storage must be one of float32, float16, got 'int8'"):
+        checkpoint.save(model, tmp_path / "bad", storage="int8")
+    info["storage"] = "bfloat16"
+    (tmp_path / "half" / "config.json").write_text(json.dumps(info))
+    with pytest.raises(CiganError, match="field 'storage' must be one of float32, float16, got 'bfloat16'"):
+        checkpoint.load(tmp_path / "half")
+    with torch.no_grad():
+        next(model.generator.parameters()).view(-1)[0] = 1e6
+    with pytest.raises(CiganError, match="exceeds float16's range"):
+        checkpoint.save(model, tmp_path / "big", storage="float16")
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "big").exists()
+
+
 # ============================================================================ training: resume, folders
 TINY_RUN = ["--domain", "tunnels", "--iterations", "300", "--log-every", "50", "--checkpoint-every", "100",
             "--hidden", "16", "--batch", "32", "--critic-iterations", "3"]

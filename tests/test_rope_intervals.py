@@ -150,3 +150,13 @@ def test_any_seed_passes_a_task_that_one_seed_of_one_label_passes():
     assert set(rows) == {"a", "a or b"}  # a group with a label not read is left out, not half-counted
     assert rows["a"][0].tolist() == [True, True, False, False]
     assert rows["a or b"][0].tolist() == [True, True, True, False]
+
+
+def test_the_figure_draws_the_named_rows_that_exist(tmp_path):
+    """--figure: a PNG of the named rows present in the results (a name without a row is left out, not an error)."""
+    runs = np.repeat(np.arange(4), 2)
+    r = ri.bootstrap(runs, {"a": [np.ones(8, bool), np.zeros(8, bool)], "b": [np.arange(8) < 2]}, 200, 0)
+    out = tmp_path / "fig.png"
+    ri.figure(r, {"a": "model A", "missing": "not run", "b": "control B"}, out, "title")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+    assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]  # written atomically: no temporary left

@@ -10,6 +10,11 @@ reads whichever file has the hash the config names (a `model.safetensors` that m
 loaded beside a config it was not saved with). The next `save` finishes or drops a pending `.next` and deletes the
 stale temporaries a killed write leaves (`.NAME.XXXX.tmp`). Weights must be finite on save and on load, and every
 config field is type-checked and bounded before any tensor is built.
+
+`save(..., storage="float16")` stores the weight matrices and kernels (float32 tensors of two or more dimensions,
+the bulk of a network) at half precision and records `"storage": "float16"`; `load` casts them back to float32,
+so the model computes in float32 as trained. Biases, norm statistics and 1-d tensors stay float32. It halves a
+shipped image model (the rope's w = 32 checkpoint: 11.5 → 5.8 MB) at a rounding of about 1e-3 of each weight.
 """
 
 from __future__ import annotations
@@ -40,8 +45,11 @@ EXTRA_PREFIX = "extra."
 MAX_CONFIG_BYTES = 16 << 20
 MAX_WEIGHTS_BYTES = 4 << 30
 MAX_OBS_DIM = 64 * 64  # the rope's 64×64 frames are the largest observations
+STORAGES = ("float32", "float16")
+"""How `save` stores the weight matrices (see the module doc)."""
 
-__all__ = ["save", "load", "Loaded", "recover", "is_checkpoint", "FORMAT_VERSION", "WEIGHTS", "CONFIG", "KIND"]
+__all__ = ["save", "load", "Loaded", "recover", "is_checkpoint", "FORMAT_VERSION", "WEIGHTS", "CONFIG", "KIND",
+           "STORAGES"]
 
 
 @dataclass(frozen=True)
@@ -93,20 +101,32 @@ def _check_finite(tensors: dict[str, torch.Tensor], where: str) -> None:
                              "weights; the training run diverged (try lower --lr-g / --lr-d)")
 
 
+def _halved(t: torch.Tensor) -> bool:
+    """Whether storage="float16" stores `t` at half precision: float32 matrices and kernels only."""
+    return t.dtype == torch.float32 and t.ndim >= 2
+
+
 def save(model: CausalInfoGANModel, directory: str | Path, *, extras: dict[str, torch.Tensor] | None = None,
-         meta: dict | None = None) -> Path:
+         meta: dict | None = None, storage: str = "float32") -> Path:
     """Write `directory`/model.safetensors and `directory`/config.json as one unit (see the module doc; the folder
     is created if missing). Non-finite weights are refused: nothing is written.
 
     `extras`: more tensors stored beside the weights; `meta`: JSON-ready metadata stored in config.json (both
-    come back with the model from `load`)."""
+    come back with the model from `load`); `storage`: one of `STORAGES` (see the module doc)."""
     directory = Path(directory)
+    if storage not in STORAGES:
+        raise CiganError(f"checkpoint storage must be one of {', '.join(STORAGES)}, got {storage!r}")
     if directory.exists() and not directory.is_dir():
         raise CiganError(f"cannot save a checkpoint to {str(directory)!r}: it is a file, expected a folder")
     tensors = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
     _check_finite(tensors, f"refusing to save {str(directory)!r}")
     for k, v in (extras or {}).items():
         tensors[EXTRA_PREFIX + k] = torch.as_tensor(v).detach().contiguous().cpu()
+    if storage == "float16":
+        if any(bool((v.abs() > torch.finfo(torch.float16).max).any()) for v in tensors.values() if _halved(v)):
+            raise CiganError(f"refusing to save {str(directory)!r} at float16: a weight exceeds float16's range "
+                             f"({torch.finfo(torch.float16).max:g}); save it at float32")
+        tensors = {k: v.half() if _halved(v) else v for k, v in tensors.items()}
     data = st_save(tensors)
     config = {
         "format_version": FORMAT_VERSION,
@@ -121,6 +141,7 @@ def save(model: CausalInfoGANModel, directory: str | Path, *, extras: dict[str, 
         "meta": meta or {},
         "train_time_s": model.train_time_s,
         "weights_sha256": sha256(data),
+        **({"storage": storage} if storage != "float32" else {}),  # float32 checkpoints stay as they were
     }
     try:
         json.dumps(config, allow_nan=False)  # a config that cannot be written fails before any file is touched
@@ -190,6 +211,8 @@ def load(directory: str | Path, domain: PlanarDomain | str | None = None, *, lat
                          "MLP networks (the 2D domains have 2 or 3)")
 
     tensors = _parse(_read_weights(directory, info.get("weights_sha256")), w_path)
+    if info["storage"] == "float16":  # stored at half precision: computed at float32, as trained
+        tensors = {k: v.float() if v.dtype == torch.float16 else v for k, v in tensors.items()}
 
     model = CausalInfoGANModel(config, domain_name=info["domain"], obs_dim=info["obs_dim"],
                                key_scale=info["key_scale"])
@@ -297,6 +320,10 @@ def _check_info(info: dict, cfg_path: Path) -> dict:
     if want is not None and (len(want) != 64 or any(c not in "0123456789abcdef" for c in want)):
         raise CiganError(f"{str(cfg_path)!r}: field 'weights_sha256' must be 64 hex digits, got {want!r}")
     out["meta"] = _field(info, "meta", cfg_path, "dict", required=False, default={})
+    out["storage"] = _field(info, "storage", cfg_path, "str", required=False, default="float32")
+    if out["storage"] not in STORAGES:
+        raise CiganError(f"{str(cfg_path)!r}: field 'storage' must be one of {', '.join(STORAGES)}, "
+                         f"got {out['storage']!r}")
     return out
 
 

@@ -481,8 +481,9 @@ class RopeAbstraction:
         return self.model_
 
     # ------------------------------------------------------------------ save / load
-    def save(self, directory: str | Path) -> Path:
-        """checkpoint.save of the model, with the encoder's tensors as extras "encoder.*" (atomic writes)."""
+    def save(self, directory: str | Path, *, storage: str = "float32") -> Path:
+        """checkpoint.save of the model, with the encoder's tensors as extras "encoder.*" (atomic writes);
+        `storage="float16"` halves the file (`checkpoint.STORAGES`: the shipped model's)."""
         model = self._check_fitted()
         extras, spec = {}, None
         if getattr(self, "encoder_", None) is not None:
@@ -493,7 +494,7 @@ class RopeAbstraction:
                                      "hybrid_steps": self.hybrid_steps, "n_frames": self.n_frames,
                                      "n_samples": self.n_samples, "noise": self.noise,
                                      "haze_floor": self.haze_floor}}
-        return checkpoint.save(model, directory, extras=extras, meta=meta)
+        return checkpoint.save(model, directory, extras=extras, meta=meta, storage=storage)
 
     @classmethod
     def load(cls, directory: str | Path, *, classifier: TrajectoryScorer | None = None, **options) -> "RopeAbstraction":
