@@ -92,8 +92,11 @@ INFOGAN_LONG = "InfoGAN, hybrid 2 × 400"
 DCGAN_LONG = "DCGAN, hybrid 2 × 400"
 """The plain GAN of the recipe (w = 32, a 24-d code, no MI or coverage term: it has no Q), with an amortised encoder
 trained after it as the others' (session 40) and the same 2 × 400 hybrid."""
-DCGAN_SEEDS = (0, 1)
-"""The recipe's DCGAN seeds trained and checked."""
+DCGAN_SEEDS = (0, 1, 2)
+"""The recipe's DCGAN seeds trained and checked (seed 2 in session 41)."""
+SHIPPED = "Causal InfoGAN, shipped (seed 2 at float16)"
+"""The shipped rope model (assets/models/rope-cigan since session 41): LONG's seed 2 with its weight matrices stored at
+float16, checked as shipped (its saved settings: the 2 × 400 hybrid, the haze floor 0.3)."""
 TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis"
 """LONG's ends (`rope_plans.py --reuse-encodings`), decoded by the trellis judged by the causal classifier (16
 candidates a step, σ 0.05 / 0.2, the ends too)."""
@@ -132,6 +135,7 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
                                    "InfoGAN, classifier trellis"),
     (GATE_TRELLIS, 0): ("rope_plans_tracked/w32code24_seed0_floor_h2x400_trellis_gate",
                         "Causal InfoGAN, gate + classifier trellis"),
+    (SHIPPED, 2): ("rope_plans_tracked/shipped_w32code24_seed2_float16", "Causal InfoGAN"),
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
@@ -142,9 +146,10 @@ PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal In
          (SEARCH, "InfoGAN"), (SEARCH, "replay graph (no learning)"), (LONG, "Causal InfoGAN"), (LONG, "DCGAN, preset"),
          (LONG, INFOGAN_LONG), (LONG, DCGAN_LONG), (INFOGAN_LONG, DCGAN_LONG), (LONG, "replay graph (no learning)"),
          (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG),
-         (CLEARED_TRELLIS, LONG), (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (CLEARED_TRELLIS, TRELLIS))
+         (CLEARED_TRELLIS, LONG), (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (CLEARED_TRELLIS, TRELLIS),
+         (SHIPPED, LONG))
 SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG), (CLEARED_TRELLIS, LONG),
-          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG)}
+          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (SHIPPED, LONG)}
 """Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
 rows have (seed-matched), not between the means of all of each row's seeds."""
 ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
@@ -175,7 +180,8 @@ class Args:
     """--judge tracked: the models' recipe: the preset's three models, three seeds each (TRACKED_SOURCES), or
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
-    0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1 with the 2 × 400, and both InfoGANs' seed 2 decoded by the
+    0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1, 2 with the 2 × 400, the shipped float16 copy of Causal
+    InfoGAN's seed 2, and both InfoGANs' seed 2 decoded by the
     classifier trellis on the 2 × 400 ends, on G's frames and on the cleared ones, and Causal InfoGAN's seed 0 by the
     gate trellis), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
 
@@ -347,6 +353,7 @@ FIGURE_ROWS = {"w32-code24-floor": {
     "real path (control)": "real path (control)",
     "replay graph (no learning)": "replay graph over training frames (no learning)",
     LONG: "Causal InfoGAN, w32 / code 24, 2 × 400 encoding",
+    SHIPPED: "Causal InfoGAN, shipped (seed 2 of the above, float16)",
     INFOGAN_LONG: "InfoGAN, w32 / code 24, 2 × 400 encoding",
     DCGAN_LONG: "DCGAN, w32 / code 24, 2 × 400 encoding",
     "Causal InfoGAN": "Causal InfoGAN, w32 / code 24, 4 × 50 encoding",
