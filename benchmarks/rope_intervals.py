@@ -291,8 +291,13 @@ def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed
             point = float(np.mean([out["rows"][a]["per_seed"][i] for i in ia])
                           - np.mean([out["rows"][b]["per_seed"][i] for i in ib]))
             name += f" (seed{'s' if len(common) > 1 else ''} {', '.join(map(str, common))}, the same G)"
+            fa, fb = (np.stack([flags[x][i] for i in idx]) for x, idx in ((a, ia), (b, ib)))
+            # the same G's plans task by task (summed over the common seeds): how many verdicts the change flips
+            agree = {"both": int((fa & fb).sum()), "only_first": int((fa & ~fb).sum()),
+                     "only_second": int((~fa & fb).sum())}
         out["differences"][name] = {"mean": point, "low": float(np.percentile(d, 2.5)),
-                                    "high": float(np.percentile(d, 97.5))}
+                                    "high": float(np.percentile(d, 97.5)),
+                                    **({"passes": agree} if (a, b) in SAME_G and seeds is not None else {})}
     return out
 
 
@@ -314,9 +319,12 @@ def table(r: dict, command: str, scores: dict[str, list[float | None]], judge: s
     for label, row in r["rows"].items():
         lines.append(f"| {label} | {row['seeds']} | {' / '.join(pc(x) for x in row['per_seed'])} | {pc(row['mean'])} | "
                      f"{pc(row['low'])} – {pc(row['high'])} | {sc(scores.get(label, []))} |")
-    lines += ["", "| difference of the means | value | 95% interval |", "|---|---|---|"]
+    lines += ["", "| difference of the means | value | 95% interval | same G: tasks passed by both / the first "
+              "only / the second only |", "|---|---|---|---|"]
     for k, d in r["differences"].items():
-        lines.append(f"| {k} | {100 * d['mean']:+.1f} pts | {100 * d['low']:+.1f} – {100 * d['high']:+.1f} pts |")
+        both = " / ".join(str(d["passes"][x]) for x in ("both", "only_first", "only_second")) if "passes" in d else ""
+        lines.append(f"| {k} | {100 * d['mean']:+.1f} pts | {100 * d['low']:+.1f} – {100 * d['high']:+.1f} pts | "
+                     f"{both} |")
     return "\n".join(lines) + "\n"
 
 

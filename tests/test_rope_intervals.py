@@ -137,8 +137,9 @@ def test_a_same_g_pair_differs_over_the_seeds_both_rows_have(monkeypatch):
     d = ri.bootstrap(runs, flags, 500, 0, {"planner": [2], "line": [0, 1, 2]})["differences"]
     assert list(d) == ["planner − line (seed 2, the same G)"]
     assert d["planner − line (seed 2, the same G)"]["mean"] == pytest.approx(0.75 - 0.5)
+    assert d["planner − line (seed 2, the same G)"]["passes"] == {"both": 2, "only_first": 1, "only_second": 0}
     plain = ri.bootstrap(runs, flags, 500, 0)["differences"]["planner − line"]
-    assert plain["mean"] == pytest.approx(0.75 - 0.5 / 3)
+    assert plain["mean"] == pytest.approx(0.75 - 0.5 / 3) and "passes" not in plain
     none = ri.bootstrap(runs, flags, 500, 0, {"planner": [2], "line": [0, 1]})["differences"]
     assert none == {}  # no seed in common: no difference
 

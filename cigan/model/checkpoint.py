@@ -14,7 +14,8 @@ config field is type-checked and bounded before any tensor is built.
 `save(..., storage="float16")` stores the weight matrices and kernels (float32 tensors of two or more dimensions,
 the bulk of a network) at half precision and records `"storage": "float16"`; `load` casts them back to float32,
 so the model computes in float32 as trained. Biases, norm statistics and 1-d tensors stay float32. It halves a
-shipped image model (the rope's w = 32 checkpoint: 11.5 → 5.8 MB) at a rounding of about 1e-3 of each weight.
+shipped image model (the rope's w = 32 checkpoint: 11.5 → 5.8 MB) at a relative rounding of each weight of at
+most 2⁻¹¹ (≈ 5e-4).
 """
 
 from __future__ import annotations
