@@ -171,9 +171,13 @@ class RopeTabView:
         ev = ", ".join(f"{100 * v:.0f}%" for v in w.explained)
         noise = ("the noise path between the encoded start and goal" if m.noise == "encoded" else
                  f"best of {m.n_samples if m.classifier is not None else 1} noise samples")
+        encoder = {"hybrid": f"hybrid ({m.hybrid_restarts} restarts × {m.hybrid_steps} steps from the amortised "
+                             "guess)",
+                   "search": f"latent search ({m.restarts} restarts × {m.steps} steps)"}.get(m.encoder, m.encoder)
+        haze = f", frames cleared below {m.haze_floor:g} of full brightness" if m.haze_floor else ""
         return "  \n".join([
             f"**Rope model**: {cfg.variant}, DCGAN width {cfg.width}, {cfg.code_dim}-d code; plans of {m.n_frames} "
-            f"frames, encoder {m.encoder}, {noise}",
+            f"frames, encoder {encoder}, {noise}{haze}",
             f"**Data**: {w.sources.data}; {len(w.index)} frames of {len(np.unique(w.data.run[w.index]))} runs shown",
             f"**Latent view**: PCA of the codes ({w.encoding} encoding, {w.encode_seconds:.1f} s), variance kept {ev}",
             f"**Classifier**: {w.sources.classifier}",

@@ -151,6 +151,7 @@ def test_server_draws_the_strip_and_billboards_per_tab(world):
         assert (va.state.start, va.state.goal) == tuple(expected)
         assert va.strip.visible and va.pair.visible and va.strip.image.shape[2] == 3
         assert "Generated walkthrough" in va.strip_title.content and "pick → strip" in va.timing.content
+        assert "encoder hybrid (2 restarts × 2 steps from the amortised guess)" in va.header.content  # the fixture's
         assert va.judged.wait(300)
         assert va.verdict.content.startswith("**Verdict**: ") and "feasible" in va.verdict.content
         time.sleep(0.3)
