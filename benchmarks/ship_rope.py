@@ -21,6 +21,7 @@ import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import tyro
 
@@ -44,7 +45,7 @@ class Args:
     """The hybrid encoder's Adam steps (None: the run's own)."""
     haze_floor: float | None = None
     """Decoded pixels dimmer than this share of full rope brightness become background (None: the run's own)."""
-    storage: str = "float16"
+    storage: Literal["float32", "float16"] = "float16"
     """How the weight matrices are stored (`cigan.model.checkpoint.STORAGES`)."""
 
 
@@ -66,14 +67,22 @@ def main(args: Args) -> Path:
 
     args.out.mkdir(parents=True, exist_ok=True)
     new, old, dst = args.out / ".checkpoint.new", args.out / ".checkpoint.old", args.out / "checkpoint"
+    new_summary = args.out / ".summary.json.new"
     for p in (new, old):
         shutil.rmtree(p, ignore_errors=True)
-    model.save(new, storage=args.storage)
-    RopeAbstraction.load(new)  # what was written reads back before it replaces anything
+    try:
+        model.save(new, storage=args.storage)
+        RopeAbstraction.load(new)  # what was written reads back before it replaces anything
+        write_json(new_summary, summary)
+    except BaseException:
+        shutil.rmtree(new, ignore_errors=True)
+        new_summary.unlink(missing_ok=True)
+        raise
+    # both files are complete: swap them in (two renames; the old checkpoint is kept until both are done)
     if dst.exists():
         os.replace(dst, old)
     os.replace(new, dst)
-    write_json(args.out / "summary.json", summary)
+    os.replace(new_summary, args.out / "summary.json")
     shutil.rmtree(old, ignore_errors=True)
     size = sum(p.stat().st_size for p in dst.iterdir())
     print(f"shipped {src} as {dst} ({size / 1e6:.1f} MB, {args.storage}; {options or 'its own settings'}); "
