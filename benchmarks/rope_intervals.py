@@ -103,7 +103,8 @@ candidates a step, σ 0.05 / 0.2, the ends too)."""
 INFOGAN_TRELLIS = "InfoGAN, 2 × 400, classifier trellis"
 CLEARED_TRELLIS = "Causal InfoGAN, 2 × 400, classifier trellis on cleared frames"
 """TRELLIS with the classifier scoring the candidates after the haze floor, as the check sees them
-(`rope_plans.py --trellis-cleared`; session 40): TRELLIS's classifier scored G's frames as drawn, haze and all."""
+(`rope_plans.py --trellis-cleared`; session 40): TRELLIS's classifier scored G's frames as drawn, haze and all.
+Causal InfoGAN's three seeds (InfoGAN's seed 2 only)."""
 INFOGAN_CLEARED_TRELLIS = "InfoGAN, 2 × 400, classifier trellis on cleared frames"
 GATE_TRELLIS = "Causal InfoGAN, 2 × 400, gate + classifier trellis (not imagined)"
 """LONG's ends, the trellis choosing frames first by the check's gate (`cigan.rope.gate_score`, on the frames after
@@ -129,8 +130,9 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
                    "Causal InfoGAN, classifier trellis"),
     (INFOGAN_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier",
                            "InfoGAN, classifier trellis"),
-    (CLEARED_TRELLIS, 2): ("rope_plans_tracked/w32code24_seed2_floor_h2x400_trellis_classifier_cleared",
-                           "Causal InfoGAN, classifier trellis"),
+    # seed 2 in session 40, seeds 0 and 1 in session 41
+    **{(CLEARED_TRELLIS, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400_trellis_classifier_cleared",
+                              "Causal InfoGAN, classifier trellis") for s in W32_SEEDS},
     (INFOGAN_CLEARED_TRELLIS, 2): ("rope_plans_tracked/infogan_w32code24_seed2_floor_h2x400_trellis_classifier_cleared",
                                    "InfoGAN, classifier trellis"),
     (GATE_TRELLIS, 0): ("rope_plans_tracked/w32code24_seed0_floor_h2x400_trellis_gate",
@@ -149,7 +151,7 @@ PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal In
          (CLEARED_TRELLIS, LONG), (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (CLEARED_TRELLIS, TRELLIS),
          (SHIPPED, LONG))
 SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG), (CLEARED_TRELLIS, LONG),
-          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (SHIPPED, LONG)}
+          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (SHIPPED, LONG), (CLEARED_TRELLIS, TRELLIS)}
 """Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
 rows have (seed-matched), not between the means of all of each row's seeds."""
 ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
@@ -181,9 +183,9 @@ class Args:
     w = 32 with a 24-d code and the haze floor 0.3 (W32_SOURCES: Causal InfoGAN's seeds 0, 1, 2 with the 4 × 50 and
     the 2 × 400 hybrid encoders and seeds 0, 1 with the latent search, InfoGAN's seed 2 with the 4 × 50 and seeds
     0, 1, 2 with the 2 × 400, DCGAN's seeds 0, 1, 2 with the 2 × 400, the shipped float16 copy of Causal
-    InfoGAN's seed 2, and both InfoGANs' seed 2 decoded by the
-    classifier trellis on the 2 × 400 ends, on G's frames and on the cleared ones, and Causal InfoGAN's seed 0 by the
-    gate trellis), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
+    InfoGAN's seed 2, both InfoGANs' seed 2 decoded by the
+    classifier trellis on the 2 × 400 ends, on G's frames and on the cleared ones, Causal InfoGAN's seeds 0 and 1 by
+    the cleared one too, and Causal InfoGAN's seed 0 by the gate trellis), beside the preset's Causal InfoGAN and DCGAN; with the tasks some seed passes (ANY_SEED)."""
 
 
 def _read(path: Path, label: str, cache: dict) -> dict:
