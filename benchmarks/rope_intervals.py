@@ -282,7 +282,7 @@ def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed
     for a, b in PAIRS:
         if a not in means or b not in means:
             continue
-        name, d = f"{a} − {b}", means[a] - means[b]
+        name, d, passes = f"{a} − {b}", means[a] - means[b], {}
         point = out["rows"][a]["mean"] - out["rows"][b]["mean"]
         if (a, b) in SAME_G and seeds is not None:
             common = sorted(set(seeds[a]) & set(seeds[b]))
@@ -295,11 +295,11 @@ def bootstrap(runs: np.ndarray, flags: dict[str, list[np.ndarray]], n: int, seed
             name += f" (seed{'s' if len(common) > 1 else ''} {', '.join(map(str, common))}, the same G)"
             fa, fb = (np.stack([flags[x][i] for i in idx]) for x, idx in ((a, ia), (b, ib)))
             # the same G's plans task by task (summed over the common seeds): how many verdicts the change flips
-            agree = {"both": int((fa & fb).sum()), "only_first": int((fa & ~fb).sum()),
-                     "only_second": int((~fa & fb).sum())}
+            passes = {"passes": {"both": int((fa & fb).sum()), "only_first": int((fa & ~fb).sum()),
+                                 "only_second": int((~fa & fb).sum())}}
         out["differences"][name] = {"mean": point, "low": float(np.percentile(d, 2.5)),
                                     "high": float(np.percentile(d, 97.5)),
-                                    **({"passes": agree} if (a, b) in SAME_G and seeds is not None else {})}
+                                    **passes}
     return out
 
 

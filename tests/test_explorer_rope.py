@@ -214,12 +214,9 @@ def test_ship_rope_puts_a_run_in_place_with_its_planning_settings_and_leaves_the
     """benchmarks/ship_rope.py: the run's model saved at float16 with the given planning settings in its config
     (what the explorer and the benchmark read back), the summary's data path cleared, the classifier folder kept;
     a run without a checkpoint is refused by name and the shipped model stays as it was."""
-    import sys
-    from pathlib import Path
+    from benchmark_modules import load_benchmark
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import ship_rope
-
+    ship_rope = load_benchmark("ship_rope")
     run = tmp_path / "run"
     shutil.copytree(run_dir / "checkpoint", run / "checkpoint")
     (run / "summary.json").write_text(json.dumps({"args": {"data": "/somewhere/data", "data_seed": 3}}))
