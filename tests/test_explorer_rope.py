@@ -232,6 +232,9 @@ def test_ship_rope_puts_a_run_in_place_with_its_planning_settings_and_leaves_the
     assert (out / "classifier" / "classifier.json").is_file()
     assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "classifier", "summary.json"]
     before = (out / "checkpoint" / "model.safetensors").read_bytes()
+    (run / "summary.json").unlink()
+    with pytest.raises(CiganError, match="has no summary.json"):
+        ship_rope.main(ship_rope.Args(run=run, out=out))
     shutil.rmtree(run / "checkpoint")
     with pytest.raises(CiganError, match="has no checkpoint/config.json"):
         ship_rope.main(ship_rope.Args(run=run, out=out))
