@@ -6,7 +6,8 @@
 What a goal click in the rope explorer runs, on the shared `RopeWorld` (explorer.rope_state), for pairs of the frames
 the view shows (what a click can pick): "plan" is encode the two frames (looked up where their encodings are saved
 beside the checkpoint, `explorer.rope_encodings`; `--no-saved-encodings` encodes every one), interpolate the codes
-and decode by the model's noise (`RopeWorld.plan`: the tab draws the strip then); "judge" is the exact check of the plan's frames (`RopeWorld.judge`, shown when it finishes). The exact
+and decode by the model's noise (`RopeWorld.plan`: the tab draws the strip then); "judge" is the exact check of the plan's frames (`RopeWorld.judge`, shown when it finishes: the tracked check when
+a step test is beside the checkpoint, as it is beside the shipped one). The exact
 check's calibration runs once before the pairs and is not counted.
 """
 
@@ -52,13 +53,14 @@ def measure(args: Args) -> dict:
     if world.calibration is not None:
         world.calibration.result(1800)
     rng = np.random.default_rng(args.seed)
-    plan_ms, judge_ms = [], []
+    plan_ms, judge_ms, feasible = [], [], []
     for _ in range(args.pairs):
         i, j = (int(k) for k in rng.choice(world.index, 2, replace=False))  # frames a click can pick
         t1 = time.perf_counter()
         plan = world.plan(i, j)
         t2 = time.perf_counter()
         world.judge(plan, timeout=600)
+        feasible.append(plan.feasible)
         plan_ms.append(1000 * (t2 - t1))
         judge_ms.append(1000 * (time.perf_counter() - t2))
     world.close()
@@ -67,6 +69,8 @@ def measure(args: Args) -> dict:
               "saved_encodings": saved if args.saved_encodings else 0, "shown_frames": len(world.index),
               "plan_ms_median": float(np.median(p)), "plan_ms_p95": float(np.percentile(p, 95)),
               "judge_ms_median": float(np.median(q)), "judge_ms_p95": float(np.percentile(q, 95)),
+              "check": "none" if world.calibration is None else "chamfer" if world.step_test is None else "tracked",
+              "feasible": sum(f is True for f in feasible),
               "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
     return result
 
@@ -74,8 +78,9 @@ def measure(args: Args) -> dict:
 def main(args: Args) -> None:
     result = measure(args)
     print(f"rope: plan median {result['plan_ms_median']:.0f} ms, p95 "
-          f"{result['plan_ms_p95']:.0f} ms; exact check median {result['judge_ms_median']:.0f} ms, p95 "
-          f"{result['judge_ms_p95']:.0f} ms over {args.pairs} pairs (loaded in {result['load_s']:.1f} s; "
+          f"{result['plan_ms_p95']:.0f} ms; exact check ({result['check']}) median {result['judge_ms_median']:.0f} "
+          f"ms, p95 {result['judge_ms_p95']:.0f} ms over {args.pairs} pairs, {result['feasible']} feasible (loaded "
+          f"in {result['load_s']:.1f} s; "
           f"{result['saved_encodings']} of the {result['shown_frames']} shown frames' encodings saved)")
     if args.out is not None:
         write_atomic(args.out, (json.dumps(result, indent=1) + "\n").encode())

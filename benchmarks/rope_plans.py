@@ -59,8 +59,7 @@ from cigan.rope.classifier import CausalClassifier
 from cigan.rope.gate_score import lower_bound as gate_lower_bound, rope_area_bound as rope_area
 from cigan.rope.model import RopeAbstraction, clear_haze
 from cigan.rope.refiner import FrameRefiner
-from cigan.rope.simulator import RopeParams
-from cigan.rope.tracked_check import StepTest, check_plans_tracked
+from cigan.rope.tracked_check import StepTest, check_plans_tracked, data_params
 
 NAMES = {"causal": "Causal InfoGAN", "infogan": "InfoGAN", "gan": "DCGAN"}
 CONTROLS = ("real path", "crossfade", "stay then jump", "shuffled")
@@ -371,7 +370,7 @@ def make_checker(step_test: Path | None, data, seed: int = 0):
     if step_test is None:
         return check.check_plans
     st = StepTest.load(step_test)
-    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    params = data_params(data)
     print(f"tracked check: one poke {st.one_poke:g}, replay residual {st.replay_residual:g}, {st.gate} gate "
           f"({step_test})", flush=True)
     return lambda p, s, g, ref, c: check_plans_tracked(p, s, g, ref, c, st, params, seed=seed)
@@ -720,7 +719,7 @@ def main(args: Args) -> dict:
             t0 = time.perf_counter()
             hg = HallucinatedRopeGraph(ab, clf, n_nodes=args.hallucinated, neighbours=args.replay_neighbours,
                                        min_score=args.replay_min_score, seed=args.seed)
-            plans[hl], hinfo = hg.plan_frames(starts, goals, T)
+            plans[hl], hinfo = hg.plan_frames(starts, goals, T, codes=codes)  # the line's encodings
             dt = time.perf_counter() - t0
             extra_generated.append((name, hl))
             hallucinated_info[hl] = hinfo

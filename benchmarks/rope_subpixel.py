@@ -258,7 +258,7 @@ def truth_feasible(args: Args, r: dict) -> dict:
         raise SystemExit("rope_subpixel --truth-only: the dev run has no choice (no pair meets the shuffled ceiling)")
     data = dataset.load(args.data)
     nodes = data.nodes.astype(np.float64)
-    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    params = tracked_check.data_params(data)
     shown = shown_frames(data, np.asarray(r["tasks"]), args.n_frames, args.seed)
     out = {"one_poke": c["one_poke"], "residual": c["residual"]}
     for name in ("real path", "shuffled"):
@@ -316,7 +316,7 @@ def main(args: Args) -> dict:
     else:  # rope_plans.py's tasks (its defaults: 5-9 hits apart) and reference
         runs, reference = held, data.subset(train_runs)
         tk = check.tasks(data, n=args.n_tasks, runs=held, seed=args.seed)
-    params = RopeParams(**data.meta["params"]) if data.meta and "params" in data.meta else RopeParams()
+    params = tracked_check.data_params(data)
     nodes = data.nodes.astype(np.float64)
     starts, goals = nodes[tk[:, 0]], nodes[tk[:, 1]]
     shown = shown_frames(data, tk, args.n_frames, args.seed)

@@ -10,7 +10,8 @@ so the explorer and `rope_plans.py --runs assets/models --models rope-cigan` pla
 null, so that readers regenerate the data from its recorded seed instead of reading a path of this machine. The
 classifier folder is kept. The new checkpoint is written beside the old one and swapped in only when complete, so
 a failure leaves the shipped model as it was; the old encodings.npz goes with the old checkpoint (its digest names
-the old weights).
+the old weights). The tracked check's thresholds (`--step-test`, the benchmark's dev choice) go beside it as
+step_test.json, so that the explorer's verdict is the benchmark's judge.
 """
 
 from __future__ import annotations
@@ -29,7 +30,12 @@ from cigan.errors import CiganError
 from cigan.io import write_json
 from cigan.model.checkpoint import STORAGES
 from cigan.rope.model import RopeAbstraction
+from cigan.rope.tracked_check import StepTest
 from explorer.registry import ASSETS
+
+
+STEP_TEST = ASSETS.parent / "benchmarks" / "results" / "rope_subpixel_gate" / "dev" / "step_test.json"
+"""The thresholds the benchmark's tracked check uses, chosen on dev tasks (`benchmarks/rope_subpixel.py`)."""
 
 
 @dataclass
@@ -47,6 +53,9 @@ class Args:
     """Decoded pixels dimmer than this share of full rope brightness become background (None: the run's own)."""
     storage: Literal["float32", "float16"] = "float16"
     """How the weight matrices are stored (`cigan.model.checkpoint.STORAGES`)."""
+    step_test: Path | None = STEP_TEST
+    """The tracked check's thresholds (`cigan.rope.tracked_check.StepTest`), saved beside the checkpoint so that
+    the explorer judges plans as the benchmark does (None: the explorer falls back to the chamfer check)."""
 
 
 def main(args: Args) -> Path:
@@ -60,6 +69,7 @@ def main(args: Args) -> Path:
     options = {k: v for k, v in (("hybrid_restarts", args.hybrid_restarts), ("hybrid_steps", args.hybrid_steps),
                                  ("haze_floor", args.haze_floor)) if v is not None}
     model = RopeAbstraction.load(src, **options)
+    step_test = None if args.step_test is None else StepTest.load(args.step_test)  # refused by name if unreadable
     summary = json.loads((args.run / "summary.json").read_text())
     summary.setdefault("args", {})["data"] = None
     summary["shipped_from"] = {"run": args.run.name, "checkpoint": args.checkpoint, "options": options,
@@ -67,22 +77,29 @@ def main(args: Args) -> Path:
 
     args.out.mkdir(parents=True, exist_ok=True)
     new, old, dst = args.out / ".checkpoint.new", args.out / ".checkpoint.old", args.out / "checkpoint"
-    new_summary = args.out / ".summary.json.new"
+    new_summary, new_step = args.out / ".summary.json.new", args.out / ".step_test.json.new"
     for p in (new, old):
         shutil.rmtree(p, ignore_errors=True)
     try:
         model.save(new, storage=args.storage)
         RopeAbstraction.load(new)  # what was written reads back before it replaces anything
         write_json(new_summary, summary)
+        if step_test is not None:
+            step_test.save(new_step)
     except BaseException:
         shutil.rmtree(new, ignore_errors=True)
         new_summary.unlink(missing_ok=True)
+        new_step.unlink(missing_ok=True)
         raise
-    # both files are complete: swap them in (two renames; the old checkpoint is kept until both are done)
+    # every file is complete: swap them in (renames; the old checkpoint is kept until they are done)
     if dst.exists():
         os.replace(dst, old)
     os.replace(new, dst)
     os.replace(new_summary, args.out / "summary.json")
+    if step_test is not None:
+        os.replace(new_step, args.out / "step_test.json")
+    else:  # a step test left from the model before would judge this one by thresholds it was not shipped with
+        (args.out / "step_test.json").unlink(missing_ok=True)
     shutil.rmtree(old, ignore_errors=True)
     size = sum(p.stat().st_size for p in dst.iterdir())
     print(f"shipped {src} as {dst} ({size / 1e6:.1f} MB, {args.storage}; {options or 'its own settings'}); "

@@ -8,9 +8,12 @@ What every tab shares is a `RopeWorld`:
   with a fixed seed (`find_data` says which, in words the panel shows);
 * a **sample** of whole runs (at most `max_points` frames), encoded once; a 3D PCA (scikit-learn) of their codes is
   the latent view, scaled into a cube of half-size `HALF`;
-* the **verdict** of a plan: the exact check (`cigan.rope.check`) when the data has ground-truth rope states — its
-  thresholds calibrated once, in the background, on `calib_pairs` real pairs of the held-out runs — otherwise only
-  the causal classifier's score (when a classifier is found beside the checkpoint).
+* the **verdict** of a plan: the exact check when the data has ground-truth rope states — its gate's thresholds
+  calibrated once, in the background, on `calib_pairs` real pairs of the held-out runs; with a step test beside the
+  checkpoint (`step_test.json`, `find_step_test`) the **tracked** check the benchmark reports
+  (`cigan.rope.tracked_check`: sub-pixel tracked states, every moving step replayed through the simulator; about
+  1 s a frame), else the chamfer check (`cigan.rope.check`) — otherwise only the causal classifier's score (when a
+  classifier is found beside the checkpoint).
 
 Each tab owns a `RopeTab` (start and goal frame, the plan, its verdict): the first pick is the start, the second
 the goal, which plans (`RopeWorld.plan`: encode both frames with the model's own encoder, interpolate the codes,
@@ -91,6 +94,18 @@ def find_classifier(checkpoint: Path):
         if (c / "classifier.json").is_file():
             return CausalClassifier.load(c), f"causal classifier from `{c}`"
     return None, "no causal classifier beside the checkpoint: plans decode one noise sample, no classifier score"
+
+
+def find_step_test(checkpoint: Path):
+    """The tracked check's thresholds beside the checkpoint (CHECKPOINT/step_test.json or
+    CHECKPOINT/../step_test.json, `cigan.rope.tracked_check.StepTest.save`'s file), or None: then the plans are
+    judged by the chamfer check. A file that is there but unreadable is an error that names it."""
+    from cigan.rope.tracked_check import StepTest
+
+    for p in (checkpoint / "step_test.json", checkpoint.parent / "step_test.json"):
+        if p.is_file():
+            return StepTest.load(p), p
+    return None, None
 
 
 def _summary(checkpoint: Path) -> dict:
@@ -214,8 +229,11 @@ class RopeWorld:
 
     def __init__(self, model, data, *, sources: Sources | None = None, max_points: int = 600, n_thumbs: int = 30,
                  calib_pairs: int = 100, seed: int = 0, calibrate: bool = True, fit: dict | None = None,
-                 checkpoint: Path | None = None) -> None:
+                 checkpoint: Path | None = None, step_test=None) -> None:
         self.model, self.data = model, data
+        self.step_test = step_test
+        """`cigan.rope.tracked_check.StepTest`: plans are judged by the tracked check at its thresholds; None: by
+        the chamfer check (`cigan.rope.check.check_plan`)."""
         self.sources = sources or Sources("data given in code", "classifier given in code"
                                           if model.classifier is not None else "no causal classifier")
         self.seed = seed
@@ -256,6 +274,12 @@ class RopeWorld:
         if data.nodes is not None and data.actions is not None and calibrate:
             self.check_note = (f"exact check (cigan.rope.check), thresholds calibrated on up to {calib_pairs} real "
                                f"pokes of the last 20% of the runs")
+            if step_test is not None:
+                self.check_note = (
+                    f"tracked exact check (cigan.rope.tracked_check, the benchmark's judge): the gate calibrated on "
+                    f"up to {calib_pairs} real pokes of the last 20% of the runs; each frame's rope tracked at "
+                    f"sub-pixel, every step within one poke ({step_test.one_poke:g}) and replayed through the "
+                    f"simulator to ≤ {step_test.replay_residual:g}; about 1 s a frame")
             self.calibration = self._pool.submit(self._calibrate, calib_pairs)
 
     # ------------------------------------------------------------------ the latent view
@@ -390,11 +414,17 @@ class RopeWorld:
         except Exception as e:  # a failed calibration must not take the tab down
             plan.verdict = f"exact check unavailable ({e})" + (f"; {score}" if score else "")
             return plan
-        from cigan.rope.check import check_plan
-
         t0 = time.perf_counter()
-        v = check_plan(plan.frames, self.data.nodes[plan.i_start], self.data.nodes[plan.i_goal], self.data, cal,
-                       **self.fit)
+        start, goal = self.data.nodes[plan.i_start], self.data.nodes[plan.i_goal]
+        if self.step_test is not None:
+            from cigan.rope.tracked_check import check_plans_tracked, data_params
+
+            (v,) = check_plans_tracked(plan.frames[None], start[None], goal[None], self.data, cal, self.step_test,
+                                       data_params(self.data), seed=self.seed, **self.fit)
+        else:
+            from cigan.rope.check import check_plan
+
+            v = check_plan(plan.frames, start, goal, self.data, cal, **self.fit)
         plan.timing["check"] = time.perf_counter() - t0
         plan.feasible = bool(v.feasible)
         plan.verdict = (v.reason if v.feasible else f"infeasible: {v.reason}") + (f"; {score}" if score else "")

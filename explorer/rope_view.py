@@ -26,7 +26,8 @@ from cigan.errors import CiganError
 from explorer import icons, pointer, security
 from explorer.observer import TabObserver
 from explorer.rope_scene import THUMB, RopeScene
-from explorer.rope_state import COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data, strip
+from explorer.rope_state import (COLOUR_BY, ENCODE_WITH, RopeTab, RopeWorld, Sources, find_classifier, find_data,
+                                 find_step_test, strip)
 from explorer.session import SessionStore
 from explorer.tabs import TabHost
 
@@ -36,12 +37,15 @@ _BLANK = np.full((8, 8, 3), 200, np.uint8)
 
 
 def load_world(checkpoint: Path, data_dir: Path | None = None, **world) -> RopeWorld:
-    """The model (with a classifier found beside it), its data, and the encoded sample."""
+    """The model (with a classifier and the tracked check's step test found beside it), its data, and the encoded
+    sample."""
     from cigan.rope.model import RopeAbstraction
 
     classifier, clf_note = find_classifier(checkpoint)
     model = RopeAbstraction.load(checkpoint, classifier=classifier)
     data, data_note = find_data(checkpoint, data_dir)
+    if "step_test" not in world:  # a caller may name its own (None: the chamfer check)
+        world["step_test"] = find_step_test(checkpoint)[0]
     return RopeWorld(model, data, sources=Sources(data_note, clf_note), checkpoint=checkpoint, **world)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from explorer.rope_state import (BILLBOARD_WXYZ, RopeTab, find_data, hit_thumbna
                                  upright)
 
 N_FRAMES = 6
+SHIPPED_STEP_TEST = Path(__file__).parent.parent / "assets" / "models" / "rope-cigan" / "step_test.json"
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -128,6 +130,42 @@ def test_a_pick_pair_plans_and_is_judged(world):
 
 
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_a_step_test_beside_the_checkpoint_makes_the_verdict_the_tracked_check(run_dir, tmp_path, monkeypatch):
+    """With step_test.json beside the checkpoint (as ship_rope puts it), a plan is judged by the tracked check the
+    benchmark reports (cigan.rope.tracked_check), and the header says so; without one, by the chamfer check; an
+    unreadable file is refused by name."""
+    from cigan.rope import tracked_check
+    from explorer.rope_state import find_step_test
+    from explorer.rope_view import load_world
+
+    ck = tmp_path / "run" / "checkpoint"
+    shutil.copytree(run_dir / "checkpoint", ck)
+    shutil.copytree(run_dir / "data", tmp_path / "run" / "data")
+    assert find_step_test(ck) == (None, None)
+    shutil.copy(SHIPPED_STEP_TEST, ck.parent / "step_test.json")
+    calls = []
+    real = tracked_check.check_plans_tracked
+
+    def spy(*a, **kw):
+        calls.append(a[0].shape)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(tracked_check, "check_plans_tracked", spy)
+    w = load_world(ck, max_points=30, n_thumbs=5, calib_pairs=6, fit={"iters": 15})
+    try:
+        assert w.step_test.to_dict() == tracked_check.StepTest.load(SHIPPED_STEP_TEST).to_dict()
+        assert w.check_note.startswith("tracked exact check") and "replayed" in w.check_note
+        a, b = int(w.index[0]), int(w.index[-1])
+        plan = w.judge(w.plan(a, b), timeout=300)
+        assert calls == [(1, N_FRAMES, 64, 64)] and plan.feasible in (True, False) and "check" in plan.timing
+        assert plan.verdict.startswith("feasible" if plan.feasible else "infeasible")
+    finally:
+        w.close()
+    (ck.parent / "step_test.json").write_text('{"one_poke": 0.2}')
+    with pytest.raises(CiganError, match="step_test.json: missing field"):
+        find_step_test(ck)
+
+
 def test_server_draws_the_strip_and_billboards_per_tab(world):
     from explorer.rope_view import CAMERA, RopeExplorer
     from explorer.testing import FakeClient, camera_message, click_message
@@ -230,12 +268,23 @@ def test_ship_rope_puts_a_run_in_place_with_its_planning_settings_and_leaves_the
     summary = json.loads((out / "summary.json").read_text())
     assert summary["args"] == {"data": None, "data_seed": 3} and summary["shipped_from"]["storage"] == "float16"
     assert (out / "classifier" / "classifier.json").is_file()
-    assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "classifier", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "classifier", "step_test.json", "summary.json"]
+    from cigan.rope.tracked_check import StepTest
+
+    # the benchmark's judge goes beside the model
+    assert StepTest.load(out / "step_test.json").to_dict() == StepTest.load(ship_rope.STEP_TEST).to_dict()
+    ship_rope.main(ship_rope.Args(run=run, out=out, step_test=None))  # none named: none left from before
+    assert not (out / "step_test.json").exists()
     before = (out / "checkpoint" / "model.safetensors").read_bytes()
     (run / "summary.json").unlink()
     with pytest.raises(CiganError, match="has no summary.json"):
         ship_rope.main(ship_rope.Args(run=run, out=out))
+    (run / "summary.json").write_text("{}")
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(CiganError, match="bad.json: missing field"):
+        ship_rope.main(ship_rope.Args(run=run, out=out, step_test=tmp_path / "bad.json"))
     shutil.rmtree(run / "checkpoint")
     with pytest.raises(CiganError, match="has no checkpoint/config.json"):
         ship_rope.main(ship_rope.Args(run=run, out=out))
     assert (out / "checkpoint" / "model.safetensors").read_bytes() == before
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "classifier", "summary.json"]

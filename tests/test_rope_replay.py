@@ -144,3 +144,19 @@ def test_hallucinated_graph_plans_through_imagined_frames_only(data):
     np.testing.assert_allclose(plans, np.stack(ab.plan_observations(starts, goals)), atol=1e-6)
     with pytest.raises(CiganError, match="goal"):
         HallucinatedRopeGraph(ab, DistanceScorer()).plan_frames(starts, goals[:1])
+    # with a haze floor the nodes are drawn as the model's plans are (cleared), from the caller's encodings
+    from cigan.rope.model import clear_haze
+
+    ab.haze_floor = 0.3
+    plans, info = HallucinatedRopeGraph(ab, DistanceScorer(), n_nodes=40, neighbours=43, min_score=1e-30).plan_frames(
+        starts, goals, n_frames=5, codes=ends)
+    assert info["found"] == [True, True]
+    cleared = clear_haze(torch.from_numpy(want), 0.3).numpy()
+    assert not np.allclose(cleared, want)  # the floor changes this G's frames, so the test can tell
+    np.testing.assert_allclose(plans[:, 0], cleared[:2], atol=1e-6)
+    np.testing.assert_allclose(plans[:, -1], cleared[2:], atol=1e-6)
+    lit = (plans + 1) / 2
+    assert not ((lit > 1e-6) & (lit < 0.3 - 1e-6)).any()  # no pixel dimmer than the floor but the background
+    with pytest.raises(CiganError, match="4 rows"):
+        HallucinatedRopeGraph(ab, DistanceScorer()).plan_frames(starts, goals, codes={"s": ends["s"][:3],
+                                                                                     "z": ends["z"]})

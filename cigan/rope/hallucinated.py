@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from cigan.errors import CiganError
+from cigan.rope.model import clear_haze
 from cigan.rope.replay import RopeReplayGraph
 
 
@@ -63,20 +64,32 @@ class HallucinatedRopeGraph:
         was = G.training
         G.eval()
         try:
-            return np.concatenate([G.first(z[i:i + 512], s[i:i + 512], s[i:i + 512]).numpy()[:, 0]
-                                   for i in range(0, len(s), 512)]).astype(np.float32)
+            frames = torch.cat([G.first(z[i:i + 512], s[i:i + 512], s[i:i + 512])[:, 0]
+                                for i in range(0, len(s), 512)])
+            # the nodes are the frames a plan would show: after the model's refiner and haze floor, as
+            # decode_scored draws its plans (the classifier's edges and the check then see the same frames)
+            refiner = getattr(self.abstraction, "refiner_", None)
+            if refiner is not None:
+                frames = refiner.refine(frames)
+            return clear_haze(frames, getattr(self.abstraction, "haze_floor", 0.0)).numpy().astype(np.float32)
         finally:
             G.train(was)
 
-    def plan_frames(self, start_frames: np.ndarray, goal_frames: np.ndarray, n_frames: int = 10
-                    ) -> tuple[np.ndarray, dict]:
+    def plan_frames(self, start_frames: np.ndarray, goal_frames: np.ndarray, n_frames: int = 10,
+                    codes: dict | None = None) -> tuple[np.ndarray, dict]:
         """Plans (n, n_frames, 64, 64) for start / goal images (n, 64, 64), and what happened: per task whether a
-        graph path was found (else the straight line stands in) and its hops; the graph's size and edges."""
+        graph path was found (else the straight line stands in) and its hops; the graph's size and edges.
+        `codes`: the images' encodings (`encode_full` of the starts then the goals) when the caller has them (the
+        latent search costs seconds an image); else they are encoded here."""
         model = self._model()
         n = len(start_frames)
         if len(goal_frames) != n:
             raise CiganError(f"{n} start images but {len(goal_frames)} goal images")
-        codes = self.abstraction.encode_full(np.concatenate([start_frames, goal_frames]))
+        if codes is None:
+            codes = self.abstraction.encode_full(np.concatenate([start_frames, goal_frames]))
+        elif any(k not in codes or len(codes[k]) != 2 * n for k in ("s", "z")):
+            raise CiganError(f"codes must hold 's' and 'z' for the {n} starts then the {n} goals ({2 * n} rows), "
+                             f"got {', '.join(f'{k}: {len(v)}' for k, v in codes.items()) or 'none'}")
         gen = torch.Generator().manual_seed(self.seed)
         s = model.latent.sample_prior(self.n_nodes, gen)
         z = model.noise(self.n_nodes, gen)

@@ -36,7 +36,7 @@ from cigan.rope import check, subpixel
 from cigan.rope.simulator import RopeParams
 from cigan.rope.subpixel import RopeProfile
 
-__all__ = ["StepTest", "check_plans_tracked", "frame_numbers"]
+__all__ = ["StepTest", "check_plans_tracked", "data_params", "frame_numbers"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,13 @@ class StepTest:
         return cls.from_dict(d, str(path))
 
 
+def data_params(data) -> RopeParams:
+    """The rope parameters the data was simulated with (its meta's "params"), else the defaults: the replay and
+    the tracking must move the rope as the data's simulator did."""
+    meta = getattr(data, "meta", None)
+    return RopeParams(**meta["params"]) if meta and "params" in meta else RopeParams()
+
+
 def frame_numbers(frames: np.ndarray, states: np.ndarray, cal: check.Calibration):
     """Per frame (n, T): the gate's three numbers of `states` (n, T, L, 2) against `frames` and whether it passes."""
     f, x = frames.reshape(-1, *frames.shape[2:]), states.reshape(-1, *states.shape[2:])
@@ -94,12 +101,13 @@ def frame_numbers(frames: np.ndarray, states: np.ndarray, cal: check.Calibration
 
 
 def check_plans_tracked(plans, starts: np.ndarray, goals: np.ndarray, reference, calibration: check.Calibration,
-                        step_test: StepTest, params: RopeParams = RopeParams(), *, seed: int = 0
+                        step_test: StepTest, params: RopeParams = RopeParams(), *, seed: int = 0, **fit
                         ) -> list[check.PlanVerdict]:
     """The tracked check (module doc) of plans (n, T, 64, 64) from true start states to true goal states (n, L, 2);
     `reference` seeds the chamfer fits as in `check.check_plans`. The verdicts' states are the tracked ones; a frame's
     residual and unexplained brightness are those of the fit the gate took (the tracked one when both pass, the
-    one with less unexplained brightness when neither does)."""
+    one with less unexplained brightness when neither does). `fit`: options of the chamfer fits
+    (`check.fit_states`), as in `check.check_plans`."""
     from cigan.rope.poke_replay import poke_residual
 
     try:
@@ -109,7 +117,7 @@ def check_plans_tracked(plans, starts: np.ndarray, goals: np.ndarray, reference,
     if plans.ndim != 4:
         raise CiganError("check_plans_tracked needs plans of one length as one array (n, T, 64, 64)"
                         + (f", got shape {plans.shape}" if plans.size else ", got plans of different lengths"))
-    base = check.check_plans(plans, starts, goals, reference, calibration)  # validates the rest
+    base = check.check_plans(plans, starts, goals, reference, calibration, **fit)  # validates the rest
     chamfer = np.stack([v.states for v in base])
     tracked = subpixel.track(plans, chamfer, starts, calibration.link, step_test.profile, params)[0]
     c_res, c_unexp = np.stack([v.residual for v in base]), np.stack([v.unexplained for v in base])
