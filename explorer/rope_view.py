@@ -57,6 +57,8 @@ class RopeExplorer(TabHost):
         self.t_launch = time.perf_counter()
         security.check_host(host, security.check_port(port))  # before any thread starts
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rope-prepare")
+        self._judge_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rope-judge")
+        """Every tab's verdicts, one at a time (a check uses the CPU for seconds; a superseded plan is skipped)."""
         if world is not None:
             self.checkpoint = None
             self.ready: Future = Future()
@@ -101,9 +103,17 @@ class RopeExplorer(TabHost):
         if self.ready.done():
             view.world_ready()
 
+    def judge_later(self, view: "RopeTabView", plan) -> None:
+        """Queue the verdict of a tab's drawn plan (`RopeTabView.judge`)."""
+        try:
+            self._judge_pool.submit(view.judge, plan)
+        except RuntimeError:  # the explorer is stopping
+            pass
+
     def stop(self) -> None:
         self._close_tabs()
         self._pool.shutdown(wait=False, cancel_futures=True)
+        self._judge_pool.shutdown(wait=False, cancel_futures=True)
         w = self.world
         if w is not None:
             w.close()
@@ -240,13 +250,23 @@ class RopeTabView:
             self.last_plan_ms = 1000 * (time.perf_counter() - t0)
             self.timing.content = f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} ms_"
             self.plan_drawn.set()
-            w.judge(plan)
-            if self.state.plan is plan and not self.closed:
-                self.verdict.content = f"**Verdict**: {plan.verdict}"
-                self.timing.content = (f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} "
-                                       f"ms_")
-                self.judged.set()
+            self.app.judge_later(self, plan)
         return what
+
+    def judge(self, plan) -> None:
+        """Judge a drawn plan and show the verdict, unless a newer pick superseded it (then nothing is judged). Runs
+        on the explorer's judge thread, not the tab's worker: the tracked check takes seconds, and the tab's next
+        click must not wait for it."""
+        if self.closed or self.state.plan is not plan:
+            return
+        try:
+            self.app.world.judge(plan)
+        except Exception as e:  # never take the tab down: say what went wrong
+            plan.verdict = f"the exact check failed: {type(e).__name__}: {e}"
+        if self.state.plan is plan and not self.closed:
+            self.verdict.content = f"**Verdict**: {plan.verdict}"
+            self.timing.content = f"_Plan: {plan.timing_text()}; pick → strip drawn {self.last_plan_ms:.0f} ms_"
+            self.judged.set()
 
     def _clear(self) -> None:
         self.state.clear()

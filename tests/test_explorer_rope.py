@@ -166,6 +166,52 @@ def test_a_step_test_beside_the_checkpoint_makes_the_verdict_the_tracked_check(r
         find_step_test(ck)
 
 
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_a_click_is_answered_while_the_last_plan_is_being_judged(world, monkeypatch):
+    """The verdict is computed off the tab's worker (the tracked check takes seconds): a new start click is answered
+    while the last plan is still being judged, and the superseded plan's verdict is never shown."""
+    import threading
+
+    from explorer.rope_view import CAMERA, RopeExplorer
+    from explorer.testing import FakeClient, camera_message, click_message
+
+    release, started = threading.Event(), threading.Event()
+    real = world.judge
+
+    def slow_judge(plan, timeout=None):
+        started.set()
+        release.wait(60)
+        return real(plan, timeout)
+
+    monkeypatch.setattr(world, "judge", slow_judge)
+    app = RopeExplorer(world=world, port=0)
+    try:
+        a = FakeClient(app.port)
+        a.send(camera_message(CAMERA[0], CAMERA[1]))
+        deadline = time.time() + 20
+        while not app.tabs and time.time() < deadline:
+            time.sleep(0.05)
+        (_, va), = app.tabs.items()
+        cam = np.array(CAMERA[0])
+        for t in (world.points[0], world.points[-1]):
+            a.send(click_message(cam, t))
+            time.sleep(0.3)
+        assert va.plan_drawn.wait(120) and started.wait(60)  # the plan is drawn and its check has begun
+        a.send(click_message(cam, world.points[len(world.points) // 2]))  # a new start, the check still running
+        deadline = time.time() + 30
+        while va.state.goal is not None and time.time() < deadline:
+            time.sleep(0.05)
+        assert va.state.goal is None and va.state.start is not None and not release.is_set()
+        assert va.verdict.content == ""  # the new pick cleared the stale plan
+        release.set()
+        time.sleep(1.0)
+        assert not va.judged.is_set() and va.verdict.content == ""  # the superseded plan's verdict is not shown
+        a.close()
+    finally:
+        release.set()
+        app.stop()
+
+
 def test_server_draws_the_strip_and_billboards_per_tab(world):
     from explorer.rope_view import CAMERA, RopeExplorer
     from explorer.testing import FakeClient, camera_message, click_message
