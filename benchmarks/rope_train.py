@@ -106,6 +106,10 @@ class Args:
     """Override rope_config's output layer of G: tanh or clamped."""
     g_upsample: str | None = None
     """Override rope_config's upsampling layers of G: transposed or resize (nearest ×2, then a 3×3 convolution)."""
+    d_norm: str | None = None
+    """Override rope_config's normalisation of D: batch or spectral (spectral normalisation, no batch norm)."""
+    gan_loss: str | None = None
+    """Override rope_config's adversarial loss: bce or hinge."""
     net_resolution: int | None = None
     """Override rope_config's resolution of the networks: 64 or 32 (frames stay 64×64)."""
     augment_translation: float | None = None
@@ -231,7 +235,7 @@ def train_config(args: Args):
                            None if args.posterior_log_var == "learned" else float(args.posterior_log_var))}),
                        **{k: getattr(args, k) for k in ("instance_noise", "instance_noise_iterations",
                                                         "real_label", "coverage_weight", "coverage_samples",
-                                                        "coverage_trains_q", "g_ema", "image_output", "g_upsample",
+                                                        "coverage_trains_q", "g_ema", "image_output", "g_upsample", "d_norm", "gan_loss",
                                                         "net_resolution", "augment_translation",
                                                         "augment_cutout", "code_dim")
                           if getattr(args, k) is not None})

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 __all__ = [
-    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "ObsScaling", "CriticField", "Protocol", "Graph", "Decoder",
+    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "DNorm", "GanLoss", "ObsScaling", "CriticField", "Protocol", "Graph", "Decoder",
     "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
-    "IMAGE_OUTPUTS", "G_UPSAMPLES", "NET_RESOLUTIONS", "OBS_SCALINGS", "CRITIC_FIELDS",
+    "IMAGE_OUTPUTS", "G_UPSAMPLES", "D_NORMS", "GAN_LOSSES", "NET_RESOLUTIONS", "OBS_SCALINGS", "CRITIC_FIELDS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",
     "CLUSTER_DECODER_BY_PROTOCOL", "LOSS_NAMES", "METHODS", "BASELINES", "GENERATIVE", "DATA_REFERENCES",
     "REFERENCES", "CACHEABLE", "ASSETS_DIR",
@@ -27,6 +27,8 @@ Network = Literal["mlp", "dcgan"]
 ImageGenerator = Literal["frame", "two-channel"]
 ImageOutput = Literal["tanh", "clamped"]
 GUpsample = Literal["transposed", "resize"]
+DNorm = Literal["batch", "spectral"]
+GanLoss = Literal["bce", "hinge"]
 ObsScaling = Literal["range", "std", "none"]
 CriticField = Literal["fourier", "grid"]
 
@@ -36,6 +38,8 @@ NETWORKS: tuple[str, ...] = get_args(Network)
 IMAGE_GENERATORS: tuple[str, ...] = get_args(ImageGenerator)
 IMAGE_OUTPUTS: tuple[str, ...] = get_args(ImageOutput)
 G_UPSAMPLES: tuple[str, ...] = get_args(GUpsample)
+D_NORMS: tuple[str, ...] = get_args(DNorm)
+GAN_LOSSES: tuple[str, ...] = get_args(GanLoss)
 NET_RESOLUTIONS: tuple[int, ...] = (32, 64)
 """The resolutions the DCGAN networks may draw and judge at (TrainConfig.net_resolution); frames are 64×64."""
 OBS_SCALINGS: tuple[str, ...] = get_args(ObsScaling)

@@ -374,3 +374,45 @@ def test_resize_upsampling_draws_no_checkerboard():
                           g_upsample="resize").validate()
     model = CausalInfoGANModel(resized, domain_name="rope", obs_dim=64 * 64)
     assert isinstance(model.generator.net[3], torch.nn.Sequential)
+
+
+def test_a_spectrally_normalised_d_with_the_hinge_loss_trains_and_round_trips(tmp_path):
+    """TrainConfig.d_norm "spectral" (every convolution of D spectrally normalised, no batch norm) and gan_loss
+    "hinge": D's layers have unit spectral norm, the losses are the hinge's, a short run trains, and the checkpoint
+    rebuilds the same D."""
+    from cigan.model import checkpoint
+    from cigan.model.step import hinge
+
+    D = DCGANDiscriminator(width=4, norm="spectral")
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in D.modules())
+    convs = [m for m in D.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert len(convs) == 5 and all(torch.nn.utils.parametrize.is_parametrized(m, "weight") for m in convs)
+    D.train()
+    for _ in range(20):  # power iterations converge on the largest singular value
+        D(torch.zeros(2, 1, 64, 64), torch.zeros(2, 1, 64, 64))
+    with torch.no_grad():
+        sigma = torch.linalg.matrix_norm(convs[1].weight.flatten(1), ord=2)
+    assert abs(float(sigma) - 1.0) < 0.05
+    assert torch.allclose(hinge(torch.tensor([2.0, 0.5]), 1.0), torch.tensor(0.25))  # relu(1 - x)
+    assert torch.allclose(hinge(torch.tensor([-2.0, 0.5]), -1.0), torch.tensor(0.75))  # relu(1 + x)
+    with pytest.raises(CiganError, match="D's norm must be"):
+        DCGANDiscriminator(width=4, norm="layer")
+    with pytest.raises(CiganError, match="d_norm is for the image networks"):
+        TrainConfig(d_norm="spectral").validate()
+    with pytest.raises(CiganError, match="real_label must be 1 with gan_loss hinge"):
+        tiny_config(gan_loss="hinge", real_label=0.9)
+    cfg = tiny_config(d_norm="spectral", gan_loss="hinge", iterations=3, log_every=1)
+    torch.manual_seed(0)
+    model = fit_pairs(CausalInfoGANModel(cfg, domain_name="rope", obs_dim=64 * 64), random_pairs(), 32, cfg,
+                      progress=False)
+    hist = model.history
+    assert len(hist["loss_d"]) == 3 and all(v == v for v in hist["loss_d"])
+    assert all(v >= 0 for v in hist["loss_d"])  # a sum of two hinges
+    checkpoint.save(model, tmp_path / "ck")
+    loaded = checkpoint.load(tmp_path / "ck").model
+    assert loaded.config.d_norm == "spectral" and loaded.config.gan_loss == "hinge"
+    x = torch.rand(4, 1, 64, 64) * 2 - 1
+    model.discriminator.eval()
+    loaded.discriminator.eval()
+    with torch.no_grad():
+        assert torch.allclose(model.discriminator(x, x), loaded.discriminator(x, x), atol=1e-5)

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, fields
 from cigan.errors import CiganError
 from cigan.model.config_check import check
 from cigan.names import (CRITIC_FIELDS, IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS,
-                         CriticField, GUpsample, ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
+                         CriticField, DNorm, GanLoss, GUpsample, ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
 
 __all__ = ["TrainConfig", "CRITIC_FIELDS", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
 
@@ -89,6 +89,10 @@ class TrainConfig:
     """Iterations over which the instance noise falls to 0 (None: the whole run)."""
     real_label: float = 1.0
     """D's target for real pairs (one-sided label smoothing below 1; the paper: 1)."""
+    gan_loss: GanLoss = "bce"
+    """The adversarial loss: "bce" (the paper: D's binary cross-entropy, G's non-saturating loss) or "hinge"
+    (ours: D minimises E relu(1 − D(real)) + E relu(1 + D(generated)), G minimises −E D(generated); Lim & Ye 2017,
+    the loss of SN-GAN's and BigGAN's image models)."""
     coverage_weight: float = 0.0
     """Ours, off: weight of a mode-covering term (IMLE, Li & Malik 2018) during the GAN, each real pair pulling
     the nearest of `coverage_samples` generated pairs; the coverage phase after the GAN replaced it
@@ -166,6 +170,10 @@ class TrainConfig:
     2) or "resize" (ours: nearest-neighbour ×2, then a 3×3 convolution; Odena et al. 2016, "Deconvolution and
     checkerboard artifacts"), which cannot draw the faint dotted pattern a stride-2 transposed convolution leaves
     on the background (counted by the rope check's unexplained-brightness gate). 2.25× G's multiply-adds."""
+    d_norm: DNorm = "batch"
+    """DCGAN discriminator's normalisation: "batch" (DCGAN, the paper: batch norm after every convolution but the
+    first) or "spectral" (ours: spectral normalisation of every convolution and no batch norm, Miyato et al. 2018),
+    which bounds D's Lipschitz constant instead of normalising its activations."""
     net_resolution: int = 64
     """DCGAN networks: the resolution they draw and judge at, 64 (the paper) or 32 (ours, for CPUs): G draws 32×32
     and a fixed bicubic upsampling gives its 64×64 frames; D and Q average-pool their 64×64 inputs to 32×32 first.

@@ -121,6 +121,10 @@ def _rule_problem(c, name: Callable[[str], str]) -> str | None:
         return f"{name('net_resolution')} must be 32 or 64, got {c.net_resolution}"
     if not 0 <= c.g_ema < 1:
         return f"{name('g_ema')} must be in [0, 1), got {c.g_ema}"
+    if c.d_norm != "batch" and c.network != "dcgan":
+        return f"{name('d_norm')} is for the image networks (network dcgan), got network {c.network!r}"
+    if c.gan_loss == "hinge" and c.real_label != 1:
+        return f"{name('real_label')} must be 1 with {name('gan_loss')} hinge (no label to smooth), got {c.real_label}"
     if c.g_upsample != "transposed" and c.network != "dcgan":
         return f"{name('g_upsample')} is for the image networks (network dcgan), got network {c.network!r}"
     if c.g_ema > 0 and c.network != "dcgan":

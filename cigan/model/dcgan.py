@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cigan.errors import CiganError
-from cigan.names import G_UPSAMPLES, IMAGE_OUTPUTS, NET_RESOLUTIONS
+from cigan.names import D_NORMS, G_UPSAMPLES, IMAGE_OUTPUTS, NET_RESOLUTIONS
 
 __all__ = ["IMAGE_SIZE", "as_images", "init_dcgan", "ClampedTanh", "Upsample64", "DCGANGenerator", "DCGANDiscriminator",
            "DCGANPosterior", "conv_trunk"]
@@ -68,15 +68,16 @@ def init_dcgan(module: nn.Module) -> None:
 
 
 def conv_trunk(in_channels: int, width: int, *, slope: float = D_LEAKY_SLOPE, first_bn: bool = False,
-               resolution: int = IMAGE_SIZE) -> nn.Sequential:
+               resolution: int = IMAGE_SIZE, no_bn: bool = False) -> nn.Sequential:
     """64 px → 4 px: convolutions w, 2w, 4w, 8w (k4 s2 p1), BN (not on the first unless `first_bn`), leaky ReLU.
-    `resolution` 32: a fixed 2×2 average pooling first (64 → 32 px), then convolutions 2w, 4w, 8w (32 → 4 px)."""
+    `resolution` 32: a fixed 2×2 average pooling first (64 → 32 px), then convolutions 2w, 4w, 8w (32 → 4 px).
+    `no_bn`: no BN at all (a spectrally normalised D, `DCGANDiscriminator`)."""
     check_resolution(resolution)
     layers: list[nn.Module] = [nn.AvgPool2d(2)] if resolution == 32 else []
     c_in = in_channels
     for i, mult in enumerate((1, 2, 4, 8) if resolution == IMAGE_SIZE else (2, 4, 8)):
         c_out = width * mult
-        bn = i > 0 or first_bn
+        bn = (i > 0 or first_bn) and not no_bn
         layers.append(nn.Conv2d(c_in, c_out, 4, 2, 1, bias=not bn))
         if bn:
             layers.append(nn.BatchNorm2d(c_out))
@@ -237,12 +238,18 @@ class DCGANGenerator(nn.Module):
 class DCGANDiscriminator(nn.Module):
     """D(o, o') → logits (n,) that the pair is a real one-step transition; o, o' as in `as_images`."""
 
-    def __init__(self, width: int = 64, *, resolution: int = IMAGE_SIZE) -> None:
+    def __init__(self, width: int = 64, *, resolution: int = IMAGE_SIZE, norm: str = "batch") -> None:
         super().__init__()
-        self.width = width
-        self.trunk = conv_trunk(2, width, resolution=resolution)
+        if norm not in D_NORMS:
+            raise CiganError(f"D's norm must be one of {', '.join(D_NORMS)}, got {norm!r}")
+        self.width, self.norm = width, norm
+        self.trunk = conv_trunk(2, width, resolution=resolution, no_bn=norm == "spectral")
         self.head = nn.Conv2d(8 * width, 1, 4, 1, 0)
         init_dcgan(self)
+        if norm == "spectral":  # after the init: the parametrisation keeps the initialised weight as `original`
+            for m in list(self.modules()):
+                if isinstance(m, nn.Conv2d):
+                    nn.utils.parametrizations.spectral_norm(m)
 
     def forward(self, o: Tensor, o_next: Tensor) -> Tensor:
         x = torch.cat([as_images(o, "o"), as_images(o_next, "o_next")], dim=1)

@@ -42,7 +42,8 @@ class CausalInfoGANModel(nn.Module):
             self.generator = DCGANGenerator(noise_dim=config.noise_dim, code_dim=self.latent.dim, width=config.width,
                                             frame=config.image_generator == "frame", output=config.image_output,
                                             upsample=config.g_upsample, resolution=config.net_resolution)
-            self.discriminator = DCGANDiscriminator(width=config.width, resolution=config.net_resolution)
+            self.discriminator = DCGANDiscriminator(width=config.width, resolution=config.net_resolution,
+                                                    norm=config.d_norm)
             self.posterior = DCGANPosterior(out_dim=self.latent.posterior_param_dim, width=config.width,
                                             resolution=config.net_resolution)
         else:

@@ -27,7 +27,7 @@ from cigan.model import augment
 from cigan.model.config import TrainConfig
 from cigan.names import LOSS_NAMES
 
-__all__ = ["Sample", "bce", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
+__all__ = ["Sample", "bce", "hinge", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
 
 Sample = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
 """sample(idx, gen) -> (o, o'): the real training pairs idx (n,), augmented with `gen` if need be."""
@@ -39,6 +39,12 @@ def bce(logits: Tensor, target: float) -> Tensor:
     if logits.dim() > 1:
         return torch.stack([bce(row, target) for row in logits])
     return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
+
+
+def hinge(logits: Tensor, sign: float) -> Tensor:
+    """The mean hinge loss of D's logits (n,): relu(1 - logits) for reals (sign +1), relu(1 + logits) for generated
+    ones (sign -1); (E,) for an ensemble's (E, n)."""
+    return F.relu(1.0 - sign * logits).mean(-1)
 
 
 def _lead(config: TrainConfig, o: Tensor) -> int:
@@ -133,7 +139,7 @@ def what_d_sees(pairs: dict, draws: dict, std: float, config: TrainConfig) -> tu
 
 
 def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConfig) -> Tensor:
-    """D step: BCE, real → 1 (or the smoothed label), generated → 0."""
+    """D step: BCE, real → 1 (or the smoothed label), generated → 0; or the hinge loss (`config.gan_loss`)."""
     D = model.discriminator
     d_real, d_real_next, d_fake, d_fake_next = seen
     lead = _lead(config, d_real)
@@ -144,6 +150,8 @@ def loss_d(model, seen: tuple[Tensor, Tensor, Tensor, Tensor], config: TrainConf
         logits = torch.cat([D(d_real, d_real_next), D(d_fake.detach(), d_fake_next.detach())])
     else:
         logits = D(torch.cat([d_real, d_fake.detach()], lead), torch.cat([d_real_next, d_fake_next.detach()], lead))
+    if config.gan_loss == "hinge":
+        return hinge(logits[..., :n], 1.0) + hinge(logits[..., n:], -1.0)
     return bce(logits[..., :n], config.real_label) + bce(logits[..., n:], 0.0)
 
 
@@ -163,8 +171,9 @@ def losses_g(model, pairs: dict, seen: tuple, draws: dict, config: TrainConfig) 
     def second(x: Tensor) -> Tensor:
         return x.narrow(lead, n, n)
 
-    # ---------------------------------------------------------------- non-saturating GAN loss
-    loss_gan = bce(model.discriminator(seen[2], seen[3]), 1.0)
+    # ---------------------------------------------------------------- non-saturating GAN loss (or the hinge's G)
+    fake_logits = model.discriminator(seen[2], seen[3])
+    loss_gan = -fake_logits.mean(-1) if config.gan_loss == "hinge" else bce(fake_logits, 1.0)
 
     # ---------------------------------------------------------------- mutual information (variational bound)
     # -E[log Q(s|o) + log Q(s'|o')] on the generated pair, one Q for both observations (one batched pass).
