@@ -110,6 +110,11 @@ GATE_TRELLIS = "Causal InfoGAN, 2 × 400, gate + classifier trellis (not imagine
 """LONG's ends, the trellis choosing frames first by the check's gate (`cigan.rope.gate_score`, on the frames after
 the haze floor) and then by the classifier: the gate's fits start from training frames, so not the imagined
 protocol — a measure of what a judge of single frames could buy (session 40, seed 0)."""
+HTM = "Causal InfoGAN, 2 × 400, imagined graph (HTM)"
+"""LONG's ends, planned through a graph of 3,000 frames G draws from the prior plus each task's generated ends,
+edges the causal classifier's ≥ 0.5 among each frame's 8 nearest (`cigan.rope.hallucinated`, cleared by the haze
+floor as the line's frames are; `rope_plans.py --hallucinated 3000`); the line stands in where no path exists
+(session 42)."""
 W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with the haze floor chosen on dev (0.3)
     # the plans' ends encoded as the preset's (hybrid: the amortised encoder + 4 × 50 search steps); seed 1's
     # encoder was trained after its GAN, by rope_train --resume
@@ -138,6 +143,8 @@ W32_SOURCES = {  # --recipe w32-code24-floor: w = 32, a 24-d code, decoded with 
     (GATE_TRELLIS, 0): ("rope_plans_tracked/w32code24_seed0_floor_h2x400_trellis_gate",
                         "Causal InfoGAN, gate + classifier trellis"),
     (SHIPPED, 2): ("rope_plans_tracked/shipped_w32code24_seed2_float16", "Causal InfoGAN"),
+    **{(HTM, s): (f"rope_plans_tracked/w32code24_seed{s}_floor_h2x400_htm", "Causal InfoGAN, imagined graph")
+       for s in W32_SEEDS},
     # the preset's models on the same tasks, so that the recipe is read against them, and the same controls
     **{(f"{label}, preset", s): src for (label, s), src in TRACKED_SOURCES.items()
        if label in ("Causal InfoGAN", "DCGAN")},
@@ -149,9 +156,9 @@ PAIRS = (("Causal InfoGAN", "DCGAN"), ("Causal InfoGAN", "InfoGAN"), ("Causal In
          (LONG, INFOGAN_LONG), (LONG, DCGAN_LONG), (INFOGAN_LONG, DCGAN_LONG), (LONG, "replay graph (no learning)"),
          (TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (TRELLIS, INFOGAN_TRELLIS), (GATE_TRELLIS, LONG),
          (CLEARED_TRELLIS, LONG), (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (CLEARED_TRELLIS, TRELLIS),
-         (SHIPPED, LONG))
+         (SHIPPED, LONG), (HTM, LONG))
 SAME_G = {(TRELLIS, LONG), (INFOGAN_TRELLIS, INFOGAN_LONG), (GATE_TRELLIS, LONG), (CLEARED_TRELLIS, LONG),
-          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (SHIPPED, LONG), (CLEARED_TRELLIS, TRELLIS)}
+          (INFOGAN_CLEARED_TRELLIS, INFOGAN_LONG), (SHIPPED, LONG), (CLEARED_TRELLIS, TRELLIS), (HTM, LONG)}
 """Pairs that plan with the same generators, one seed against three: their difference is taken over the seeds both
 rows have (seed-matched), not between the means of all of each row's seeds."""
 ANY_SEED = {"w32-code24-floor": {"Causal InfoGAN, 2 × 400, any seed": (LONG,),
@@ -352,6 +359,26 @@ def infeasible_shuffles(args: Args, flags: dict[str, list[np.ndarray]]) -> dict 
             "true_passes": np.flatnonzero(passed & feasible).tolist(), "feasible": np.flatnonzero(feasible).tolist()}
 
 
+def graph_paths(args: Args, flags: dict[str, list[np.ndarray]]) -> list[dict]:
+    """Per seed of HTM's rows (when the recipe has them): the tasks its imagined graph found a path for (the
+    others plan by the line), and how many of those the graph's plan and the line pass — the graph's own effect,
+    apart from the tasks where the line stands in."""
+    out = []
+    for (label, seed), (folder, method, *_) in _sources(args).items():
+        if label != HTM or LONG not in flags:
+            continue
+        info = _read(args.results / folder / "results.json", label, {}).get("hallucinated", {}).get(method)
+        if info is None:
+            raise CiganError(f"{args.results / folder}: no imagined-graph record for {method!r}")
+        found = np.asarray(info["found"], bool)
+        graph = flags[HTM][label_seeds(args)[HTM].index(seed)]
+        line = flags[LONG][label_seeds(args)[LONG].index(seed)]
+        out.append({"seed": seed, "found": int(found.sum()), "graph_passes": int((graph & found).sum()),
+                    "line_passes": int((line & found).sum()), "edges": info.get("edges"),
+                    "elsewhere": [int((graph & ~found).sum()), int((line & ~found).sum())]})
+    return out
+
+
 def any_seed(flags: dict[str, list[np.ndarray]], groups: dict[str, tuple[str, ...]]) -> dict[str, list[np.ndarray]]:
     """Per group of ANY_SEED whose labels are all in `flags`: one row of flags, a task passing when any seed of any
     of the group's labels passes it."""
@@ -428,6 +455,13 @@ def main(args: Args) -> dict:
         text += (f"\nShuffled plans infeasible on their true states: {sh['infeasible']} of {len(runs)}; the judge "
                  f"passes {sh['passed']} of them ({100 * sh['rate']:.1f}%: plans {sh['false_passes']}). Feasible "
                  f"on their true states: plans {sh['feasible']} (passed: {sh['true_passes']}).\n")
+    if paths := graph_paths(args, flags):
+        r["graph_paths"] = paths
+        text += ("\nThe imagined graph (HTM) on the tasks it found a path for (elsewhere the line stands in):\n\n"
+                 "| seed | edges | tasks with a path | the graph's plan passes | the line passes (same tasks) | "
+                 "elsewhere: graph row / line |\n|---|---|---|---|---|---|\n"
+                 + "".join(f"| {p['seed']} | {p['edges']} | {p['found']} of {len(runs)} | {p['graph_passes']} | "
+                           f"{p['line_passes']} | {p['elsewhere'][0]} / {p['elsewhere'][1]} |\n" for p in paths))
     print(text)
     if args.out is not None:
         write_atomic(args.out, text.encode())

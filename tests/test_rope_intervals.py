@@ -161,3 +161,29 @@ def test_the_figure_draws_the_named_rows_that_exist(tmp_path):
     ri.figure(r, {"a": "model A", "missing": "not run", "b": "control B"}, out, "title")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
     assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]  # written atomically: no temporary left
+
+
+def test_the_imagined_graph_is_read_on_the_tasks_it_found_a_path_for(tmp_path, monkeypatch):
+    """graph_paths: per HTM seed, the tasks with a graph path, and how many of them the graph's plan and the line
+    (same seed) pass; the rest of the graph row is the line standing in."""
+    monkeypatch.setattr(ri, "W32_SOURCES", {(ri.LONG, 0): ("line", "Causal InfoGAN"),
+                                            (ri.HTM, 0): ("htm", "Causal InfoGAN, imagined graph")})
+    tasks = [[0, 5], [31, 40], [62, 70], [93, 100]]
+    (tmp_path / "line").mkdir()
+    (tmp_path / "line" / "results.json").write_text(json.dumps(
+        {"tasks": tasks, "per_task": {"Causal InfoGAN": {"feasible": [True, True, False, True]}}}))
+    (tmp_path / "htm").mkdir()
+    (tmp_path / "htm" / "results.json").write_text(json.dumps(
+        {"tasks": tasks, "per_task": {"Causal InfoGAN, imagined graph": {"feasible": [False, False, True, True]}},
+         "hallucinated": {"Causal InfoGAN, imagined graph": {"found": [True, True, True, False], "edges": 9}}}))
+    step_test = tmp_path / "step_test.json"
+    step_test.write_text(json.dumps({"one_poke": 0.18, "replay_residual": 0.04, "gate": "either"}))
+    args = ri.Args(results=tmp_path, judge="tracked", step_test=step_test, recipe="w32-code24-floor")
+    _, flags, _ = ri.load(args)
+    (p,) = ri.graph_paths(args, flags)
+    assert p == {"seed": 0, "found": 3, "graph_passes": 1, "line_passes": 2, "edges": 9, "elsewhere": [1, 1]}
+    (tmp_path / "htm" / "results.json").write_text(json.dumps(
+        {"tasks": tasks, "per_task": {"Causal InfoGAN, imagined graph": {"feasible": [False] * 4}}}))
+    _, flags, _ = ri.load(args)
+    with pytest.raises(CiganError, match="no imagined-graph record"):
+        ri.graph_paths(args, flags)
