@@ -12,7 +12,8 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 __all__ = [
-    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "DNorm", "GanLoss", "ObsScaling", "CriticField", "Protocol", "Graph", "Decoder",
+    "Latent", "Variant", "Network", "ImageGenerator", "ImageOutput", "GUpsample", "DNorm", "GanLoss", "ObsScaling",
+    "CriticField", "Protocol", "Graph", "Decoder",
     "ClusterDecoder", "Method", "MethodFamily", "MethodInfo", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS",
     "IMAGE_OUTPUTS", "G_UPSAMPLES", "D_NORMS", "GAN_LOSSES", "NET_RESOLUTIONS", "OBS_SCALINGS", "CRITIC_FIELDS",
     "PROTOCOLS", "GRAPHS", "DECODERS", "CLUSTER_DECODERS", "DATA_GRAPHS", "DATA_DECODERS", "SAMPLING_DECODERS",

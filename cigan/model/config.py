@@ -13,7 +13,8 @@ from dataclasses import asdict, dataclass, fields
 from cigan.errors import CiganError
 from cigan.model.config_check import check
 from cigan.names import (CRITIC_FIELDS, IMAGE_GENERATORS, IMAGE_OUTPUTS, LATENTS, NETWORKS, OBS_SCALINGS, VARIANTS,
-                         CriticField, DNorm, GanLoss, GUpsample, ImageGenerator, ImageOutput, Latent, Network, ObsScaling, Variant)
+                         CriticField, DNorm, GanLoss, GUpsample, ImageGenerator, ImageOutput, Latent, Network,
+                         ObsScaling, Variant)
 
 __all__ = ["TrainConfig", "CRITIC_FIELDS", "LATENTS", "VARIANTS", "NETWORKS", "IMAGE_GENERATORS", "IMAGE_OUTPUTS", "OBS_SCALINGS"]
 

@@ -27,7 +27,8 @@ from cigan.model import augment
 from cigan.model.config import TrainConfig
 from cigan.names import LOSS_NAMES
 
-__all__ = ["Sample", "bce", "hinge", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES", "loss_weights"]
+__all__ = ["Sample", "bce", "hinge", "draw", "generate", "what_d_sees", "loss_d", "losses_g", "LOSS_NAMES",
+           "loss_weights"]
 
 Sample = Callable[[Tensor, torch.Generator], tuple[Tensor, Tensor]]
 """sample(idx, gen) -> (o, o'): the real training pairs idx (n,), augmented with `gen` if need be."""
