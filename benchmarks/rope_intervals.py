@@ -363,7 +363,7 @@ def graph_paths(args: Args, flags: dict[str, list[np.ndarray]]) -> list[dict]:
     """Per seed of HTM's rows (when the recipe has them): the tasks its imagined graph found a path for (the
     others plan by the line), and how many of those the graph's plan and the line pass — the graph's own effect,
     apart from the tasks where the line stands in."""
-    out = []
+    out, seeds = [], label_seeds(args)
     for (label, seed), (folder, method, *_) in _sources(args).items():
         if label != HTM or LONG not in flags:
             continue
@@ -371,8 +371,7 @@ def graph_paths(args: Args, flags: dict[str, list[np.ndarray]]) -> list[dict]:
         if info is None:
             raise CiganError(f"{args.results / folder}: no imagined-graph record for {method!r}")
         found = np.asarray(info["found"], bool)
-        graph = flags[HTM][label_seeds(args)[HTM].index(seed)]
-        line = flags[LONG][label_seeds(args)[LONG].index(seed)]
+        graph, line = flags[HTM][seeds[HTM].index(seed)], flags[LONG][seeds[LONG].index(seed)]
         out.append({"seed": seed, "found": int(found.sum()), "graph_passes": int((graph & found).sum()),
                     "line_passes": int((line & found).sum()), "edges": info.get("edges"),
                     "elsewhere": [int((graph & ~found).sum()), int((line & ~found).sum())]})

@@ -35,12 +35,11 @@ import tyro
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rope_check_dev import shown_frames  # noqa: E402
 from rope_samples import calibration  # noqa: E402
-from rope_subpixel import replay_residuals  # noqa: E402
+from rope_subpixel import true_step_test  # noqa: E402
 
 from cigan.errors import CiganError  # noqa: E402
 from cigan.io import jsonable, write_json  # noqa: E402
 from cigan.rope import check, dataset  # noqa: E402
-from cigan.rope.simulator import curve_distance  # noqa: E402
 from cigan.rope.tracked_check import StepTest, check_plans_tracked, data_params  # noqa: E402
 
 STEP_TEST = Path("benchmarks/results/rope_subpixel_gate/dev/step_test.json")
@@ -69,16 +68,6 @@ class Args:
 def shuffle_seed(j: int, base: int = 0) -> int:
     """The shuffle seed of set j for task 0 (task k adds k): set 0 is the benchmark's own shuffle."""
     return base + 1000 * j
-
-
-def truth_feasible(true: np.ndarray, step_test: StepTest, stay: float, params, seed: int) -> tuple[np.ndarray,
-                                                                                                   np.ndarray]:
-    """Per plan of true states (n, T, L, 2): whether it passes the step test (every step ≤ one poke, every moving
-    step's replay ≤ the residual), and its largest replay residual (0 where it failed on the step sizes alone)."""
-    steps = curve_distance(true[:, 1:], true[:, :-1])
-    small = steps.max(1) <= step_test.one_poke
-    res = replay_residuals(true, steps, np.flatnonzero(small), stay, params, seed)
-    return small & (res.max(1) <= step_test.replay_residual), res.max(1)
 
 
 def interval(x: np.ndarray, rng: np.random.Generator, n: int, mask: np.ndarray | None = None) -> list[float]:
@@ -164,7 +153,7 @@ def main(args: Args) -> dict:
         t0 = time.perf_counter()
         shown = shown_frames(data, tk, args.n_frames, shuffle_seed(j, args.seed))["shuffled"]
         verdicts = check_plans_tracked(data.frames[shown], starts, goals, reference, cal, st, params, seed=args.seed)
-        ok, worst = truth_feasible(nodes[shown], st, cal.stay, params, args.seed)
+        ok, worst = true_step_test(nodes[shown], st.one_poke, st.replay_residual, cal.stay, params, args.seed)
         passed = [bool(v.feasible) for v in verdicts]
         sets.append({"set": j, "seed": shuffle_seed(j, args.seed), "passed": passed, "truth_feasible": ok.tolist(),
                      "true_max_replay": worst.tolist(), "reasons": [v.reason for v in verdicts],

@@ -246,6 +246,16 @@ def table(r: dict, dev: dict | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def true_step_test(true: np.ndarray, one_poke: float, residual: float, stay: float, params: RopeParams,
+                   seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per plan of TRUE states (n, T, L, 2): whether it passes the step test (every step ≤ one_poke, every moving
+    step's replay ≤ residual), and its largest replay residual (0 where it failed on the step sizes alone)."""
+    steps = curve_distance(true[:, 1:], true[:, :-1])
+    small = steps.max(1) <= one_poke
+    res = replay_residuals(true, steps, np.flatnonzero(small), stay, params, seed)  # the others fail on size
+    return small & (res.max(1) <= residual), res.max(1)
+
+
 def truth_feasible(args: Args, r: dict) -> dict:
     """Per real / shuffled plan, whether its frames' TRUE states pass the step test at the tracked check's thresholds
     (the dev run's choice, `step_test_choice`; this run's own for a dev run): every step ≤ one poke and every moving
@@ -262,12 +272,9 @@ def truth_feasible(args: Args, r: dict) -> dict:
     shown = shown_frames(data, np.asarray(r["tasks"]), args.n_frames, args.seed)
     out = {"one_poke": c["one_poke"], "residual": c["residual"]}
     for name in ("real path", "shuffled"):
-        true = nodes[shown[name]]
-        steps = curve_distance(true[:, 1:], true[:, :-1])
-        live = np.flatnonzero(steps.max(1) <= c["one_poke"])  # the others fail on their step sizes alone
-        res = replay_residuals(true, steps, live, r["calibration"]["stay"], params, args.seed)
-        ok = (steps.max(1) <= c["one_poke"]) & (res.max(1) <= c["residual"])
-        out[name] = {"feasible": ok.tolist(), "max_true_replay": res.max(1).tolist()}
+        ok, worst = true_step_test(nodes[shown[name]], c["one_poke"], c["residual"], r["calibration"]["stay"],
+                                   params, args.seed)
+        out[name] = {"feasible": ok.tolist(), "max_true_replay": worst.tolist()}
         print(f"  {name}: {int(ok.sum())} of {len(ok)} plans feasible on their true states", flush=True)
     return out
 

@@ -272,9 +272,10 @@ class RopeWorld:
                            + ("the causal classifier's score stands in" if model.classifier is not None
                               else "and no classifier: no verdict"))
         if data.nodes is not None and data.actions is not None and calibrate:
-            self.check_note = (f"exact check (cigan.rope.check), thresholds calibrated on up to {calib_pairs} real "
-                               f"pokes of the last 20% of the runs")
-            if step_test is not None:
+            if step_test is None:
+                self.check_note = (f"exact check (cigan.rope.check), thresholds calibrated on up to {calib_pairs} "
+                                   f"real pokes of the last 20% of the runs")
+            else:
                 self.check_note = (
                     f"tracked exact check (cigan.rope.tracked_check, the benchmark's judge): the gate calibrated on "
                     f"up to {calib_pairs} real pokes of the last 20% of the runs; each frame's rope tracked at "

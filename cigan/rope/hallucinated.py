@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from cigan.errors import CiganError
-from cigan.rope.model import clear_haze
 from cigan.rope.replay import RopeReplayGraph
 
 
@@ -66,12 +65,8 @@ class HallucinatedRopeGraph:
         try:
             frames = torch.cat([G.first(z[i:i + 512], s[i:i + 512], s[i:i + 512])[:, 0]
                                 for i in range(0, len(s), 512)])
-            # the nodes are the frames a plan would show: after the model's refiner and haze floor, as
-            # decode_scored draws its plans (the classifier's edges and the check then see the same frames)
-            refiner = getattr(self.abstraction, "refiner_", None)
-            if refiner is not None:
-                frames = refiner.refine(frames)
-            return clear_haze(frames, getattr(self.abstraction, "haze_floor", 0.0)).numpy().astype(np.float32)
+            # the nodes are the frames a plan would show (the classifier's edges and the check see the same ones)
+            return self.abstraction.finish(frames).numpy().astype(np.float32)
         finally:
             G.train(was)
 

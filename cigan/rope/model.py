@@ -559,6 +559,13 @@ class RopeAbstraction:
         w = np.linspace(0.0, 1.0, self.n_frames)[:, None]
         return [(1 - w) * sa + w * sb for sa, sb in zip(a, b)]
 
+    def finish(self, frames: Tensor) -> Tensor:
+        """G's frames (..., 64, 64) as the model's plans show them: through the frame refiner when one is fitted,
+        then the haze floor. Every planner that draws frames from G passes them through here."""
+        if getattr(self, "refiner_", None) is not None:
+            frames = self.refiner_.refine(frames)
+        return clear_haze(frames, self.haze_floor)
+
     @torch.no_grad()
     def decode_scored(self, paths: Sequence[np.ndarray], noise_ends: tuple[np.ndarray, np.ndarray] | None = None
                       ) -> tuple[list[np.ndarray], np.ndarray]:
@@ -587,10 +594,7 @@ class RopeAbstraction:
                     z = model.noise(k, gen)
                 else:
                     z = noise_path(z_a[i], z_b[i], codes.shape[0])[None]
-                frames = G.decode_path(z, codes[None].expand(k, -1, -1))  # (k, T, 64, 64)
-                if getattr(self, "refiner_", None) is not None:
-                    frames = self.refiner_.refine(frames)
-                frames = clear_haze(frames, self.haze_floor)
+                frames = self.finish(G.decode_path(z, codes[None].expand(k, -1, -1)))  # (k, T, 64, 64)
                 if self.classifier is not None:
                     sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
                     best = int(np.argmax(sc))
