@@ -106,6 +106,10 @@ class Args:
     """Decoded pixels dimmer than this share of full rope brightness become background (`cigan.rope.model.
     clear_haze`), in every generated plan (line, bridge, trellis, redrawn); None: each checkpoint's own (0, off,
     unless saved otherwise)."""
+    spacing: str | None = None
+    """Where a plan's frames fall along its path (`cigan.rope.model.SPACINGS`): code (equal steps in code space)
+    or image (equal shares of the change G draws along it, `cigan.rope.retime`), for the line's plans; None: each
+    checkpoint's own (code unless saved otherwise)."""
     min_pokes: int = 5
     """Tasks: fewest hits between start and goal."""
     max_pokes: int = 9
@@ -202,6 +206,7 @@ def load_models(args: Args, clf: CausalClassifier) -> tuple[dict, list[str]]:
                                       n_frames=args.n_frames, encoder=args.encoder,
                                       **({} if args.noise is None else {"noise": args.noise}),
                                       **({} if args.haze_floor is None else {"haze_floor": args.haze_floor}),
+                                      **({} if args.spacing is None else {"spacing": args.spacing}),
                                       **{k: getattr(args, k) for k in ("hybrid_restarts", "hybrid_steps")
                                          if getattr(args, k) is not None})
             if args.refiner is not None:

@@ -32,9 +32,11 @@ from cigan.model.config import VARIANTS, TrainConfig
 from cigan.model.dcgan import as_images, conv_trunk, init_dcgan
 from cigan.model.model import CausalInfoGANModel
 from cigan.model.train import fit_pairs
+from cigan.rope.retime import even_image_steps
 
 __all__ = ["STEP_SIGMA", "rope_config", "train_rope", "frame_diversity", "transition_sigma", "RopePairs",
-           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "NOISES", "noise_path", "clear_haze", "DOMAIN"]
+           "latent_search", "RopeEncoder", "train_encoder", "RopeAbstraction", "ENCODERS", "NOISES", "SPACINGS",
+           "noise_path", "clear_haze", "DOMAIN"]
 
 DOMAIN = "rope"
 ENCODERS = ("search", "amortised", "hybrid")
@@ -42,6 +44,9 @@ NOISES = ("sampled", "encoded")
 """How a plan's noise z is chosen: "sampled" — one z for the whole plan, the best of K noise samples by the causal
 classifier (the paper); "encoded" — a path in z from the encoded start's noise to the encoded goal's
 (`noise_path`), so that the plan's first and last frames are G's reconstructions of the real start and goal."""
+SPACINGS = ("code", "image")
+"""Where a plan's frames fall along its path: "code" — equal steps in code space (the paper); "image" — equal
+shares of the change G draws along it (`cigan.rope.retime`)."""
 
 STEP_SIGMA = 0.1
 """σ of one poke in the code space, per dimension, FIXED (log σ² = min_log_var = max_log_var). Why: the prior is
@@ -394,6 +399,9 @@ class RopeAbstraction:
         haze_floor: decoded frames' pixels dimmer than this share of full rope brightness become background
             (`clear_haze`; 0: off, the default). A decoding choice, not training: G draws a faint dotted
             background that the exact check counts as brightness no rope explains, and real frames have none.
+        spacing: "code" (the paper: equal steps along the path in code space, the default) or "image" (the path
+            re-timed so that each step carries an equal share of the change G draws along it:
+            `cigan.rope.retime`; `dense` points a step measure it).
         classifier: a causal classifier (`cigan.rope.classifier.CausalClassifier`) or None.
         amortise: `fit` also trains the amortised encoder (encoder_iterations, on the data's frames too).
         progress, log_dir: for training. **config: TrainConfig overrides of `rope_config`.
@@ -402,13 +410,17 @@ class RopeAbstraction:
     def __init__(self, variant: str = "causal", *, seed: int = 0, encoder: str = "hybrid", restarts: int = 16,
                  steps: int = 200, lr: float = 0.05, hybrid_restarts: int = 4, hybrid_steps: int = 50,
                  n_frames: int = 10, n_samples: int = 32, classifier: TrajectoryScorer | None = None,
-                 noise: str = "encoded", haze_floor: float = 0.0, amortise: bool = True,
+                 noise: str = "encoded", haze_floor: float = 0.0, spacing: str = "code", dense: int = 8,
+                 amortise: bool = True,
                  encoder_iterations: int = 1000, progress: bool = True,
                  log_dir: str | Path | None = None, **config) -> None:
         if encoder not in ENCODERS:
             raise CiganError(f"encoder must be one of {', '.join(ENCODERS)}, got {encoder!r}")
         if noise not in NOISES:
             raise CiganError(f"noise must be one of {', '.join(NOISES)}, got {noise!r}")
+        if spacing not in SPACINGS or dense < 1:
+            raise CiganError(f"spacing must be one of {', '.join(SPACINGS)} and dense ≥ 1, got {spacing!r} and "
+                             f"{dense!r}")
         if not 0.0 <= haze_floor < 1.0:
             raise CiganError(f"haze_floor must be in [0, 1) (a share of full rope brightness), got {haze_floor!r}")
         if n_frames < 2 or n_samples < 1 or restarts < 1:
@@ -420,7 +432,7 @@ class RopeAbstraction:
         self.restarts, self.steps, self.lr = restarts, steps, lr
         self.hybrid_restarts, self.hybrid_steps = hybrid_restarts, hybrid_steps
         self.n_frames, self.n_samples, self.classifier, self.noise = n_frames, n_samples, classifier, noise
-        self.haze_floor = haze_floor
+        self.haze_floor, self.spacing, self.dense = haze_floor, spacing, dense
         self.amortise, self.encoder_iterations = amortise, encoder_iterations
         self.progress, self.log_dir, self.config = progress, log_dir, config
         self.train_config = rope_config(variant, seed=seed, **config)
@@ -493,7 +505,8 @@ class RopeAbstraction:
                                      "steps": self.steps, "lr": self.lr, "hybrid_restarts": self.hybrid_restarts,
                                      "hybrid_steps": self.hybrid_steps, "n_frames": self.n_frames,
                                      "n_samples": self.n_samples, "noise": self.noise,
-                                     "haze_floor": self.haze_floor}}
+                                     "haze_floor": self.haze_floor, "spacing": self.spacing,
+                                     "dense": self.dense}}
         return checkpoint.save(model, directory, extras=extras, meta=meta, storage=storage)
 
     @classmethod
@@ -594,7 +607,12 @@ class RopeAbstraction:
                     z = model.noise(k, gen)
                 else:
                     z = noise_path(z_a[i], z_b[i], codes.shape[0])[None]
-                frames = self.finish(G.decode_path(z, codes[None].expand(k, -1, -1)))  # (k, T, 64, 64)
+                codes = codes[None].expand(k, -1, -1)
+                if self.spacing == "image":
+                    z = z[:, None].expand(-1, codes.shape[1], -1) if z.dim() == 2 else z
+                    codes, z, _ = even_image_steps(lambda zz, cc: self.finish(G.decode_path(zz, cc)), codes, z,
+                                                   dense=self.dense)
+                frames = self.finish(G.decode_path(z, codes))  # (k, T, 64, 64)
                 if self.classifier is not None:
                     sc = np.asarray(self.classifier.trajectory_scores(frames), dtype=np.float64)
                     best = int(np.argmax(sc))
