@@ -81,13 +81,19 @@ def step_test(states: np.ndarray, one_poke: float, residual: float, stay: float,
     if within.any():
         res[within] = poke_residual(s[:, :-1][within], s[:, 1:][within], seed=seed)[0]
     step_ok = ~moving | (within & (np.nan_to_num(res, nan=np.inf) <= residual))
+    # How evenly a plan spreads its change: its largest step over its median step (1: even; a plan that stands
+    # still and then jumps: large). Plans that do not move at all are left out.
+    med = np.median(steps, axis=1)
+    evenness = steps.max(1)[med > 0] / med[med > 0]
     return {"n_plans": int(len(states)), "n_fitted": int(fitted.sum()), "moving_steps": int(moving.sum()),
             "within_one_poke": float(within.sum() / max(moving.sum(), 1)),
             "replayed_as_one_poke": float((within & (res <= residual)).sum() / max(within.sum(), 1)),
             "moving_steps_passing": float((moving & step_ok).sum() / max(moving.sum(), 1)),
             "residual_median": float(np.nanmedian(res)) if within.any() else float("nan"),
             "plans_passing": float(step_ok.all(1).mean()) if len(s) else float("nan"),
-            "plans_passing_n": int(step_ok.all(1).sum()), "residuals": res[within].tolist()}
+            "plans_passing_n": int(step_ok.all(1).sum()),
+            "largest_over_median_step": float(np.median(evenness)) if len(evenness) else float("nan"),
+            "residuals": res[within].tolist()}
 
 
 def table(rows: dict, st: dict, command: str) -> str:
@@ -95,11 +101,12 @@ def table(rows: dict, st: dict, command: str) -> str:
     lines = ["# The tracked check's step test alone", "", f"`{command}` — one poke {st['one_poke']:g}, replay residual "
              f"{st['replay_residual']:g}; every fitted plan, whether or not its frames pass the gate or its ends match.",
              "", "| plans | fitted / all | moving steps | within one poke | of those, replayed as one poke | "
-             "residual (median) | moving steps passing | plans whose every step passes |", "|---|---|---|---|---|---|---|---|"]
+             "residual (median) | moving steps passing | plans whose every step passes | largest / median step (median "
+             "plan) |", "|---|---|---|---|---|---|---|---|---|"]
     for label, r in rows.items():
         lines.append(f"| {label} | {r['n_fitted']} / {r['n_plans']} | {r['moving_steps']} | {pc(r['within_one_poke'])} | "
                      f"{pc(r['replayed_as_one_poke'])} | {r['residual_median']:.3f} | {pc(r['moving_steps_passing'])} | "
-                     f"{pc(r['plans_passing'])} ({r['plans_passing_n']}) |")
+                     f"{pc(r['plans_passing'])} ({r['plans_passing_n']}) | {r['largest_over_median_step']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

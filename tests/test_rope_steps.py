@@ -50,3 +50,16 @@ def test_inputs_are_checked_before_any_replay(tmp_path):
     with pytest.raises(CiganError, match="no calibration.stay"):
         rs.main(rs.Args(states=(f"x={tmp_path / 's.npz'}:plans",), calibration=tmp_path / "cal.json",
                         out=tmp_path / "out"))
+
+
+def test_evenness_is_the_largest_step_over_the_median(run):
+    """A rope slid by 0.01, 0.01, 0.01 and then 0.03 has a largest step 3× its median; the run's own pokes read
+    their own ratio; a plan that stands still and jumps once (median step 0) is left out."""
+    shifts = np.array([0.0, 0.01, 0.02, 0.03, 0.06])
+    slid = (run[0][None] + shifts[:, None, None] * np.array([1.0, 0.0]))[None]  # (1, 5, L, 2)
+    assert rs.step_test(slid, 0.18, 0.04, 0.005)["largest_over_median_step"] == pytest.approx(3.0, rel=1e-6)
+    steps = curve_distance(run[1:7], run[:6])
+    even = rs.step_test(run[None, :7], 0.18, 0.04, 0.0105)
+    assert even["largest_over_median_step"] == pytest.approx(steps.max() / np.median(steps))
+    still = np.stack([run[0]] * 3 + [run[6]] * 4)[None]
+    assert np.isnan(rs.step_test(still, 0.18, 0.04, 0.0105)["largest_over_median_step"])
