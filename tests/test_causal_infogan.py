@@ -164,7 +164,8 @@ def test_the_training_callback_sees_progress_and_can_stop(domain, data):
 
     from cigan.model.train import train
 
-    model = train(domain, data, TrainConfig(iterations=400, log_every=50), progress=False, callback=callback)
+    model = train(domain, data, TrainConfig(iterations=400, log_every=50, critic_iterations=0), progress=False,
+                  callback=callback)  # no critic: the GAN loop's callback is what is tested
     assert [it for it, _ in seen] == [50, 100]
     assert "loss_real_mi" in seen[0][1] and model.history["iteration"] == [50, 100]
 

@@ -317,19 +317,36 @@ def test_ship_models_chooses_on_dev_by_the_worse_protocol(tmp_path, monkeypatch)
     assert list(out.iterdir()) == []  # nothing copied
 
 
-def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(imagined_model, tunnels, tmp_path,
-                                                                           capsys):
+@pytest.fixture(scope="module")
+def graph_checkpoint(imagined_model, tunnels, tmp_path_factory):
+    """`python -m cigan.planning.add_graph DIR` run once on a checkpoint saved without its graph (built with its
+    margin checks, about 30 s): (the folder, what it printed). Shared by the two tests below."""
+    import contextlib
+    import io
+
+    from cigan.planning import add_graph
+
+    ck = tmp_path_factory.mktemp("graph") / "ck"
+    fresh = CausalInfoGAN.load(_saved(imagined_model, ck), tunnels)  # never planned: no graph
+    fresh.save(ck)
+    extras = json.loads((ck / "config.json").read_text())["extras"]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        add_graph.main(add_graph.Args(ck))
+    return ck, extras, out.getvalue()
+
+
+def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(graph_checkpoint, imagined_model,
+                                                                           tunnels, tmp_path):
     """`python -m cigan.planning.add_graph DIR`: a checkpoint saved without its graph gets it (a load then has it);
     a folder that is not a checkpoint is a one-line error naming it, and nothing is written there."""
     from cigan.planning import add_graph
     from cigan.planning.imagined import SAVED_PREFIX
 
-    fresh = CausalInfoGAN.load(_saved(imagined_model, tmp_path / "ck"), tunnels)  # never planned: no graph
-    fresh.save(tmp_path / "ck")
-    assert not any(k.startswith(SAVED_PREFIX) for k in json.loads((tmp_path / "ck" / "config.json").read_text())["extras"])
-    add_graph.main(add_graph.Args(tmp_path / "ck"))
-    assert "stored the hallucinated graph" in capsys.readouterr().out
-    loaded = CausalInfoGAN.load(tmp_path / "ck", tunnels)
+    ck, extras_before, printed = graph_checkpoint
+    assert not any(k.startswith(SAVED_PREFIX) for k in extras_before)
+    assert "stored the hallucinated graph" in printed
+    loaded = CausalInfoGAN.load(ck, tunnels)
     assert np.array_equal(np.asarray(loaded.saved_graph_[f"{SAVED_PREFIX}nodes"], dtype=np.float64),
                           imagined_model.hallucinated().nodes)
     (tmp_path / "empty").mkdir()
@@ -338,15 +355,13 @@ def test_add_graph_stores_the_graph_in_a_checkpoint_and_names_a_bad_folder(imagi
     assert list((tmp_path / "empty").iterdir()) == []
 
 
-def test_saved_margin_checks_plan_as_lazy_checking_does(imagined_model, tunnels, tmp_path):
+def test_saved_margin_checks_plan_as_lazy_checking_does(graph_checkpoint, imagined_model, tunnels, tmp_path):
     """add_graph also stores every edge's margin check (`check_margins`): the load starts with all of them made,
     keeps them in `relinked` copies, and plans what lazy checking plans."""
-    from cigan.planning import add_graph
     from cigan.planning.imagined import SAVED_PREFIX, ImaginedConfig
 
     dev = evaluation_set(tunnels, "dev")
-    add_graph.add_graph(_saved(imagined_model, tmp_path / "ck"))
-    loaded = CausalInfoGAN.load(tmp_path / "ck", tunnels)
+    loaded = CausalInfoGAN.load(graph_checkpoint[0], tunnels)
     assert f"{SAVED_PREFIX}margins" in loaded.saved_graph_
     graph = loaded.hallucinated()
     assert (graph.checks.state != 0).all() and (graph.checks.state < 0).any()

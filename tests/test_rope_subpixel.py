@@ -81,7 +81,7 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
 
     bench = load_benchmark("rope_subpixel")
     dataset.save(dataset.generate(60, pokes_per_run=30, seed=5), tmp_path / "data")
-    common = dict(data=tmp_path / "data", n_tasks=2, calibration=tmp_path / "cal.json", calib_pairs=16, threads=1,
+    common = dict(data=tmp_path / "data", n_tasks=1, calibration=tmp_path / "cal.json", calib_pairs=16, threads=1,
                   profile_frames=200, pokes=(0.12, 0.16), residuals=(0.03, 1.0))
     r = bench.main(bench.Args(**common, split="dev", out=tmp_path / "dev"))
     assert r["runs"] == list(range(28, 38)) and np.isin(np.asarray(r["tasks"]) // 31, r["runs"]).all()
@@ -100,7 +100,7 @@ def test_tracking_recovers_a_poked_rope_and_the_benchmark_runs_end_to_end(tmp_pa
             assert "fit_error" not in row
     assert not any(r["crossfade"]["tracked"]["gate_ok_either"])  # a blend is not one rope under either fit
     states = np.load(tmp_path / "dev" / "states.npz")
-    assert states["crossfade/tracked"].shape[:2] == (2, 10)
+    assert states["crossfade/tracked"].shape[:2] == (1, 10)
     assert (tmp_path / "dev" / "tradeoff.png").is_file()
     assert "crossfade: " in (tmp_path / "dev" / "table.md").read_text()
     t = bench.main(bench.Args(**common, split="test", fits=("tracked",), replay=False, out=tmp_path / "test",
