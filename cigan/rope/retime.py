@@ -1,14 +1,18 @@
 """Even steps in the frames, not in the codes: a plan's path re-timed by how much G's drawing changes along it.
 
 The straight line takes equal steps in code space, but G's rope does not change evenly along it: on the 57 rope
-tasks (w = 32 / code-24 recipe, seed 2) the largest step of a plan's recovered rope states is a median 3.5× its
-median step (a quarter of plans: over 9×), so most of a plan's change falls in one or two steps, which then fail
-the check as "not one poke" or "jump" while the rest stand still. Here the path is decoded densely (`dense` points
+tasks (w = 32 / code-24 recipe, seed 2) the largest step of a plan's recovered rope states is a median 2.2× the
+plan's median step (`benchmarks/rope_steps.py`), so much of a plan's change falls in one or two steps, which can
+then fail the check as "not one poke" or "jump". Here the path is decoded densely (`dense` points
 per step, codes and noises piecewise linear between the path's own points), the change of G's frames measured
 along it — the distance between consecutive frames blurred by a Gaussian of `blur` px, so that a rope moved by a
 few pixels counts by how far it moved rather than saturating once it no longer overlaps itself — and the path's
 points moved to equal shares of that change. The ends stay where they are and the path stays the same curve in
 (s, z); only where its frames fall along it changes. Only G's frames are read (the imagined protocol).
+
+Measured on that seed (README, "Re-timing the line"): the steps even out (largest / median 2.2 → 1.9, a third as
+many jumps) but the plans pass as often (21.1% both ways): a step of a poke's size is still a morph of the whole
+rope. An option (`RopeAbstraction(spacing="image")`), off by default.
 """
 
 from __future__ import annotations
