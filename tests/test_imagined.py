@@ -1,5 +1,7 @@
 """The imagined protocol: the reachability critic and planning through the generator's samples, with no data."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -321,9 +323,6 @@ def test_ship_models_chooses_on_dev_by_the_worse_protocol(tmp_path, monkeypatch)
 def graph_checkpoint(imagined_model, tunnels, tmp_path_factory):
     """`python -m cigan.planning.add_graph DIR` run once on a checkpoint saved without its graph (built with its
     margin checks, about 30 s): (the folder, what it printed). Shared by the two tests below."""
-    import contextlib
-    import io
-
     from cigan.planning import add_graph
 
     ck = tmp_path_factory.mktemp("graph") / "ck"
