@@ -26,10 +26,13 @@ import numpy as np
 import torch
 import tyro
 
-from cigan.errors import CiganError
-from cigan.io import jsonable, write_atomic, write_json, write_npz
-from cigan.rope import check, dataset
-from cigan.rope.model import RopeAbstraction, transition_sigma
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
+from rope_plans import dev_runs  # noqa: E402
+
+from cigan.errors import CiganError  # noqa: E402
+from cigan.io import jsonable, write_atomic, write_json, write_npz  # noqa: E402
+from cigan.rope import check, dataset  # noqa: E402
+from cigan.rope.model import RopeAbstraction, transition_sigma  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -42,12 +45,22 @@ class Args:
     data: Path = Path("runs/rope-data")
     tasks_from: Path = RESULTS / "rope_plans_tracked/seed2_with_replay/results.json"
     """A rope_plans.py results.json whose `tasks` (start, goal frame pairs) are measured."""
+    dev: bool = False
+    """Measure the dev runs' paths instead of --tasks-from's (`dev_tasks`), to choose a setting without reading the
+    tasks' held-out runs."""
     n_frames: int = 10
     encoder: str = "amortised"
     """amortised (milliseconds), hybrid (the plans' encoding: E plus a short latent search, ~1.5 s an image) or
     search: a loose encoder adds its error to every step, so a tighter one separates that from the geometry."""
     threads: int = 1
     out: Path = RESULTS / "rope_latent_paths"
+
+
+def dev_tasks(data, n: int = 40, hold_out: float = 0.2, calib_share: float = 0.2) -> np.ndarray:
+    """`n` tasks chosen as the benchmark's are (`check.tasks`: 5–9 hits and at least 0.25 apart) in the dev runs
+    (`rope_plans.dev_runs`: the training runs just before the check's calibration runs; 48 runs hold about 55)."""
+    train_runs = np.setdiff1d(data.runs(), check.held_out_runs(data, hold_out))
+    return check.tasks(data, n, runs=dev_runs(train_runs, calib_share))
 
 
 def path_geometry(codes: np.ndarray) -> dict[str, np.ndarray]:
@@ -84,11 +97,12 @@ def summary(g: dict[str, np.ndarray], variant: str, encoder: str, code_dim: int,
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     try:
-        tasks = np.asarray(json.loads(args.tasks_from.read_text())["tasks"])
+        tasks = None if args.dev else np.asarray(json.loads(args.tasks_from.read_text())["tasks"])
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"error: {args.tasks_from}: no task list ({type(e).__name__}: {e})") from None
     try:
         data = dataset.load(args.data)
+        tasks = dev_tasks(data) if args.dev else tasks
     except CiganError as e:
         raise SystemExit(f"error: {e}") from None
     idx = np.stack([check.real_path(data, a, b, args.n_frames)[1] for a, b in tasks])  # (n, T) frame indices
@@ -113,9 +127,11 @@ def main(args: Args) -> dict:
               f"{r['off_line_median']:.2f} of it; steps: real {r['real_step_median']:.3f}, line "
               f"{r['line_step_median']:.3f} (T's sigma {sigma:.3f})", flush=True)
     command = "python benchmarks/rope_latent_paths.py " + " ".join(sys.argv[1:])
-    write_json(args.out / "results.json", jsonable({"command": command, "tasks_from": str(args.tasks_from),
+    write_json(args.out / "results.json", jsonable({"command": command,
+                                                    "tasks_from": "dev runs" if args.dev else str(args.tasks_from),
                                                     "n_tasks": len(tasks), "models": rows}))
-    lines = ["# Real rope paths in the latent space", "", f"`{command}` — {len(tasks)} tasks, their real paths "
+    what = "dev tasks" if args.dev else "tasks"
+    lines = ["# Real rope paths in the latent space", "", f"`{command}` — {len(tasks)} {what}, their real paths "
              f"({args.n_frames} frames) encoded by each model's {args.encoder} encoding.", "",
              "| model | real path length / straight distance (median, IQR) | largest distance from the line / straight "
              "distance (median) | real step (median) | the line's step (median) | in steps of T (real / line) |",

@@ -20,3 +20,20 @@ def test_a_straight_path_and_a_detour():
     assert g["line_step"] == pytest.approx([0.25, 0.25]) and g["step"].shape == (2, 4)
     with pytest.raises(CiganError, match=r"codes shaped \(n, T >= 2, d\), got \(5, 2\)"):
         lp.path_geometry(straight[0])
+
+
+def test_dev_tasks_come_from_the_dev_runs_and_are_chosen_as_the_benchmarks():
+    """Tasks in the training runs just before the calibration runs, never in the held-out (test) runs."""
+    from cigan.rope import check, dataset
+
+    data = dataset.generate(60, pokes_per_run=30, seed=3)
+    t = lp.dev_tasks(data, n=6)
+    held = check.held_out_runs(data)
+    train = np.setdiff1d(data.runs(), held)
+    dev = lp.dev_runs(train, 0.2)
+    assert t.shape == (6, 2) and np.isin(data.run[t], dev).all() and not np.isin(data.run[t], held).any()
+    assert (data.run[t[:, 0]] == data.run[t[:, 1]]).all() and (t[:, 0] < t[:, 1]).all()
+    hits = np.nan_to_num(data.actions[:, 3]) == 1
+    between = np.array([hits[a + 1:b + 1].sum() for a, b in t])
+    assert ((between >= 5) & (between <= 9)).all()
+    assert (check.curve_distance(data.nodes[t[:, 0]], data.nodes[t[:, 1]]) >= 0.25).all()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
@@ -478,6 +479,30 @@ class RopeAbstraction:
         self.encoder_, self.encoder_history_ = train_encoder(self._check_fitted(), frames, **options)
         return self
 
+    def fit_decoder(self, data: RopeData, **options) -> "RopeAbstraction":
+        """The decoder phase (`cigan.rope.decoder`, `DecoderConfig` options): G and the amortised encoder learn to
+        redraw `data`'s frames (training runs, never the held-out ones) at the encoder's codes, Q and T frozen (D
+        too unless `line_weight` > 0).
+        Needs the amortised encoder. The phase's config and history are saved with the checkpoint."""
+        from cigan.rope.decoder import DecoderConfig, fit_decoder
+
+        model = self._check_fitted()
+        if getattr(self, "encoder_", None) is None:
+            raise CiganError("fit_decoder needs the amortised encoder (fit with amortise=True, or fit_encoder)")
+        config = DecoderConfig(**options).validate()
+        sampler = RopePairs(data.frames, np.asarray(data.pairs(1, moved_only=True)))
+        ends = None
+        if config.line_weight > 0:  # the lines' ends: 5–9 frames apart in one run, as the benchmark's tasks
+            ends = RopePairs(data.frames, np.concatenate([data.pairs(k) for k in range(5, 10)]))
+        model.to(memory_format=torch.channels_last)  # as train_rope: faster convolutions on a CPU
+        try:
+            hist = fit_decoder(model, self.encoder_, sampler, len(sampler), config, ends=ends,
+                               n_ends=0 if ends is None else len(ends), seed=self.seed)
+        finally:
+            model.to(memory_format=torch.contiguous_format)
+        self.decoder_phase_ = {"config": asdict(config), "history": hist}
+        return self
+
     @classmethod
     def from_model(cls, model: CausalInfoGANModel, encoder_net: RopeEncoder | None = None, **options) -> "RopeAbstraction":
         cfg = model.config.to_dict()
@@ -507,6 +532,8 @@ class RopeAbstraction:
                                      "n_samples": self.n_samples, "noise": self.noise,
                                      "haze_floor": self.haze_floor, "spacing": self.spacing,
                                      "dense": self.dense}}
+        if getattr(self, "decoder_phase_", None) is not None:  # provenance only: load does not read it back
+            meta["decoder_phase"] = self.decoder_phase_
         return checkpoint.save(model, directory, extras=extras, meta=meta, storage=storage)
 
     @classmethod
