@@ -114,7 +114,7 @@ def test_the_line_term_trains_d_against_the_lines_steps_and_is_refused_without_t
     assert any(not torch.equal(d_before[k], v) for k, v in m.discriminator.state_dict().items())  # D learns
     assert all(torch.equal(q_before[k], v) for k, v in m.posterior.state_dict().items())  # Q does not
     ig, igdata = _fitted("infogan")
-    with pytest.raises(CiganError, match="line_weight needs a transition model T: the infogan variant has none"):
+    with pytest.raises(CiganError, match="line_weight needs a discriminator of one-poke pairs: the infogan variant's judges single frames"):
         ig.fit_decoder(igdata, iterations=2, line_weight=1.0)
     with pytest.raises(CiganError, match="line_weight needs the lines' real ends"):
         fit_decoder(m, ab.encoder_, RopePairs(data.frames, data.pairs(1, moved_only=True)), 4,

@@ -13,7 +13,8 @@ through the codes the line interpolates. InfoGAN and the DCGAN have no T, so for
 refused. And it may train G and E on the plans' own steps (`line_weight`): the straight line between the codes of
 two real frames a task apart, drawn by G, each consecutive pair judged by D as a one-poke pair — the transitions
 the line planner makes rather than T's random steps, which are all the GAN trained on. D then learns too, against
-the real one-poke pairs. Its own short loop, like the coverage phase's and the critic's; Q and T are not changed.
+the real one-poke pairs. InfoGAN's and the DCGAN's D judge single frames (o, o), so that term is refused for them
+as well: it is Causal InfoGAN's pair structure at work. Its own short loop, like the coverage phase's and the critic's; Q and T are not changed.
 """
 
 from __future__ import annotations
@@ -72,9 +73,11 @@ def fit_decoder(model, encoder, sample, n_pairs: int, config: DecoderConfig | No
     config = (config or DecoderConfig()).validate()
     cfg, latent, G, D = model.config, model.latent, model.generator, model.discriminator
     causal = cfg.variant == "causal"
-    for name in ("step_weight", "line_weight"):
-        if getattr(config, name) > 0 and not causal:
-            raise CiganError(f"{name} needs a transition model T: the {cfg.variant} variant has none")
+    if config.step_weight > 0 and not causal:
+        raise CiganError(f"step_weight needs a transition model T: the {cfg.variant} variant has none")
+    if config.line_weight > 0 and not causal:  # their D sees one frame twice, (o, o), and knows no transition
+        raise CiganError(f"line_weight needs a discriminator of one-poke pairs: the {cfg.variant} variant's "
+                         "judges single frames")
     lines = config.line_weight > 0
     if lines and (ends is None or n_ends < 1):
         raise CiganError("line_weight needs the lines' real ends (ends, n_ends ≥ 1)")
