@@ -97,6 +97,9 @@ def test_the_phase_is_saved_with_the_checkpoint_and_plans_load_the_same(tmp_path
     meta = json.loads((tmp_path / "ck" / "config.json").read_text())["meta"]
     assert meta["decoder_phase"]["config"]["iterations"] == 5
     again = RopeAbstraction.load(tmp_path / "ck")
+    again.save(tmp_path / "again")  # saved again (as shipping does), the record stays
+    kept = json.loads((tmp_path / "again" / "config.json").read_text())["meta"]["decoder_phase"]
+    assert kept == meta["decoder_phase"]
     x = torch.as_tensor(np.asarray(data.frames[:4], np.float32))
     s, z = torch.zeros(2, 3), torch.zeros(2, 2)
     with torch.no_grad():
@@ -114,7 +117,8 @@ def test_the_line_term_trains_d_against_the_lines_steps_and_is_refused_without_t
     assert any(not torch.equal(d_before[k], v) for k, v in m.discriminator.state_dict().items())  # D learns
     assert all(torch.equal(q_before[k], v) for k, v in m.posterior.state_dict().items())  # Q does not
     ig, igdata = _fitted("infogan")
-    with pytest.raises(CiganError, match="line_weight needs a discriminator of one-poke pairs: the infogan variant's judges single frames"):
+    with pytest.raises(CiganError, match="line_weight needs a discriminator of one-poke pairs: the infogan "
+                                         "variant's judges single frames"):
         ig.fit_decoder(igdata, iterations=2, line_weight=1.0)
     with pytest.raises(CiganError, match="line_weight needs the lines' real ends"):
         fit_decoder(m, ab.encoder_, RopePairs(data.frames, data.pairs(1, moved_only=True)), 4,

@@ -14,7 +14,8 @@ refused. And it may train G and E on the plans' own steps (`line_weight`): the s
 two real frames a task apart, drawn by G, each consecutive pair judged by D as a one-poke pair — the transitions
 the line planner makes rather than T's random steps, which are all the GAN trained on. D then learns too, against
 the real one-poke pairs. InfoGAN's and the DCGAN's D judge single frames (o, o), so that term is refused for them
-as well: it is Causal InfoGAN's pair structure at work. Its own short loop, like the coverage phase's and the critic's; Q and T are not changed.
+as well: it is Causal InfoGAN's pair structure at work. Its own short loop, like the coverage phase's and the
+critic's; Q and T are not changed.
 """
 
 from __future__ import annotations

@@ -532,7 +532,7 @@ class RopeAbstraction:
                                      "n_samples": self.n_samples, "noise": self.noise,
                                      "haze_floor": self.haze_floor, "spacing": self.spacing,
                                      "dense": self.dense}}
-        if getattr(self, "decoder_phase_", None) is not None:  # provenance only: load does not read it back
+        if getattr(self, "decoder_phase_", None) is not None:  # provenance: load keeps it, planning ignores it
             meta["decoder_phase"] = self.decoder_phase_
         return checkpoint.save(model, directory, extras=extras, meta=meta, storage=storage)
 
@@ -556,7 +556,10 @@ class RopeAbstraction:
         elif saved.get("encoder") in ("amortised", "hybrid"):
             saved["encoder"] = "search"
         saved.update(options)
-        return cls.from_model(model, encoder, classifier=classifier, progress=False, **saved)
+        self = cls.from_model(model, encoder, classifier=classifier, progress=False, **saved)
+        if "decoder_phase" in loaded.meta:  # kept, so that a model saved again (e.g. shipped) keeps its record
+            self.decoder_phase_ = loaded.meta["decoder_phase"]
+        return self
 
     # ------------------------------------------------------------------ encode / plan / decode
     def encode_full(self, obs: np.ndarray | Tensor, method: str | None = None) -> dict[str, Tensor]:
