@@ -79,6 +79,8 @@ def test_what_it_cannot_do_is_refused_by_name():
         ab.fit_decoder(data, iterations=2, step_weight=0.1)
     with pytest.raises(CiganError, match="iterations ≥ 0, lr > 0"):
         DecoderConfig(lr=0.0).validate()
+    with pytest.raises(CiganError, match="fit_decoder: unknown option.s. steps; expected DecoderConfig's iterations"):
+        ab.fit_decoder(data, steps=3)
     bare = RopeAbstraction.from_model(ab.model_, None, progress=False)
     with pytest.raises(CiganError, match="fit_decoder needs the amortised encoder"):
         bare.fit_decoder(data, iterations=2)

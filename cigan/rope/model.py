@@ -489,6 +489,10 @@ class RopeAbstraction:
         model = self._check_fitted()
         if getattr(self, "encoder_", None) is None:
             raise CiganError("fit_decoder needs the amortised encoder (fit with amortise=True, or fit_encoder)")
+        unknown = sorted(set(options) - set(DecoderConfig.__dataclass_fields__))
+        if unknown:
+            raise CiganError(f"fit_decoder: unknown option(s) {', '.join(unknown)}; expected DecoderConfig's "
+                             f"{', '.join(DecoderConfig.__dataclass_fields__)}")
         config = DecoderConfig(**options).validate()
         sampler = RopePairs(data.frames, np.asarray(data.pairs(1, moved_only=True)))
         ends = None
