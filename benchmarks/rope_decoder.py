@@ -4,7 +4,8 @@
     python benchmarks/rope_samples.py --runs RUNS --models causal_w32_s2 --checkpoint checkpoint_decoder --pool dev
     python benchmarks/rope_plans.py --runs RUNS --models causal_w32_s2 --checkpoint checkpoint_decoder ...
 
-G and the amortised encoder learn to redraw the training frames at the encoder's codes (D, Q, T frozen). The
+G and the amortised encoder learn to redraw the training frames at the encoder's codes (Q and T frozen; D too
+unless --decoder.line-weight > 0, whose term trains G and E on the line's own steps). The
 frames are the training runs' less the dev runs (`rope_plans.dev_runs`), so that `rope_samples.py --pool dev`
 measures the redraw of frames the phase never fitted; the held-out runs (the tasks', the check's) are never read.
 Reported: the redraw RMSE at the amortised code of dev frames before and after, and the time.

@@ -20,14 +20,17 @@ critic's; Q and T are not changed.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass
 
 import torch
+import torch.nn.functional as F
 
 from cigan.errors import CiganError
 from cigan.model.step import bce, draw, generate, losses_g, what_d_sees
 from cigan.model.step import loss_d as loss_d_of
+from cigan.rope.model import noise_path
 
 __all__ = ["DecoderConfig", "fit_decoder"]
 
@@ -96,6 +99,7 @@ def fit_decoder(model, encoder, sample, n_pairs: int, config: DecoderConfig | No
     opt_d = torch.optim.Adam(D.parameters(), lr=config.lr, betas=(cfg.beta1, 0.999)) if lines else None
     gen = torch.Generator().manual_seed(seed + 53)
     w_line = torch.linspace(0.0, 1.0, config.line_frames)[:, None, None]  # (T, 1, 1)
+    zero = torch.zeros(())
     tie = cfg.image_generator == "frame" or causal
     model.train()
     encoder.train(config.trains_encoder)
@@ -106,12 +110,12 @@ def fit_decoder(model, encoder, sample, n_pairs: int, config: DecoderConfig | No
             draws = draw(model, sample, n_pairs, cfg, cfg.iterations, 1.0, gen)
             pairs = generate(model, draws, 1.0, cfg)
             seen = what_d_sees(pairs, draws, 0.0, cfg)
-            line = loss_d = torch.zeros(())
+            line = loss_d = step = code = zero
             if lines:  # ------------------------------------ the plans' own steps: the line between encoded ends
                 xa, xb = ends(torch.randint(n_ends, (config.line_tasks,), generator=gen), gen)
                 (sa, za, _), (sb, zb, _) = encoder(xa), encoder(xb)
                 s_line = (1 - w_line) * sa + w_line * sb  # (T, B, d)
-                z_line = ((1 - w_line) * za + w_line * zb) / ((1 - w_line) ** 2 + w_line ** 2).sqrt()  # noise_path
+                z_line = noise_path(za, zb, config.line_frames)  # (T, B, noise_dim), as the plans' noise
                 f = G.frames(z_line.flatten(0, 1), s_line.flatten(0, 1)).unflatten(0, s_line.shape[:2])
                 f0, f1 = f[:-1].flatten(0, 1), f[1:].flatten(0, 1)
                 # D step: the iteration's D loss, and the line's steps as generated pairs (a pure batch, as D's BN)
@@ -127,17 +131,15 @@ def fit_decoder(model, encoder, sample, n_pairs: int, config: DecoderConfig | No
             x_hat = G.first(e_z, e_s, e_s if tie or e_next is None else e_next)
             redraw = (x_hat - x).flatten(1).norm(dim=1).mean()
             # ------------------------------------------------ real one-poke pairs one step of T apart
-            n = len(draws["o_real"])
-            step = (-latent.log_prob_next(e_s[:n], e_s[n:]).mean() / latent.dim if config.step_weight > 0
-                    else redraw.new_zeros(()))
+            if config.step_weight > 0:
+                n = len(draws["o_real"])
+                step = -latent.log_prob_next(e_s[:n], e_s[n:]).mean() / latent.dim
             # ------------------------------------------------ E stays G's inverse on G's own samples
             if config.trains_encoder:
                 g_s, g_z, g_next = encoder(pairs["o_fake"].detach())
-                code = torch.nn.functional.mse_loss(g_s, pairs["s"]) + torch.nn.functional.mse_loss(g_z, draws["z"])
+                code = F.mse_loss(g_s, pairs["s"]) + F.mse_loss(g_z, draws["z"])
                 if g_next is not None:
-                    code = code + torch.nn.functional.mse_loss(g_next, pairs["s_next"])
-            else:
-                code = redraw.new_zeros(())
+                    code = code + F.mse_loss(g_next, pairs["s_next"])
             loss = loss_g + config.redraw_weight * redraw + config.step_weight * step + code + config.line_weight * line
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -148,7 +150,7 @@ def fit_decoder(model, encoder, sample, n_pairs: int, config: DecoderConfig | No
                 for k, v in (("iteration", it + 1), ("loss_g", loss_g), ("redraw", redraw), ("step", step),
                              ("code", code), ("line", line), ("loss_d", loss_d), ("seconds", time.perf_counter() - t0)):
                     hist[k].append(float(v.detach()) if torch.is_tensor(v) else float(v))
-                if not all(torch.isfinite(torch.as_tensor(hist[k][-1])) for k in hist):
+                if not all(math.isfinite(hist[k][-1]) for k in hist):
                     raise CiganError(f"the decoder phase diverged at step {it + 1}: "
                                      + ", ".join(f"{k}={hist[k][-1]}" for k in hist))
     finally:

@@ -705,8 +705,8 @@ def clear_haze(frames: Tensor, floor: float) -> Tensor:
 
 
 def noise_path(z_start: Tensor, z_goal: Tensor, n_frames: int) -> Tensor:
-    """(n_frames, noise_dim) noises from z_start to z_goal: (1-w)·a + w·b, divided by √((1-w)² + w²) so that the
-    path keeps N(0, 1)'s per-coordinate variance for independent a and b (a straight line halves it midway, and G
-    only saw z of unit variance)."""
-    w = torch.linspace(0.0, 1.0, n_frames, dtype=z_start.dtype)[:, None]
+    """(n_frames, *z_start.shape) noises from z_start to z_goal (each (noise_dim,), or a batch (n, noise_dim)):
+    (1-w)·a + w·b, divided by √((1-w)² + w²) so that the path keeps N(0, 1)'s per-coordinate variance for
+    independent a and b (a straight line halves it midway, and G only saw z of unit variance)."""
+    w = torch.linspace(0.0, 1.0, n_frames, dtype=z_start.dtype).reshape(-1, *[1] * z_start.dim())
     return ((1 - w) * z_start + w * z_goal) / ((1 - w) ** 2 + w ** 2).sqrt()
